@@ -1,0 +1,75 @@
+//! Errors are values: every failure a user can cause is an [`Error`] with a message that names
+//! the field, the value and what is allowed.
+
+use std::path::PathBuf;
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The scene text is not valid TOML.
+    #[error("{source_name}: TOML syntax error: {message}")]
+    Syntax { source_name: String, message: String },
+
+    /// A key that the scene schema does not know.
+    #[error("unknown key `{path}`{hint}")]
+    UnknownKey { path: String, hint: String },
+
+    /// A required key is absent.
+    #[error("missing key `{path}`{why}")]
+    MissingKey { path: String, why: String },
+
+    /// A value of the wrong type or shape.
+    #[error("`{path}`: {message}")]
+    Invalid { path: String, message: String },
+
+    /// A value outside its allowed range.
+    #[error("`{path}` = {value} is out of range: allowed {allowed}")]
+    Range { path: String, value: String, allowed: String },
+
+    /// A bad `--set KEY=VALUE` override.
+    #[error("--set {arg}: {message}")]
+    Override { arg: String, message: String },
+
+    /// A scene name that is neither a built-in scene nor a readable file.
+    #[error("no built-in scene or file named `{name}`; built-in scenes: {available}")]
+    UnknownScene { name: String, available: String },
+
+    /// An I/O failure on a named file.
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+
+    /// A run that produced a non-finite or exploding state.
+    #[error("run diverged at step {step} (t = {time} s): {message}")]
+    Diverged { step: u64, time: f64, message: String },
+
+    /// A failure while drawing a chart.
+    #[error("plot {}: {message}", path.display())]
+    Plot { path: PathBuf, message: String },
+
+    /// A command used with a scene of the wrong kind.
+    #[error("{0}")]
+    Usage(String),
+}
+
+impl Error {
+    pub fn range(path: impl Into<String>, value: f64, allowed: impl Into<String>) -> Self {
+        Error::Range { path: path.into(), value: format!("{value}"), allowed: allowed.into() }
+    }
+
+    pub fn invalid(path: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Invalid { path: path.into(), message: message.into() }
+    }
+
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io { path: path.into(), source }
+    }
+
+    /// Process exit code: 2 for bad input, 1 for failures during a run.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Error::Io { .. } | Error::Diverged { .. } | Error::Plot { .. } => 1,
+            _ => 2,
+        }
+    }
+}

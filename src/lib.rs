@@ -1,0 +1,13 @@
+//! fibersph: explicit SPH flow simulation of fiber-filled polymers, with the anisotropic viscous
+//! law and fiber update of the seed paper "Anisotropic Viscous Flow Simulation in Abaqus".
+//!
+//! Rooms: [`scene`] (TOML schema → validated setup), [`material`] (the physics, written once),
+//! [`element`] (material-point driver), [`output`] (CSV, PNG; every writer returns `Result`).
+
+pub mod element;
+pub mod error;
+pub mod material;
+pub mod output;
+pub mod scene;
+
+pub use error::{Error, Result};
