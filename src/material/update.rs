@@ -82,5 +82,6 @@ impl StressUpdate {
 /// the bulk modulus K (Pa) — the seed's penalty bulk modulus (seed §2, Fig. 5).
 #[inline]
 pub fn penalty_pressure(bulk_modulus: f64, j: f64) -> f64 {
+    // `+ 0.0` turns −0 (at J = 1) into +0 for tidy output.
     -bulk_modulus * (j - 1.0) + 0.0
 }

@@ -5,6 +5,10 @@ use super::fibers::Fibers;
 use super::tensor::Sym3;
 use crate::error::{Error, Result};
 
+/// The largest viscosity a scene may set, Pa·s (far above any polymer melt; keeps every
+/// derived coefficient finite).
+pub const MAX_VISCOSITY: f64 = 1e15;
+
 /// Transversely isotropic, incompressible viscous law of the seed paper ("Anisotropic Viscous
 /// Flow Simulation in Abaqus", Eq. 5), averaged over a fiber population:
 ///
@@ -34,11 +38,11 @@ impl Anisotropic {
     /// there) and precomputes the coefficients.
     pub fn new(eta11: f64, eta22: f64, eta12: f64) -> Result<Self> {
         for (name, v) in [("eta11", eta11), ("eta22", eta22), ("eta12", eta12)] {
-            if !v.is_finite() || v <= 0.0 {
+            if !(v > 0.0 && v <= MAX_VISCOSITY) {
                 return Err(Error::range(
                     format!("material.{name}"),
                     v,
-                    "a finite viscosity > 0 Pa s",
+                    format!("0 < {name} <= {MAX_VISCOSITY:e} Pa s"),
                 ));
             }
         }
@@ -109,8 +113,12 @@ pub struct Newtonian {
 
 impl Newtonian {
     pub fn new(viscosity: f64) -> Result<Self> {
-        if !viscosity.is_finite() || viscosity <= 0.0 {
-            return Err(Error::range("material.viscosity", viscosity, "a finite viscosity > 0 Pa s"));
+        if !(viscosity > 0.0 && viscosity <= MAX_VISCOSITY) {
+            return Err(Error::range(
+                "material.viscosity",
+                viscosity,
+                format!("0 < viscosity <= {MAX_VISCOSITY:e} Pa s"),
+            ));
         }
         Ok(Newtonian { viscosity })
     }

@@ -12,6 +12,9 @@ use glam::{DMat3, DVec3};
 /// The most increments one element run may take (the run keeps every row in memory).
 pub const MAX_ELEMENT_STEPS: i64 = 10_000_000;
 
+/// The largest strain one increment may take, |L|·Δt (dimensionless).
+pub const MAX_INCREMENT: f64 = 10.0;
+
 /// A validated scene.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -240,12 +243,33 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
                 format!("at most {MAX_ELEMENT_STEPS} increments over all segments"),
             ));
         }
+        let dt = duration / s.steps as f64;
         let loading = match (&s.velocity_gradient, &s.uniaxial_stress) {
-            (Some(l), None) => Loading::VelocityGradient(mat3(&format!("{p}.velocity_gradient"), l)?),
+            (Some(l), None) => {
+                let path = format!("{p}.velocity_gradient");
+                let l = mat3(&path, l)?;
+                let norm = (0..3).map(|j| l.col(j).length_squared()).sum::<f64>().sqrt();
+                if norm * dt > MAX_INCREMENT {
+                    return Err(Error::range(
+                        path,
+                        norm * dt,
+                        format!("|L| * duration/steps <= {MAX_INCREMENT} per increment (use more steps)"),
+                    ));
+                }
+                Loading::VelocityGradient(l)
+            }
             (None, Some(u)) => {
                 let axis = unit(&format!("{p}.uniaxial_stress.axis"), &u.axis)?;
+                let path = format!("{p}.uniaxial_stress.rate");
                 if u.rate == 0.0 {
-                    return Err(Error::range(format!("{p}.uniaxial_stress.rate"), u.rate, "a non-zero stretch rate (1/s)"));
+                    return Err(Error::range(path, u.rate, "a non-zero stretch rate (1/s)"));
+                }
+                if u.rate.abs() * dt > MAX_INCREMENT {
+                    return Err(Error::range(
+                        path,
+                        u.rate,
+                        format!("|rate| * duration/steps <= {MAX_INCREMENT} per increment (use more steps)"),
+                    ));
                 }
                 Loading::UniaxialStress { axis, rate: u.rate }
             }

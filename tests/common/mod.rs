@@ -1,0 +1,64 @@
+//! Helpers shared by the integration tests: seeded random states and scene loading.
+#![allow(dead_code)]
+
+use fibersph::material::{FiberPopulation, Sym3};
+use glam::{DMat3, DQuat, DVec3};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+pub fn rng(seed: u64) -> StdRng {
+    StdRng::seed_from_u64(seed)
+}
+
+/// A uniformly random unit vector.
+pub fn unit(r: &mut StdRng) -> DVec3 {
+    loop {
+        let v = DVec3::new(r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0));
+        let n = v.length();
+        if n > 0.1 && n <= 1.0 {
+            return v / n;
+        }
+    }
+}
+
+/// A uniformly random rotation.
+pub fn rotation(r: &mut StdRng) -> DMat3 {
+    let q = DQuat::from_xyzw(
+        r.random_range(-1.0..1.0),
+        r.random_range(-1.0..1.0),
+        r.random_range(-1.0..1.0),
+        r.random_range(-1.0..1.0),
+    )
+    .normalize();
+    DMat3::from_quat(q)
+}
+
+/// A random population of `n` fibers with random positive weights.
+pub fn population(r: &mut StdRng, n: usize) -> FiberPopulation {
+    let dirs = (0..n).map(|_| unit(r)).collect();
+    let w = (0..n).map(|_| r.random_range(0.05..1.0)).collect();
+    FiberPopulation::new(dirs, w)
+}
+
+/// A random symmetric strain rate (with a non-zero trace), 1/s.
+pub fn strain_rate(r: &mut StdRng) -> Sym3 {
+    let mut c = [0.0; 6];
+    for x in c.iter_mut() {
+        *x = r.random_range(-1.0..1.0);
+    }
+    Sym3::from_array(c)
+}
+
+/// Random valid viscosities (η11, η22, η12) spanning the model's whole range:
+/// η11/η12 from 1e-2 to 1e6 and η22/η11 from 1e-4 to just below 4.
+pub fn viscosities(r: &mut StdRng) -> (f64, f64, f64) {
+    let eta12 = 10f64.powf(r.random_range(0.0..4.0));
+    let eta11 = eta12 * 10f64.powf(r.random_range(-2.0..6.0));
+    let eta22 = eta11 * 10f64.powf(r.random_range(-4.0..(3.99f64).log10()));
+    (eta11, eta22, eta12)
+}
+
+/// Largest absolute difference of two tensors relative to a scale.
+pub fn rel(a: Sym3, b: Sym3, scale: f64) -> f64 {
+    (a - b).norm() / scale
+}
