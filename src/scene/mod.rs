@@ -97,6 +97,12 @@ fn translate_serde_error(path: &str, msg: &str) -> Error {
         let allowed: Vec<String> = names[1.min(names.len())..].iter().map(|n| format!("\"{n}\"")).collect();
         return Error::invalid(path, format!("unknown name \"{got}\"; allowed: {}", allowed.join(", ")));
     }
+    // serde names Rust types; say what a scene author writes instead.
+    let msg = msg
+        .replace("expected i64", "expected a whole number")
+        .replace("expected u64", "expected a whole number")
+        .replace("expected f64", "expected a number")
+        .replace("expected a sequence", "expected an array");
     Error::invalid(path, msg)
 }
 

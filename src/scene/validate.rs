@@ -183,7 +183,7 @@ fn fibers(
             if w.len() != dirs.len() {
                 return Err(Error::invalid(
                     "fibers.weights",
-                    format!("needs one weight per direction: {} weights for {} directions", w.len(), dirs.len()),
+                    format!("needs one weight per direction: {} weights for {} directions (set both, or leave weights out for equal weights)", w.len(), dirs.len()),
                 ));
             }
             for (i, &x) in w.iter().enumerate() {
@@ -250,10 +250,12 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
                 let l = mat3(&path, l)?;
                 let norm = (0..3).map(|j| l.col(j).length_squared()).sum::<f64>().sqrt();
                 if norm * dt > MAX_INCREMENT {
-                    return Err(Error::range(
+                    return Err(Error::invalid(
                         path,
-                        norm * dt,
-                        format!("|L| * duration/steps <= {MAX_INCREMENT} per increment (use more steps)"),
+                        format!(
+                            "the strain of one increment |L| * duration/steps = {} exceeds {MAX_INCREMENT}; use more steps",
+                            norm * dt
+                        ),
                     ));
                 }
                 Loading::VelocityGradient(l)
@@ -265,10 +267,12 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
                     return Err(Error::range(path, u.rate, "a non-zero stretch rate (1/s)"));
                 }
                 if u.rate.abs() * dt > MAX_INCREMENT {
-                    return Err(Error::range(
+                    return Err(Error::invalid(
                         path,
-                        u.rate,
-                        format!("|rate| * duration/steps <= {MAX_INCREMENT} per increment (use more steps)"),
+                        format!(
+                            "the strain of one increment |rate| * duration/steps = {} exceeds {MAX_INCREMENT}; use more steps",
+                            u.rate.abs() * dt
+                        ),
                     ));
                 }
                 Loading::UniaxialStress { axis, rate: u.rate }
