@@ -49,30 +49,14 @@ impl StressUpdate {
         rate: Sym3,
     ) -> Sym3 {
         let (xi_tau, xi_eta) = self.weights(first_increment);
-        self.affine_parts(law, xi_tau, xi_eta, tau0, start, end, rate)
-    }
-
-    /// τ¹ = [ξη η⁰ + (1−ξη) η¹] : rate / (1−ξτ) − ξτ/(1−ξτ) τ⁰ for explicit weights.
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    fn affine_parts(
-        &self,
-        law: &Viscosity,
-        xi_tau: f64,
-        xi_eta: f64,
-        tau0: Sym3,
-        start: Fibers<'_>,
-        end: Fibers<'_>,
-        rate: Sym3,
-    ) -> Sym3 {
         let mut s = law.stress(start, rate) * xi_eta;
         if xi_eta < 1.0 {
             s += law.stress(end, rate) * (1.0 - xi_eta);
         }
-        let inv = 1.0 / (1.0 - xi_tau);
         if xi_tau == 0.0 {
             s
         } else {
+            let inv = 1.0 / (1.0 - xi_tau);
             s * inv - tau0 * (xi_tau * inv)
         }
     }

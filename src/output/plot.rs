@@ -110,7 +110,7 @@ pub fn element(path: &Path, run: &ElementRun, title: &str) -> Result<()> {
             .draw()
             .map_err(|e| err(e.to_string()))?;
         if run.rows.first().and_then(|r| r.a2).is_some() {
-            let comps: [(&str, fn(&crate::material::Sym3) -> f64); 4] =
+            let comps: [(&str, Component); 4] =
                 [("a11", |a| a.xx), ("a22", |a| a.yy), ("a33", |a| a.zz), ("a12", |a| a.xy)];
             for (ci, (name, get)) in comps.iter().enumerate() {
                 let pts: Vec<(f64, f64)> = run
@@ -138,6 +138,9 @@ pub fn element(path: &Path, run: &ElementRun, title: &str) -> Result<()> {
     }
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
+
+/// Picks one component of a symmetric tensor.
+type Component = fn(&crate::material::Sym3) -> f64;
 
 fn palette_color(p: &[RGBColor], i: usize) -> RGBColor {
     p[i % p.len()]
