@@ -4,10 +4,12 @@
 //! Rooms: [`scene`] (TOML schema → validated setup), [`material`] (the physics, written once),
 //! [`element`] (material-point driver), [`output`] (CSV, PNG; every writer returns `Result`).
 
+pub mod analysis;
 pub mod element;
 pub mod error;
 pub mod material;
 pub mod output;
 pub mod scene;
+pub mod sph;
 
 pub use error::{Error, Result};

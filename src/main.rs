@@ -27,13 +27,58 @@ struct SceneArgs {
 enum Command {
     /// List the built-in scenes with a one-line description.
     Scenes,
-    /// Validate a scene and print what it sets up, without running it.
+    /// Validate a scene and print what it sets up (particles, time-step limits, predicted
+    /// steps, memory), without running it.
     Check {
         #[command(flatten)]
         scene: SceneArgs,
         /// Print the resolved scene (after defaults and overrides) as TOML.
         #[arg(long)]
         resolved: bool,
+        /// Print the report as JSON (particle scenes).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run a particle scene (kind = "sph"): writes DIR/history.csv and DIR/summary.json.
+    Run {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output folder [default: runs/SCENE].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Worker threads [default: all cores].
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        /// Print nothing but warnings and errors.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Particle-throughput benchmark on a periodic box.
+    Bench {
+        /// Number of particles (rounded to a cube).
+        #[arg(long, default_value_t = 50_000)]
+        particles: usize,
+        /// Timed steps.
+        #[arg(long, default_value_t = 20)]
+        steps: u64,
+        /// Material model.
+        #[arg(long, value_enum, default_value_t = BenchModel::Anisotropic)]
+        model: BenchModel,
+        /// Fibers per particle (anisotropic).
+        #[arg(long, default_value_t = 8)]
+        fibers: usize,
+        /// Kernel.
+        #[arg(long, value_enum, default_value_t = BenchKernel::WendlandC2)]
+        kernel: BenchKernel,
+        /// h = h_factor × dx.
+        #[arg(long, default_value_t = 1.3)]
+        h_factor: f64,
+        /// Worker threads [default: all cores].
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Run one material point through the scene's loading segments.
     Element {
@@ -49,6 +94,18 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum BenchModel {
+    Newtonian,
+    Anisotropic,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum BenchKernel {
+    WendlandC2,
+    CubicSpline,
 }
 
 fn main() -> ExitCode {
@@ -81,8 +138,33 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Check { scene, resolved } => {
-            let s = load(&scene, false)?;
+        Command::Check { scene, resolved, json } => {
+            let s = load(&scene, json)?;
+            if let SceneSetup::Sph(_) = &s.setup {
+                let (_, pf) = fibersph::sph::run::preflight(&s)?;
+                if json {
+                    let mut v = serde_json::to_value(&pf).expect("serialisable");
+                    v["scene"] = serde_json::json!(s.name);
+                    println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+                    return Ok(());
+                }
+                println!("scene: {}", s.name);
+                if !s.description.is_empty() {
+                    println!("description: {}", s.description);
+                }
+                fibersph::sph::run::print_preflight(&pf);
+                for w in &pf.warnings {
+                    eprintln!("warning: {w}");
+                }
+                if resolved {
+                    println!("--- resolved scene ---\n{}", s.resolved);
+                }
+                println!("ok");
+                return Ok(());
+            }
+            if json {
+                return Err(Error::Usage("--json reports particle scenes (kind = \"sph\")".into()));
+            }
             println!("scene: {}", s.name);
             if !s.description.is_empty() {
                 println!("description: {}", s.description);
@@ -98,11 +180,54 @@ fn run(cli: Cli) -> Result<()> {
                     let time: f64 = e.segments.iter().map(|s| s.duration).sum();
                     println!("element: {} segments, {steps} increments over {time} s, update {:?}", e.segments.len(), e.update);
                 }
+                SceneSetup::Sph(_) => unreachable!("particle scenes are reported above"),
             }
             if resolved {
                 println!("--- resolved scene ---\n{}", s.resolved);
             }
             println!("ok");
+            Ok(())
+        }
+        Command::Run { scene, out, threads, quiet } => {
+            let s = load(&scene, quiet)?;
+            fibersph::sph::setup::sph_setup(&s)?;
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(sanitize(&s.name)));
+            let opts = fibersph::sph::run::RunOptions { out: Some(out), quiet, threads: threads.unwrap_or(0) };
+            fibersph::sph::run::run(&s, &opts)?;
+            Ok(())
+        }
+        Command::Bench { particles, steps, model, fibers, kernel, h_factor, threads, json } => {
+            if !(0.8..=3.0).contains(&h_factor) {
+                return Err(Error::range("--h-factor", h_factor, "0.8 <= h_factor <= 3"));
+            }
+            if particles < 512 || particles > 50_000_000 {
+                return Err(Error::range("--particles", particles as f64, "512 <= particles <= 5e7"));
+            }
+            if steps == 0 {
+                return Err(Error::range("--steps", 0.0, "steps >= 1"));
+            }
+            let opts = fibersph::sph::bench::BenchOptions {
+                particles,
+                steps,
+                anisotropic: matches!(model, BenchModel::Anisotropic),
+                fibers,
+                kernel: match kernel {
+                    BenchKernel::WendlandC2 => fibersph::sph::kernel::KernelName::WendlandC2,
+                    BenchKernel::CubicSpline => fibersph::sph::kernel::KernelName::CubicSpline,
+                },
+                h_factor,
+                threads: threads.unwrap_or(0),
+            };
+            let r = fibersph::sph::bench::run(&opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).expect("serialisable"));
+            } else {
+                println!("particles: {}, {} steps, model {} ({} fibers), kernel {} h_factor {}, threads {}", r.particles, r.steps, r.model, r.fibers_per_particle, r.kernel, r.h_factor, r.threads);
+                println!("neighbours per particle: {:.1}, pair passes per step: {}", r.neighbors_per_particle, r.pair_passes_per_step);
+                println!("particle-steps/s: {:.4e}, pair interactions/s: {:.4e}, ns per particle-step: {:.1}", r.particle_steps_per_second, r.pair_interactions_per_second, r.ns_per_particle_step);
+                let s = &r.stage_ns_per_particle_step;
+                println!("stage ns per particle-step: neighbours {:.1}, gradient {:.1}, material {:.1}, forces {:.1}, integrate {:.1}", s.neighbors, s.gradient, s.material, s.forces, s.integrate);
+            }
             Ok(())
         }
         Command::Element { scene, out, plot, quiet } => {
@@ -133,4 +258,10 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// A folder name from a scene name or path.
+fn sanitize(name: &str) -> String {
+    let stem = std::path::Path::new(name).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
 }

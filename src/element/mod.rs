@@ -134,7 +134,9 @@ pub struct ElementRun {
 
 /// Runs an element scene.
 pub fn run(scene: &Scene) -> Result<ElementRun> {
-    let SceneSetup::Element(setup) = &scene.setup;
+    let SceneSetup::Element(setup) = &scene.setup else {
+        return Err(Error::Usage(format!("`{}` is not an element scene (kind = \"element\")", scene.name)));
+    };
     let (population, fiber_update) = match &scene.fibers {
         Some(f) => (f.population.clone(), f.update),
         None => (FiberPopulation { directions: vec![], weights: vec![] }, FiberUpdate::Frozen),

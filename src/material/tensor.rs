@@ -122,6 +122,16 @@ impl Sym3 {
         }
     }
 
+    /// The product A·x with a vector.
+    #[inline(always)]
+    pub fn mul_vec(self, x: DVec3) -> DVec3 {
+        DVec3::new(
+            self.xx * x.x + self.xy * x.y + self.xz * x.z,
+            self.xy * x.x + self.yy * x.y + self.yz * x.z,
+            self.xz * x.x + self.yz * x.y + self.zz * x.z,
+        )
+    }
+
     /// Frobenius norm √(A:A).
     pub fn norm(self) -> f64 {
         self.ddot(self).sqrt()

@@ -22,6 +22,7 @@ pub const SCENES: &[Builtin] = &[
     scene!("regularization-midpoint", "element/regularization-midpoint.toml"),
     scene!("regularization-damped", "element/regularization-damped.toml"),
     scene!("bulk-modulus", "element/bulk-modulus.toml"),
+    scene!("shear-wave", "sph/shear-wave.toml"),
 ];
 
 pub fn find(name: &str) -> Option<&'static Builtin> {

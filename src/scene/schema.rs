@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 pub enum SceneKind {
     /// One material point driven through prescribed kinematics (`fibersph element`).
     Element,
+    /// A particle flow (`fibersph run`).
+    Sph,
 }
 
 /// The top level of a scene file.
@@ -25,6 +27,18 @@ pub struct SceneFile {
     pub fibers: Option<FibersFile>,
     #[serde(default)]
     pub element: Option<ElementFile>,
+    #[serde(default)]
+    pub geometry: Option<GeometryFile>,
+    #[serde(default)]
+    pub particles: Option<ParticlesFile>,
+    #[serde(default)]
+    pub sph: Option<SphFile>,
+    #[serde(default)]
+    pub time: Option<TimeFile>,
+    #[serde(default)]
+    pub initial: Option<InitialFile>,
+    #[serde(default)]
+    pub output: Option<OutputFile>,
 }
 
 /// Viscous law names.
@@ -118,4 +132,131 @@ pub struct UniaxialFile {
     pub axis: Vec<f64>,
     /// Stretch rate along the axis, 1/s.
     pub rate: f64,
+}
+
+/// `[geometry]` of a particle scene: the region first filled with particles.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeometryFile {
+    /// `box` (default) or `cylinder` (axis along z).
+    #[serde(default)]
+    pub shape: Option<ShapeName>,
+    /// Box lower corner, m.
+    #[serde(default)]
+    pub min: Option<Vec<f64>>,
+    /// Box upper corner, m.
+    #[serde(default)]
+    pub max: Option<Vec<f64>>,
+    /// Cylinder base centre, m.
+    #[serde(default)]
+    pub center: Option<Vec<f64>>,
+    /// Cylinder radius, m.
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Cylinder height, m.
+    #[serde(default)]
+    pub height: Option<f64>,
+    /// Periodic along x, y, z (box only). Default: none.
+    #[serde(default)]
+    pub periodic: Option<Vec<bool>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShapeName {
+    Box,
+    Cylinder,
+}
+
+/// `[particles]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticlesFile {
+    /// Lattice spacing, m.
+    pub dx: f64,
+    /// Random displacement of each particle, fraction of dx (default 0).
+    #[serde(default)]
+    pub jitter: Option<f64>,
+    /// Seed of the jitter (default 1).
+    #[serde(default)]
+    pub seed: Option<i64>,
+}
+
+/// `[sph]` numerics.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphFile {
+    /// `wendland-c2` (default) or `cubic-spline`.
+    #[serde(default)]
+    pub kernel: Option<crate::sph::kernel::KernelName>,
+    /// h = h_factor × dx (default 1.3).
+    #[serde(default)]
+    pub h_factor: Option<f64>,
+    /// Verlet skin as a fraction of h (default 0.25).
+    #[serde(default)]
+    pub skin: Option<f64>,
+    /// Neighbour rebuilds between locality reorders (default 20).
+    #[serde(default)]
+    pub reorder_every: Option<i64>,
+    /// δ-SPH coefficient δ (default 0 = off; 0.1 typical).
+    #[serde(default)]
+    pub density_diffusion: Option<f64>,
+    /// Artificial viscosity α (default 0 = off).
+    #[serde(default)]
+    pub artificial_viscosity: Option<f64>,
+    /// Body force per unit mass, m/s² (default [0, 0, 0]).
+    #[serde(default)]
+    pub gravity: Option<Vec<f64>>,
+}
+
+/// `[time]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeFile {
+    /// End time, s.
+    pub end: f64,
+    /// `"auto"` (default) or a fixed step in seconds.
+    #[serde(default)]
+    pub dt: Option<toml::Value>,
+    /// Safety factor on the automatic step, 0 < safety ≤ 1 (default 1).
+    #[serde(default)]
+    pub safety: Option<f64>,
+    /// Mass scaling S ≥ 1 (default 1).
+    #[serde(default)]
+    pub mass_scaling: Option<f64>,
+}
+
+/// Initial velocity fields.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitialName {
+    Rest,
+    ShearWave,
+    TaylorGreen,
+    Uniform,
+}
+
+/// `[initial]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialFile {
+    /// `rest` (default), `shear-wave` (v1 = U sin(2π z/Lz)), `taylor-green`
+    /// (v = U(sin kx cos ky, −cos kx sin ky, 0), k = 2π/Lx) or `uniform`.
+    #[serde(default)]
+    pub velocity: Option<InitialName>,
+    /// U, m/s.
+    #[serde(default)]
+    pub amplitude: Option<f64>,
+    /// The velocity of `uniform`, m/s.
+    #[serde(default)]
+    pub value: Option<Vec<f64>>,
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputFile {
+    /// Rows of history.csv over the run (default 200).
+    #[serde(default)]
+    pub history_rows: Option<i64>,
 }

@@ -7,6 +7,9 @@ use crate::error::{Error, Result};
 use crate::material::{
     Anisotropic, FiberPopulation, FiberUpdate, Material, Newtonian, StressUpdate, Viscosity,
 };
+use crate::sph::domain::Domain;
+use crate::sph::kernel::KernelName;
+use crate::sph::solver::SolverConfig;
 use glam::{DMat3, DVec3};
 
 /// The most increments one element run may take (the run keeps every row in memory).
@@ -41,6 +44,44 @@ pub struct FiberSetup {
 #[derive(Debug, Clone)]
 pub enum SceneSetup {
     Element(ElementSetup),
+    Sph(SphSetup),
+}
+
+/// The region first filled with particles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Fill {
+    /// Axis-aligned box, m.
+    Box { min: DVec3, max: DVec3 },
+    /// Cylinder along z from its base centre, m.
+    Cylinder { center: DVec3, radius: f64, height: f64 },
+}
+
+/// The initial velocity field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Initial {
+    Rest,
+    /// v1 = U sin(2π (z − z_min)/L_z).
+    ShearWave { amplitude: f64 },
+    /// v = U (sin kx cos ky, −cos kx sin ky, 0), k = 2π/L_x.
+    TaylorGreen { amplitude: f64 },
+    Uniform(DVec3),
+}
+
+/// A validated particle scene.
+#[derive(Debug, Clone)]
+pub struct SphSetup {
+    pub fill: Fill,
+    pub domain: Domain,
+    /// Lattice spacing, m.
+    pub dx: f64,
+    /// Random displacement, fraction of dx.
+    pub jitter: f64,
+    pub seed: u64,
+    pub solver: SolverConfig,
+    /// End time, s.
+    pub end: f64,
+    pub initial: Initial,
+    pub history_rows: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -72,11 +113,30 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
     let fibers = fibers(file.fibers.as_ref(), &material.viscosity, &mut warnings)?;
     let setup = match file.kind {
         schema::SceneKind::Element => {
+            for (key, present) in [
+                ("geometry", file.geometry.is_some()),
+                ("particles", file.particles.is_some()),
+                ("sph", file.sph.is_some()),
+                ("time", file.time.is_some()),
+                ("initial", file.initial.is_some()),
+                ("output", file.output.is_some()),
+            ] {
+                if present {
+                    return Err(Error::invalid(key, "is only for kind = \"sph\" scenes"));
+                }
+            }
             let e = file.element.as_ref().ok_or_else(|| Error::MissingKey {
                 path: "element".into(),
                 why: " (a table with at least one [[element.segment]], required by kind = \"element\")".into(),
             })?;
             SceneSetup::Element(element(e)?)
+        }
+        schema::SceneKind::Sph => {
+            if file.element.is_some() {
+                return Err(Error::invalid("element", "is only for kind = \"element\" scenes"));
+            }
+            let fiber_update = fibers.as_ref().map_or(FiberUpdate::Frozen, |f| f.update);
+            SceneSetup::Sph(sph(&file, fiber_update)?)
         }
     };
     let name = match &source {
@@ -309,4 +369,222 @@ fn mat3(path: &str, rows: &[Vec<f64>]) -> Result<DMat3> {
         DVec3::new(rows[0][1], rows[1][1], rows[2][1]),
         DVec3::new(rows[0][2], rows[1][2], rows[2][2]),
     ))
+}
+
+fn required<'a, T>(v: &'a Option<T>, path: &str, why: &str) -> Result<&'a T> {
+    v.as_ref().ok_or_else(|| Error::MissingKey { path: path.into(), why: why.into() })
+}
+
+fn finite_positive(path: &str, v: f64, unit: &str) -> Result<f64> {
+    positive(path, v, unit)
+}
+
+fn sph(file: &SceneFile, fiber_update: FiberUpdate) -> Result<SphSetup> {
+    let need = " (required by kind = \"sph\")";
+    let g = required(&file.geometry, "geometry", need)?;
+    let pf = required(&file.particles, "particles", need)?;
+    let tf = required(&file.time, "time", need)?;
+    let dx = finite_positive("particles.dx", pf.dx, "m")?;
+    let jitter = pf.jitter.unwrap_or(0.0);
+    if !(0.0..0.5).contains(&jitter) {
+        return Err(Error::range("particles.jitter", jitter, "0 <= jitter < 0.5 (a fraction of dx)"));
+    }
+    let seed = pf.seed.unwrap_or(1);
+    if seed < 0 {
+        return Err(Error::range("particles.seed", seed as f64, "a whole number >= 0"));
+    }
+    let periodic = match &g.periodic {
+        None => [false; 3],
+        Some(p) if p.len() == 3 => [p[0], p[1], p[2]],
+        Some(p) => {
+            return Err(Error::invalid("geometry.periodic", format!("must list 3 booleans (x, y, z), got {}", p.len())))
+        }
+    };
+    let shape = g.shape.unwrap_or(schema::ShapeName::Box);
+    let fill = match shape {
+        schema::ShapeName::Box => {
+            for k in ["center", "radius", "height"] {
+                let present = match k {
+                    "center" => g.center.is_some(),
+                    "radius" => g.radius.is_some(),
+                    _ => g.height.is_some(),
+                };
+                if present {
+                    return Err(Error::invalid(format!("geometry.{k}"), "is only for shape = \"cylinder\""));
+                }
+            }
+            let min = vec3("geometry.min", required(&g.min, "geometry.min", " (m, required by shape = \"box\")")?)?;
+            let max = vec3("geometry.max", required(&g.max, "geometry.max", " (m, required by shape = \"box\")")?)?;
+            for a in 0..3 {
+                if max[a] <= min[a] {
+                    return Err(Error::Range {
+                        path: "geometry.max".into(),
+                        value: format!("{:?}", max.to_array()),
+                        allowed: format!("greater than geometry.min = {:?} along every axis", min.to_array()),
+                    });
+                }
+            }
+            Fill::Box { min, max }
+        }
+        schema::ShapeName::Cylinder => {
+            if periodic.iter().any(|&p| p) {
+                return Err(Error::invalid("geometry.periodic", "periodic axes need shape = \"box\""));
+            }
+            let center = vec3("geometry.center", required(&g.center, "geometry.center", " (m, required by shape = \"cylinder\")")?)?;
+            let radius = finite_positive("geometry.radius", *required(&g.radius, "geometry.radius", " (m)")?, "m")?;
+            let height = finite_positive("geometry.height", *required(&g.height, "geometry.height", " (m)")?, "m")?;
+            Fill::Cylinder { center, radius, height }
+        }
+    };
+    let (dmin, dmax) = match fill {
+        Fill::Box { min, max } => (min, max),
+        Fill::Cylinder { center, radius, height } => {
+            (center - DVec3::new(radius, radius, 0.0), center + DVec3::new(radius, radius, height))
+        }
+    };
+    let domain = Domain { min: dmin, max: dmax, periodic };
+
+    let sf = file.sph.clone().unwrap_or(schema::SphFile {
+        kernel: None,
+        h_factor: None,
+        skin: None,
+        reorder_every: None,
+        density_diffusion: None,
+        artificial_viscosity: None,
+        gravity: None,
+    });
+    let kernel = sf.kernel.unwrap_or(KernelName::WendlandC2);
+    let h_factor = sf.h_factor.unwrap_or(1.3);
+    if !(0.8..=3.0).contains(&h_factor) {
+        return Err(Error::range("sph.h_factor", h_factor, "0.8 <= h_factor <= 3 (h = h_factor * dx)"));
+    }
+    let h = h_factor * dx;
+    let skin_f = sf.skin.unwrap_or(0.25);
+    if !(0.0..=2.0).contains(&skin_f) || skin_f == 0.0 {
+        return Err(Error::range("sph.skin", skin_f, "0 < skin <= 2 (a fraction of h)"));
+    }
+    let skin = skin_f * h;
+    let reorder_every = sf.reorder_every.unwrap_or(20);
+    if reorder_every < 1 {
+        return Err(Error::range("sph.reorder_every", reorder_every as f64, "a whole number >= 1"));
+    }
+    let delta = sf.density_diffusion.unwrap_or(0.0);
+    if !(0.0..=1.0).contains(&delta) {
+        return Err(Error::range("sph.density_diffusion", delta, "0 <= delta <= 1 (0.1 typical, 0 = off)"));
+    }
+    let alpha = sf.artificial_viscosity.unwrap_or(0.0);
+    if !(0.0..=10.0).contains(&alpha) {
+        return Err(Error::range("sph.artificial_viscosity", alpha, "0 <= alpha <= 10 (0 = off)"));
+    }
+    let gravity = match &sf.gravity {
+        Some(gv) => vec3("sph.gravity", gv)?,
+        None => DVec3::ZERO,
+    };
+    // Periodic lengths: a whole number of lattice spacings, and at least twice the list radius
+    // so that the minimum image is unique.
+    let size = dmax - dmin;
+    for a in 0..3 {
+        if periodic[a] {
+            let n = size[a] / dx;
+            if (n - n.round()).abs() > 1e-6 * n.max(1.0) {
+                return Err(Error::invalid(
+                    "geometry",
+                    format!("the periodic length along {} = {} m is not a whole number of particles.dx = {} m", ["x", "y", "z"][a], size[a], dx),
+                ));
+            }
+            let need = 2.0 * (2.0 * h + skin);
+            if size[a] < need {
+                return Err(Error::invalid(
+                    "geometry",
+                    format!(
+                        "the periodic length along {} = {} m is below 2 x (kernel support + skin) = {} m; enlarge the box or reduce dx",
+                        ["x", "y", "z"][a], size[a], need
+                    ),
+                ));
+            }
+        }
+    }
+    let cells = (0..3).map(|a| (size[a] / dx).max(1.0)).product::<f64>();
+    if cells > 5.0e7 {
+        return Err(Error::range("particles.dx", dx, format!("a spacing giving at most 5e7 particles (this one gives about {cells:.3e})")));
+    }
+
+    let end = finite_positive("time.end", tf.end, "s")?;
+    let fixed_dt = match &tf.dt {
+        None => None,
+        Some(toml::Value::String(s)) if s == "auto" => None,
+        Some(toml::Value::Float(v)) => Some(finite_positive("time.dt", *v, "s, or \"auto\"")?),
+        Some(toml::Value::Integer(v)) => Some(finite_positive("time.dt", *v as f64, "s, or \"auto\"")?),
+        Some(other) => {
+            return Err(Error::invalid("time.dt", format!("must be \"auto\" or a step in seconds, got {other}")))
+        }
+    };
+    let safety = tf.safety.unwrap_or(1.0);
+    if !(safety > 0.0 && safety <= 1.0) {
+        return Err(Error::range("time.safety", safety, "0 < safety <= 1"));
+    }
+    let mass_scaling = tf.mass_scaling.unwrap_or(1.0);
+    if !(1.0..=1e12).contains(&mass_scaling) {
+        return Err(Error::range("time.mass_scaling", mass_scaling, "1 <= mass_scaling <= 1e12"));
+    }
+
+    let initial = match &file.initial {
+        None => Initial::Rest,
+        Some(i) => {
+            let kind = i.velocity.unwrap_or(schema::InitialName::Rest);
+            let amp = |name: &str| -> Result<f64> {
+                let a = *required(&i.amplitude, "initial.amplitude", &format!(" (m/s, required by velocity = \"{name}\")"))?;
+                Ok(a)
+            };
+            match kind {
+                schema::InitialName::Rest => Initial::Rest,
+                schema::InitialName::ShearWave => {
+                    if !periodic[2] {
+                        return Err(Error::invalid("initial.velocity", "\"shear-wave\" needs a box periodic along z"));
+                    }
+                    Initial::ShearWave { amplitude: amp("shear-wave")? }
+                }
+                schema::InitialName::TaylorGreen => {
+                    if !(periodic[0] && periodic[1]) || (size.x - size.y).abs() > 1e-9 * size.x {
+                        return Err(Error::invalid(
+                            "initial.velocity",
+                            "\"taylor-green\" needs a box periodic along x and y with equal x and y lengths",
+                        ));
+                    }
+                    Initial::TaylorGreen { amplitude: amp("taylor-green")? }
+                }
+                schema::InitialName::Uniform => {
+                    let v = vec3("initial.value", required(&i.value, "initial.value", " (m/s, required by velocity = \"uniform\")")?)?;
+                    Initial::Uniform(v)
+                }
+            }
+        }
+    };
+    let history_rows = file.output.as_ref().and_then(|o| o.history_rows).unwrap_or(200);
+    if !(1..=1_000_000).contains(&history_rows) {
+        return Err(Error::range("output.history_rows", history_rows as f64, "1 <= history_rows <= 1e6"));
+    }
+    Ok(SphSetup {
+        fill,
+        domain,
+        dx,
+        jitter,
+        seed: seed as u64,
+        solver: SolverConfig {
+            kernel,
+            h,
+            skin,
+            reorder_every: reorder_every.min(u32::MAX as i64) as u32,
+            density_diffusion: delta,
+            artificial_viscosity: alpha,
+            gravity,
+            mass_scaling,
+            safety,
+            fixed_dt,
+            fiber_update,
+        },
+        end,
+        initial,
+        history_rows: history_rows as usize,
+    })
 }

@@ -1,0 +1,173 @@
+//! The particle-throughput benchmark of `fibersph bench`: a periodic box with a shear wave
+//! (so that every stage does real work), timed per stage.
+
+use super::solver::{Solver, SolverConfig};
+use crate::error::Result;
+use crate::material::{Anisotropic, FiberPopulation, FiberUpdate, Material, Newtonian, Viscosity};
+use crate::scene::{Fill, Initial};
+use crate::sph::domain::Domain;
+use crate::sph::kernel::KernelName;
+use crate::sph::particles::Particles;
+use glam::{DMat3, DVec3};
+use rand::{Rng, SeedableRng};
+use serde::Serialize;
+
+/// Benchmark parameters.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    pub particles: usize,
+    pub steps: u64,
+    pub anisotropic: bool,
+    pub fibers: usize,
+    pub kernel: KernelName,
+    pub h_factor: f64,
+    pub threads: usize,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions { particles: 50_000, steps: 20, anisotropic: true, fibers: 8, kernel: KernelName::WendlandC2, h_factor: 1.3, threads: 0 }
+    }
+}
+
+/// Per-stage cost, ns per particle-step.
+#[derive(Debug, Clone, Serialize)]
+pub struct StageNs {
+    pub neighbors: f64,
+    pub gradient: f64,
+    pub material: f64,
+    pub forces: f64,
+    pub integrate: f64,
+}
+
+/// What `fibersph bench` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub particles: usize,
+    pub steps: u64,
+    pub model: &'static str,
+    pub fibers_per_particle: usize,
+    pub kernel: &'static str,
+    pub h_factor: f64,
+    pub threads: usize,
+    pub neighbors_per_particle: f64,
+    pub pair_passes_per_step: u32,
+    pub wall_seconds: f64,
+    pub particle_steps_per_second: f64,
+    pub pair_interactions_per_second: f64,
+    pub ns_per_particle_step: f64,
+    pub stage_ns_per_particle_step: StageNs,
+    pub neighbor_rebuilds: u64,
+}
+
+/// A periodic cube of about `n` particles (side rounded) with a shear wave, ready to step.
+pub fn solver(opts: &BenchOptions) -> Solver {
+    let side = (opts.particles as f64).cbrt().round().max(8.0) as usize;
+    let dx = 1e-3;
+    let l = side as f64 * dx;
+    let domain = Domain { min: DVec3::ZERO, max: DVec3::splat(l), periodic: [true; 3] };
+    let fill = Fill::Box { min: domain.min, max: domain.max };
+    let x = super::setup::lattice(&fill, &domain, dx);
+    let n = x.len();
+    let rho0 = 1500.0;
+    let (viscosity, np) = if opts.anisotropic {
+        (Viscosity::Anisotropic(Anisotropic::new(1000.0, 30.0, 10.0).expect("valid viscosities")), opts.fibers.max(1))
+    } else {
+        (Viscosity::Newtonian(Newtonian::new(100.0).expect("valid viscosity")), 0)
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+    let mut dirs = Vec::with_capacity(n * np);
+    let mut w = Vec::with_capacity(n * np);
+    for _ in 0..n {
+        let mut d = Vec::with_capacity(np);
+        for _ in 0..np {
+            let t: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            d.push(DVec3::new(t.cos(), t.sin(), 0.1 * rng.random_range(-1.0..1.0)));
+        }
+        let pop = FiberPopulation::new(d, vec![1.0; np]);
+        dirs.extend_from_slice(&pop.directions);
+        w.extend_from_slice(&pop.weights);
+    }
+    let init = Initial::ShearWave { amplitude: 1e-3 };
+    let v = x.iter().map(|p| super::setup::initial_velocity(&init, &domain, *p)).collect();
+    let particles = Particles {
+        v,
+        m: vec![rho0 * dx * dx * dx; n],
+        rho: vec![rho0; n],
+        rho0: vec![rho0; n],
+        tau: vec![Default::default(); n],
+        p: vec![0.0; n],
+        fiber_dir: dirs,
+        fiber_w: w,
+        np,
+        id: (0..n as u64).collect(),
+        lambda_max: vec![0.0; n],
+        a: vec![DVec3::ZERO; n],
+        l: vec![DMat3::ZERO; n],
+        x,
+    };
+    let material = Material { viscosity, density: rho0, bulk_modulus: 1e6 };
+    let config = SolverConfig {
+        kernel: opts.kernel,
+        h: opts.h_factor * dx,
+        skin: 0.25 * opts.h_factor * dx,
+        reorder_every: 20,
+        density_diffusion: 0.0,
+        artificial_viscosity: 0.0,
+        gravity: DVec3::ZERO,
+        mass_scaling: 1.0,
+        safety: 1.0,
+        fixed_dt: None,
+        fiber_update: FiberUpdate::Affine,
+    };
+    Solver::new(particles, domain, material, config)
+}
+
+/// Runs the benchmark.
+pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads)
+        .build()
+        .map_err(|e| crate::Error::Usage(format!("--threads {}: {e}", opts.threads)))?;
+    pool.install(|| {
+        let mut s = solver(opts);
+        // One warm-up step outside the timing (first-touch of every array).
+        s.advance(f64::INFINITY);
+        s.stage = Default::default();
+        let rebuilds0 = s.rebuilds;
+        let t0 = std::time::Instant::now();
+        for _ in 0..opts.steps {
+            s.advance(f64::INFINITY);
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        let n = s.particles.len();
+        let ps = n as f64 * opts.steps as f64;
+        let nb = s.neighbors_in_support();
+        let passes = 2;
+        let st = s.stage;
+        let ns = |x: f64| x * 1e9 / ps;
+        Ok(BenchReport {
+            particles: n,
+            steps: opts.steps,
+            model: if opts.anisotropic { "anisotropic" } else { "newtonian" },
+            fibers_per_particle: s.particles.np,
+            kernel: opts.kernel.as_str(),
+            h_factor: opts.h_factor,
+            threads: rayon::current_num_threads(),
+            neighbors_per_particle: nb,
+            pair_passes_per_step: passes,
+            wall_seconds: wall,
+            particle_steps_per_second: ps / wall,
+            pair_interactions_per_second: ps * nb * passes as f64 / wall,
+            ns_per_particle_step: wall * 1e9 / ps,
+            stage_ns_per_particle_step: StageNs {
+                neighbors: ns(st.neighbors),
+                gradient: ns(st.gradient),
+                material: ns(st.material),
+                forces: ns(st.forces),
+                integrate: ns(st.integrate),
+            },
+            neighbor_rebuilds: s.rebuilds - rebuilds0,
+        })
+    })
+}

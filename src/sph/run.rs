@@ -1,0 +1,276 @@
+//! The run loop of `fibersph run`: pre-flight report, stepping to the end time, history rows,
+//! divergence checks, metrics, history.csv and summary.json.
+
+use super::setup;
+use super::solver::{DtLimits, Solver, StageSeconds};
+use crate::analysis;
+use crate::error::{Error, Result};
+use crate::output::{num, write_atomic};
+use crate::scene::Scene;
+use glam::DVec3;
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Output folder (history.csv, summary.json); `None` writes nothing.
+    pub out: Option<PathBuf>,
+    /// Print nothing but warnings and errors.
+    pub quiet: bool,
+    /// Worker threads (0 = all cores).
+    pub threads: usize,
+}
+
+/// What a scene will cost, before it runs.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Preflight {
+    pub particles: usize,
+    pub fibers_per_particle: usize,
+    pub neighbors_per_particle: f64,
+    pub dt_limits: DtLimits,
+    pub dt: f64,
+    pub binding_limit: &'static str,
+    pub predicted_steps: u64,
+    pub memory_bytes: u64,
+    pub h: f64,
+    pub sound_speed: f64,
+    pub warnings: Vec<String>,
+}
+
+/// Builds the solver and its pre-flight report.
+pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
+    let s = setup::solver(scene)?;
+    let info = s.next_dt();
+    let end = setup::sph_setup(scene)?.end;
+    let mut warnings = Vec::new();
+    if s.config.fixed_dt.is_some() {
+        let (name, lim) = info.limits.binding();
+        if info.dt > lim {
+            warnings.push(format!(
+                "time.dt = {} s exceeds the {name} limit {lim:e} s by a factor {:.3}: the explicit step may be unstable",
+                info.dt,
+                info.dt / lim
+            ));
+        }
+    }
+    let nb = s.neighbors_in_support();
+    let pf = Preflight {
+        particles: s.particles.len(),
+        fibers_per_particle: s.particles.np,
+        neighbors_per_particle: nb,
+        dt_limits: info.limits,
+        dt: info.dt,
+        binding_limit: info.binding,
+        predicted_steps: (end / info.dt).ceil() as u64,
+        memory_bytes: setup::memory_estimate(s.particles.len(), s.particles.np, s.lists.mean_len()),
+        h: s.config.h,
+        sound_speed: s.sound_speed(),
+        warnings,
+    };
+    Ok((s, pf))
+}
+
+/// Prints the pre-flight report.
+pub fn print_preflight(p: &Preflight) {
+    println!("particles: {} ({} fibers each), neighbours per particle: {:.1}, h = {:e} m", p.particles, p.fibers_per_particle, p.neighbors_per_particle, p.h);
+    println!(
+        "dt limits: acoustic {:e} s (c = {:.4e} m/s), viscous {:e} s, force {:e} s",
+        p.dt_limits.acoustic, p.sound_speed, p.dt_limits.viscous, p.dt_limits.force
+    );
+    println!("dt = {:e} s, binding: {}, predicted steps: {}, memory: {:.1} MB", p.dt, p.binding_limit, p.predicted_steps, p.memory_bytes as f64 / 1e6);
+}
+
+/// One history row.
+#[derive(Debug, Clone)]
+pub struct HistoryRow {
+    pub step: u64,
+    pub time: f64,
+    pub dt: f64,
+    pub binding: &'static str,
+    pub kinetic_energy: f64,
+    pub viscous_power: f64,
+    pub volume_error: f64,
+    pub max_volume_strain: f64,
+    pub max_speed: f64,
+    pub momentum: DVec3,
+    pub extra: Vec<f64>,
+}
+
+/// The result of a run.
+pub struct RunOutcome {
+    pub solver: Solver,
+    pub history: Vec<HistoryRow>,
+    pub columns: Vec<&'static str>,
+    pub summary: Value,
+}
+
+fn row(solver: &Solver, setup: &crate::scene::SphSetup, dt: f64, binding: &'static str) -> HistoryRow {
+    HistoryRow {
+        step: solver.step,
+        time: solver.time,
+        dt,
+        binding,
+        kinetic_energy: solver.kinetic_energy(),
+        viscous_power: solver.viscous_power(),
+        volume_error: solver.volume_error(),
+        max_volume_strain: solver.max_volume_strain(),
+        max_speed: solver.particles.v.iter().map(|v| v.length()).fold(0.0, f64::max),
+        momentum: solver.momentum(),
+        extra: analysis::sample(setup, solver),
+    }
+}
+
+/// Runs a particle scene to its end time.
+pub fn run(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads)
+        .build()
+        .map_err(|e| Error::Usage(format!("--threads {}: {e}", opts.threads)))?;
+    pool.install(|| run_in_pool(scene, opts))
+}
+
+fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
+    let setup = setup::sph_setup(scene)?.clone();
+    if let Some(dir) = &opts.out {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let (mut solver, pf) = preflight(scene)?;
+    if !opts.quiet {
+        print_preflight(&pf);
+    }
+    for w in &pf.warnings {
+        eprintln!("warning: {w}");
+    }
+    let every = (pf.predicted_steps / setup.history_rows as u64).max(1);
+    let columns = analysis::columns(&setup);
+    let momentum_scale = crate::sph::solver::det_sum(solver.particles.len(), |i| solver.particles.m[i] * solver.particles.v[i].length());
+    let mut history = vec![row(&solver, &setup, 0.0, pf.binding_limit)];
+    let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
+    let mut binding_counts: Vec<(&'static str, u64)> = Vec::new();
+    let start = Instant::now();
+    let mut last_report = Instant::now();
+    let end = setup.end;
+    while solver.time < end * (1.0 - 1e-12) {
+        let info = solver.advance(end - solver.time);
+        dt_min = dt_min.min(info.dt);
+        dt_max = dt_max.max(info.dt);
+        match binding_counts.iter_mut().find(|(n, _)| *n == info.binding) {
+            Some((_, c)) => *c += 1,
+            None => binding_counts.push((info.binding, 1)),
+        }
+        if let Some((i, what)) = solver.find_non_finite() {
+            let (name, lim) = info.limits.binding();
+            return Err(Error::Diverged {
+                step: solver.step,
+                time: solver.time,
+                message: format!(
+                    "particle {} ({what} is not finite); dt = {:e} s, binding limit {name} = {lim:e} s",
+                    solver.particles.id[i], info.dt
+                ),
+            });
+        }
+        let last = solver.time >= end * (1.0 - 1e-12);
+        if solver.step % every == 0 || last {
+            history.push(row(&solver, &setup, info.dt, info.binding));
+        }
+        if !opts.quiet && last_report.elapsed().as_secs_f64() > 5.0 {
+            last_report = Instant::now();
+            let frac = solver.time / end;
+            let el = start.elapsed().as_secs_f64();
+            eprintln!(
+                "t = {:.4e} s ({:.1}%), step {}, dt = {:.3e} s ({}), elapsed {:.0} s, ETA {:.0} s",
+                solver.time,
+                100.0 * frac,
+                solver.step,
+                info.dt,
+                info.binding,
+                el,
+                el * (1.0 - frac) / frac.max(1e-12)
+            );
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let time: Vec<f64> = history.iter().map(|r| r.time).collect();
+    let ke: Vec<f64> = history.iter().map(|r| r.kinetic_energy).collect();
+    let mom: Vec<DVec3> = history.iter().map(|r| r.momentum).collect();
+    let extra = columns.iter().enumerate().map(|(k, n)| (*n, history.iter().map(|r| r.extra[k]).collect())).collect();
+    let series = analysis::Series { time: &time, kinetic_energy: &ke, momentum: &mom, momentum_scale, extra };
+    let metrics = analysis::metrics(scene, &setup, &solver, &series);
+    let binding = binding_counts.iter().max_by_key(|(_, c)| *c).map_or(pf.binding_limit, |(n, _)| *n);
+    let volume_error_max = history.iter().map(|r| r.volume_error.abs()).fold(0.0, f64::max);
+    let resolved: toml::Table = toml::from_str(&scene.resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?;
+    let steps = solver.step;
+    let summary = json!({
+        "scene": scene.name,
+        "particles": solver.particles.len(),
+        "fibers_per_particle": solver.particles.np,
+        "steps": steps,
+        "simulated_time": solver.time,
+        "wall_seconds": wall,
+        "particle_steps_per_second": solver.particles.len() as f64 * steps as f64 / wall.max(1e-12),
+        "neighbors_per_particle": pf.neighbors_per_particle,
+        "threads": rayon::current_num_threads(),
+        "dt_min": dt_min,
+        "dt_max": dt_max,
+        "binding_limit": binding,
+        "binding_counts": binding_counts.iter().map(|(n, c)| (n.to_string(), json!(c))).collect::<serde_json::Map<_, _>>(),
+        "predicted_steps": pf.predicted_steps,
+        "volume_error_max": volume_error_max,
+        "max_volume_strain_end": solver.max_volume_strain(),
+        "neighbor_rebuilds": solver.rebuilds,
+        "stage_seconds": stage_json(&solver.stage),
+        "metrics": Value::Object(metrics),
+        "resolved_scene": serde_json::to_value(&resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?,
+    });
+    if let Some(dir) = &opts.out {
+        write_history(&dir.join("history.csv"), &columns, &history)?;
+        let text = serde_json::to_string_pretty(&summary).expect("a JSON value serialises");
+        write_atomic(&dir.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
+    }
+    if !opts.quiet {
+        println!(
+            "{}: {} steps to t = {:e} s in {:.2} s ({:.3e} particle-steps/s), volume error max {:.2e}",
+            scene.name, steps, solver.time, wall, summary["particle_steps_per_second"].as_f64().unwrap_or(0.0), volume_error_max
+        );
+        if let Some(dir) = &opts.out {
+            println!("wrote {}/history.csv and summary.json", dir.display());
+        }
+    }
+    Ok(RunOutcome { solver, history, columns, summary })
+}
+
+fn stage_json(s: &StageSeconds) -> Value {
+    json!({
+        "neighbors": s.neighbors,
+        "gradient": s.gradient,
+        "material": s.material,
+        "forces": s.forces,
+        "integrate": s.integrate,
+    })
+}
+
+/// history.csv: `step, time, dt, binding_limit, kinetic_energy, viscous_power, volume_error,
+/// max_volume_strain, max_speed, momentum_x, momentum_y, momentum_z`, then the scene's
+/// columns. Units: s, J, W, m/s, kg·m/s.
+pub fn write_history(path: &Path, columns: &[&str], rows: &[HistoryRow]) -> Result<()> {
+    write_atomic(path, |w| {
+        write!(w, "step,time,dt,binding_limit,kinetic_energy,viscous_power,volume_error,max_volume_strain,max_speed,momentum_x,momentum_y,momentum_z")?;
+        for c in columns {
+            write!(w, ",{c}")?;
+        }
+        writeln!(w)?;
+        for r in rows {
+            write!(w, "{},{},{},{}", r.step, num(r.time), num(r.dt), r.binding)?;
+            for v in [r.kinetic_energy, r.viscous_power, r.volume_error, r.max_volume_strain, r.max_speed, r.momentum.x, r.momentum.y, r.momentum.z] {
+                write!(w, ",{}", num(v))?;
+            }
+            for v in &r.extra {
+                write!(w, ",{}", num(*v))?;
+            }
+            writeln!(w)?;
+        }
+        Ok(())
+    })
+}

@@ -1,0 +1,143 @@
+//! From a validated scene to particles: a cubic lattice fill, masses from the density, the
+//! scene's fiber population on every particle and the initial velocity field.
+
+use super::domain::Domain;
+use super::particles::Particles;
+use super::solver::Solver;
+use crate::material::{Material, Sym3};
+use crate::scene::{Fill, Initial, Scene, SceneSetup, SphSetup};
+use crate::error::{Error, Result};
+use glam::{DMat3, DVec3};
+use rand::{Rng, SeedableRng};
+use std::f64::consts::PI;
+
+/// Lattice points of the fill, spacing dx, offset by dx/2 from the lower corner.
+pub fn lattice(fill: &Fill, domain: &Domain, dx: f64) -> Vec<DVec3> {
+    let (lo, hi) = match *fill {
+        Fill::Box { min, max } => (min, max),
+        Fill::Cylinder { center, radius, height } => {
+            (center - DVec3::new(radius, radius, 0.0), center + DVec3::new(radius, radius, height))
+        }
+    };
+    let size = hi - lo;
+    let mut n = [0usize; 3];
+    for a in 0..3 {
+        let k = size[a] / dx;
+        n[a] = if domain.periodic[a] { k.round() as usize } else { (k + 1e-9).floor() as usize }.max(1);
+    }
+    let mut pts = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                let p = lo + DVec3::new((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx, (k as f64 + 0.5) * dx);
+                let inside = match *fill {
+                    Fill::Box { .. } => true,
+                    Fill::Cylinder { center, radius, .. } => {
+                        let d = p - center;
+                        d.x * d.x + d.y * d.y < radius * radius
+                    }
+                };
+                if inside {
+                    pts.push(p);
+                }
+            }
+        }
+    }
+    pts
+}
+
+/// The initial velocity at a position.
+pub fn initial_velocity(initial: &Initial, domain: &Domain, x: DVec3) -> DVec3 {
+    let size = domain.size();
+    let r = x - domain.min;
+    match *initial {
+        Initial::Rest => DVec3::ZERO,
+        Initial::Uniform(v) => v,
+        Initial::ShearWave { amplitude } => {
+            DVec3::new(amplitude * (2.0 * PI * r.z / size.z).sin(), 0.0, 0.0)
+        }
+        Initial::TaylorGreen { amplitude } => {
+            let k = 2.0 * PI / size.x;
+            DVec3::new(
+                amplitude * (k * r.x).sin() * (k * r.y).cos(),
+                -amplitude * (k * r.x).cos() * (k * r.y).sin(),
+                0.0,
+            )
+        }
+    }
+}
+
+/// Builds the particles of an SPH scene.
+pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
+    let mut x = lattice(&setup.fill, &setup.domain, setup.dx);
+    if setup.jitter > 0.0 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(setup.seed);
+        let amp = setup.jitter * setup.dx;
+        for p in x.iter_mut() {
+            let d = DVec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            *p = setup.domain.wrap(*p + d * amp);
+        }
+    }
+    let n = x.len();
+    let rho0 = scene.material.density;
+    let m = rho0 * setup.dx.powi(3);
+    let (np, dirs, w) = match &scene.fibers {
+        Some(f) => {
+            let np = f.population.len();
+            let mut d = Vec::with_capacity(n * np);
+            let mut ww = Vec::with_capacity(n * np);
+            for _ in 0..n {
+                d.extend_from_slice(&f.population.directions);
+                ww.extend_from_slice(&f.population.weights);
+            }
+            (np, d, ww)
+        }
+        None => (0, vec![], vec![]),
+    };
+    let v = x.iter().map(|p| initial_velocity(&setup.initial, &setup.domain, *p)).collect();
+    Particles {
+        v,
+        m: vec![m; n],
+        rho: vec![rho0; n],
+        rho0: vec![rho0; n],
+        tau: vec![Sym3::ZERO; n],
+        p: vec![0.0; n],
+        fiber_dir: dirs,
+        fiber_w: w,
+        np,
+        id: (0..n as u64).collect(),
+        lambda_max: vec![0.0; n],
+        a: vec![DVec3::ZERO; n],
+        l: vec![DMat3::ZERO; n],
+        x: std::mem::take(&mut x),
+    }
+}
+
+/// The SPH part of a scene, or a usage error.
+pub fn sph_setup(scene: &Scene) -> Result<&SphSetup> {
+    match &scene.setup {
+        SceneSetup::Sph(s) => Ok(s),
+        _ => Err(Error::Usage(format!("`{}` is not a particle scene (kind = \"sph\")", scene.name))),
+    }
+}
+
+/// A solver ready to run the scene.
+pub fn solver(scene: &Scene) -> Result<Solver> {
+    let setup = sph_setup(scene)?;
+    let p = particles(scene, setup);
+    if p.is_empty() {
+        return Err(Error::invalid("geometry", "the fill holds no particle at this particles.dx"));
+    }
+    Ok(Solver::new(p, setup.domain, scene.material, setup.solver.clone()))
+}
+
+/// Estimated memory of a run, bytes: particle storage, scratch and Verlet lists.
+pub fn memory_estimate(particles: usize, np: usize, neighbors_with_skin: f64) -> u64 {
+    let per = Particles::bytes_per_particle(np) + 72 + 48 + 8 + 24 + 4;
+    (particles as f64 * (per as f64 + 4.0 * neighbors_with_skin)) as u64
+}
+
+/// The material of a scene (re-exported for the run loop).
+pub fn material(scene: &Scene) -> Material {
+    scene.material
+}

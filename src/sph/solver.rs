@@ -1,0 +1,482 @@
+//! The explicit SPH step.
+//!
+//! Per step, with state (x, v, ρ, τ, fibers) at tⁿ:
+//! 1. neighbours: Verlet lists rebuilt when the largest displacement exceeds skin/2;
+//! 2. gradient pass: corrected velocity gradient L_i = G_i M_i⁻¹ with
+//!    G_i = Σ_j V_j (v_j − v_i) ⊗ ∇W_ij and M_i = Σ_j V_j (x_j − x_i) ⊗ ∇W_ij (Bonet & Lok 1999,
+//!    first-order consistent: exact for linear velocity fields); B_i = M_i⁻ᵀ corrects kernel
+//!    gradients; optional δ-SPH density diffusion (Molteni & Colagrossi 2009; Antuono et al.
+//!    2010, δ ≈ 0.1);
+//! 3. the time step from the acoustic, viscous and force limits (DESIGN §6);
+//! 4. material pass: FΔ = I + LΔt + (LΔt)²/2 (second-order consistent), the explicit stress
+//!    update τ = η(fibersⁿ) : D of [`crate::material`], the affine fiber update, continuity
+//!    ρ ← ρ/det FΔ and the penalty pressure P = −K(ρ0/ρ − 1);
+//! 5. force pass: dv_i/dt = (1/S) Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j²)·∇̃W_ij + g with the
+//!    antisymmetric corrected gradient ∇̃W_ij = ½(B_i + B_j)∇W_ij (linear momentum is conserved
+//!    to round-off), optional Monaghan (1992) artificial viscosity; S is the mass-scaling
+//!    factor;
+//! 6. integrate (symplectic Euler): v ← v + aΔt, x ← x + vΔt.
+//!
+//! Every pass writes only particle i (gather, no locks, no atomics), so results do not depend
+//! on the number of threads.
+
+use super::domain::Domain;
+use super::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
+use super::neighbors::{self, NeighborList};
+use super::particles::Particles;
+use crate::material::{FiberUpdate, Material, Sym3};
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Courant number of the acoustic limit.
+pub const C_ACOUSTIC: f64 = 0.25;
+/// Coefficient of the viscous limit Δt ≤ C_v ρ h²/μ_eq.
+pub const C_VISCOUS: f64 = 0.125;
+/// Coefficient of the force limit Δt ≤ C_f √(h/|a|).
+pub const C_FORCE: f64 = 0.25;
+
+/// Numerical settings of the particle solver (validated from the scene).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverConfig {
+    pub kernel: KernelName,
+    /// Smoothing length h, m (support 2h).
+    pub h: f64,
+    /// Verlet skin, m.
+    pub skin: f64,
+    /// Neighbour rebuilds between locality reorders.
+    pub reorder_every: u32,
+    /// δ-SPH coefficient (0 = off).
+    pub density_diffusion: f64,
+    /// Monaghan artificial-viscosity α (0 = off).
+    pub artificial_viscosity: f64,
+    /// Body force per unit mass, m/s².
+    pub gravity: DVec3,
+    /// Mass scaling S ≥ 1 (inertia × S).
+    pub mass_scaling: f64,
+    /// Safety factor on the automatic step.
+    pub safety: f64,
+    /// A fixed step that overrides the automatic one, s.
+    pub fixed_dt: Option<f64>,
+    pub fiber_update: FiberUpdate,
+}
+
+/// The explicit time-step limits, s.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct DtLimits {
+    pub acoustic: f64,
+    pub viscous: f64,
+    pub force: f64,
+}
+
+impl DtLimits {
+    /// The smallest limit and its name.
+    pub fn binding(&self) -> (&'static str, f64) {
+        let mut b = ("acoustic", self.acoustic);
+        if self.viscous < b.1 {
+            b = ("viscous", self.viscous);
+        }
+        if self.force < b.1 {
+            b = ("force", self.force);
+        }
+        b
+    }
+}
+
+/// Wall-clock seconds spent per stage.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct StageSeconds {
+    pub neighbors: f64,
+    pub gradient: f64,
+    pub material: f64,
+    pub forces: f64,
+    pub integrate: f64,
+}
+
+impl StageSeconds {
+    pub fn total(&self) -> f64 {
+        self.neighbors + self.gradient + self.material + self.forces + self.integrate
+    }
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInfo {
+    pub dt: f64,
+    pub limits: DtLimits,
+    pub binding: &'static str,
+}
+
+/// The particle solver: particles, neighbour lists and per-step scratch.
+pub struct Solver {
+    pub particles: Particles,
+    pub domain: Domain,
+    pub material: Material,
+    pub config: SolverConfig,
+    pub lists: NeighborList,
+    /// Kernel-gradient correction B_i = M_i⁻ᵀ.
+    pub b: Vec<DMat3>,
+    /// σ_i/ρ_i², Pa·m⁶/kg².
+    pub s: Vec<Sym3>,
+    /// δ-SPH density rate, kg/m³/s.
+    pub drho: Vec<f64>,
+    pub stage: StageSeconds,
+    pub rebuilds: u64,
+    pub step: u64,
+    pub time: f64,
+    rebuilds_since_reorder: u32,
+}
+
+/// Chunk size of the deterministic reductions.
+const REDUCE_CHUNK: usize = 4096;
+
+/// Σ f(i) for i < n, with rounding that does not depend on the thread count: fixed chunks,
+/// summed in order.
+pub fn det_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
+    let parts: Vec<f64> = (0..n.div_ceil(REDUCE_CHUNK))
+        .into_par_iter()
+        .map(|c| (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n)).map(&f).sum::<f64>())
+        .collect();
+    parts.iter().sum()
+}
+
+/// The vector version of [`det_sum`].
+pub fn det_sum_vec(n: usize, f: impl Fn(usize) -> DVec3 + Sync) -> DVec3 {
+    let parts: Vec<DVec3> = (0..n.div_ceil(REDUCE_CHUNK))
+        .into_par_iter()
+        .map(|c| (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n)).map(&f).sum::<DVec3>())
+        .collect();
+    parts.iter().copied().sum()
+}
+
+fn par_max<T: Sync>(v: &[T], f: impl Fn(&T) -> f64 + Sync + Send) -> f64 {
+    v.par_iter().map(f).reduce(|| 0.0, f64::max)
+}
+
+#[inline(always)]
+fn outer(a: DVec3, b: DVec3) -> DMat3 {
+    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
+}
+
+impl Solver {
+    pub fn new(particles: Particles, domain: Domain, material: Material, config: SolverConfig) -> Solver {
+        let n = particles.len();
+        let mut s = Solver {
+            particles,
+            domain,
+            material,
+            config,
+            lists: NeighborList::default(),
+            b: vec![DMat3::IDENTITY; n],
+            s: vec![Sym3::ZERO; n],
+            drho: vec![0.0; n],
+            stage: StageSeconds::default(),
+            rebuilds: 0,
+            step: 0,
+            time: 0.0,
+            rebuilds_since_reorder: 0,
+        };
+        s.rebuild(true);
+        s.refresh_stress_state();
+        s
+    }
+
+    /// Kernel support 2h plus the skin, m.
+    pub fn list_radius(&self) -> f64 {
+        2.0 * self.config.h + self.config.skin
+    }
+
+    /// The penalty sound speed c = √(K/(Sρ0)), m/s.
+    pub fn sound_speed(&self) -> f64 {
+        let rho0 = self.particles.rho0.iter().copied().fold(f64::INFINITY, f64::min);
+        (self.material.bulk_modulus / (self.config.mass_scaling * rho0)).sqrt()
+    }
+
+    /// Rebuilds the Verlet lists (reordering particles by cell every few rebuilds) and refreshes
+    /// every particle's λ_max.
+    fn rebuild(&mut self, reorder: bool) {
+        let t0 = Instant::now();
+        let radius = self.list_radius();
+        let (lists, grid) = neighbors::build_lists(&self.particles.x, &self.domain, radius);
+        if reorder {
+            let perm = neighbors::locality_order(&grid);
+            self.particles.permute(&perm);
+            self.rebuilds_since_reorder = 0;
+            let (lists, _) = neighbors::build_lists(&self.particles.x, &self.domain, radius);
+            self.lists = lists;
+        } else {
+            self.lists = lists;
+            self.rebuilds_since_reorder += 1;
+        }
+        self.rebuilds += 1;
+        let law = self.material.viscosity;
+        let p = &self.particles;
+        let lam: Vec<f64> = if law.uses_fibers() {
+            (0..p.len()).into_par_iter().map(|i| law.lambda_max(p.fibers(i))).collect()
+        } else {
+            vec![law.lambda_max_bound(); p.len()]
+        };
+        self.particles.lambda_max = lam;
+        self.stage.neighbors += t0.elapsed().as_secs_f64();
+    }
+
+    /// σ/ρ² and the pressure from the current τ and ρ (after setup or a restart).
+    pub fn refresh_stress_state(&mut self) {
+        let k = self.material.bulk_modulus;
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            let j = p.rho0[i] / p.rho[i];
+            p.p[i] = crate::material::penalty_pressure(k, j);
+            let sigma = p.tau[i] - Sym3::IDENTITY * p.p[i];
+            self.s[i] = sigma * (1.0 / (p.rho[i] * p.rho[i]));
+        }
+    }
+
+    /// The explicit limits for the current state.
+    pub fn limits(&self) -> DtLimits {
+        let p = &self.particles;
+        let h = self.config.h;
+        let vmax = par_max(&p.v, |v| v.length());
+        let amax = par_max(&p.a, |a| a.length());
+        let c = self.sound_speed() * (1.0 + 1.2 * self.config.artificial_viscosity);
+        let acoustic = C_ACOUSTIC * h / (c + vmax);
+        let s = self.config.mass_scaling;
+        let viscous = (0..p.len())
+            .into_par_iter()
+            .map(|i| 2.0 * C_VISCOUS * s * p.rho[i] * h * h / p.lambda_max[i])
+            .reduce(|| f64::INFINITY, f64::min);
+        let force = if amax > 0.0 { C_FORCE * (h / amax).sqrt() } else { f64::INFINITY };
+        DtLimits { acoustic, viscous, force }
+    }
+
+    /// The step the solver would take now: safety × the binding limit, or the fixed step.
+    pub fn next_dt(&self) -> StepInfo {
+        let limits = self.limits();
+        let (binding, lim) = limits.binding();
+        let dt = self.config.fixed_dt.unwrap_or(self.config.safety * lim);
+        StepInfo { dt, limits, binding: if self.config.fixed_dt.is_some() { "fixed" } else { binding } }
+    }
+
+    /// Advances one step of at most `dt_cap` seconds.
+    pub fn advance(&mut self, dt_cap: f64) -> StepInfo {
+        let disp = {
+            let t0 = Instant::now();
+            let d = neighbors::max_displacement(&self.lists, &self.particles.x, &self.domain);
+            self.stage.neighbors += t0.elapsed().as_secs_f64();
+            d
+        };
+        if 2.0 * disp > self.config.skin {
+            let reorder = self.rebuilds_since_reorder + 1 >= self.config.reorder_every;
+            self.rebuild(reorder);
+        }
+        match self.config.kernel {
+            KernelName::WendlandC2 => self.gradient_pass::<WendlandC2>(),
+            KernelName::CubicSpline => self.gradient_pass::<CubicSpline>(),
+        }
+        let mut info = self.next_dt();
+        info.dt = info.dt.min(dt_cap);
+        self.material_pass(info.dt);
+        match self.config.kernel {
+            KernelName::WendlandC2 => self.force_pass::<WendlandC2>(),
+            KernelName::CubicSpline => self.force_pass::<CubicSpline>(),
+        }
+        self.integrate(info.dt);
+        self.step += 1;
+        self.time += info.dt;
+        info
+    }
+
+    fn gradient_pass<K: Kernel>(&mut self) {
+        let t0 = Instant::now();
+        let h = self.config.h;
+        let r2max = K::support(h) * K::support(h);
+        let delta = self.config.density_diffusion;
+        let dcoef = 2.0 * delta * h * self.sound_speed();
+        let p = &mut self.particles;
+        let (lists, domain) = (&self.lists, &self.domain);
+        let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
+        p.l
+            .par_iter_mut()
+            .zip(self.b.par_iter_mut())
+            .zip(self.drho.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, ((l, b), dr))| {
+                let (xi, vi, ri) = (x[i], v[i], rho[i]);
+                let mut g = DMat3::ZERO;
+                let mut mm = DMat3::ZERO;
+                let mut diff = 0.0;
+                for &j in lists.of(i) {
+                    let j = j as usize;
+                    let r = domain.separation(xi, x[j]);
+                    let r2 = r.length_squared();
+                    if r2 >= r2max {
+                        continue;
+                    }
+                    let f = K::f(r2.sqrt(), h);
+                    let grad = r * f;
+                    let vol = m[j] / rho[j];
+                    g += outer((v[j] - vi) * vol, grad);
+                    mm += outer(r * -vol, grad);
+                    // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
+                    diff -= vol * (rho[j] - ri) * f;
+                }
+                let det = mm.determinant();
+                let minv = if det > 1e-2 { mm.inverse() } else { DMat3::IDENTITY };
+                *l = g * minv;
+                *b = minv.transpose();
+                *dr = dcoef * diff;
+            });
+        self.stage.gradient += t0.elapsed().as_secs_f64();
+    }
+
+    fn material_pass(&mut self, dt: f64) {
+        let t0 = Instant::now();
+        let law = self.material.viscosity;
+        let k = self.material.bulk_modulus;
+        let affine = self.config.fiber_update == FiberUpdate::Affine;
+        let np = self.particles.np;
+        let p = &mut self.particles;
+        let (l, rho0, drho) = (&p.l, &p.rho0, &self.drho);
+        let per_particle = |i: usize, tau: &mut Sym3, pr: &mut f64, rho: &mut f64, s: &mut Sym3, dirs: &mut [DVec3], w: &[f64]| {
+            let li = l[i];
+            let d = Sym3::sym(&li);
+            let ldt = li * dt;
+            let finc = DMat3::IDENTITY + ldt + ldt * ldt * 0.5;
+            // Explicit (VUMAT-style) update: the stiffness of the fibers at the start of the step.
+            *tau = law.stress(crate::material::Fibers { directions: dirs, weights: w }, d);
+            if affine {
+                crate::material::fibers::affine_update(dirs, &finc);
+            }
+            *rho = *rho / finc.determinant() + dt * drho[i];
+            *pr = crate::material::penalty_pressure(k, rho0[i] / *rho);
+            *s = (*tau - Sym3::IDENTITY * *pr) * (1.0 / (*rho * *rho));
+        };
+        let base = p.tau.par_iter_mut().zip(p.p.par_iter_mut()).zip(p.rho.par_iter_mut()).zip(self.s.par_iter_mut());
+        if np == 0 {
+            base.enumerate().for_each(|(i, (((tau, pr), rho), s))| per_particle(i, tau, pr, rho, s, &mut [], &[]));
+        } else {
+            base.zip(p.fiber_dir.par_chunks_mut(np))
+                .zip(p.fiber_w.par_chunks(np))
+                .enumerate()
+                .for_each(|(i, (((((tau, pr), rho), s), dirs), w))| per_particle(i, tau, pr, rho, s, dirs, w));
+        }
+        self.stage.material += t0.elapsed().as_secs_f64();
+    }
+
+    fn force_pass<K: Kernel>(&mut self) {
+        let t0 = Instant::now();
+        let h = self.config.h;
+        let r2max = K::support(h) * K::support(h);
+        let inv_s = 1.0 / self.config.mass_scaling;
+        let g = self.config.gravity;
+        let alpha = self.config.artificial_viscosity;
+        let c = self.sound_speed();
+        let eps = 0.01 * h * h;
+        let mut acc = std::mem::take(&mut self.particles.a);
+        let (p, lists, domain, b, s) = (&self.particles, &self.lists, &self.domain, &self.b, &self.s);
+        let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
+        acc.par_iter_mut().enumerate().for_each(|(i, a)| {
+            let (xi, vi, si, bi) = (x[i], v[i], s[i], b[i]);
+            let mut sum = DVec3::ZERO;
+            for &j in lists.of(i) {
+                let j = j as usize;
+                let r = domain.separation(xi, x[j]);
+                let r2 = r.length_squared();
+                if r2 >= r2max {
+                    continue;
+                }
+                let grad = r * K::f(r2.sqrt(), h);
+                let gt = (bi + b[j]) * (0.5 * grad);
+                sum += (si + s[j]).mul_vec(gt) * m[j];
+                if alpha > 0.0 {
+                    let vr = (vi - v[j]).dot(r);
+                    if vr < 0.0 {
+                        let mu = h * vr / (r2 + eps);
+                        let pi = -alpha * c * mu / (0.5 * (rho[i] + rho[j]));
+                        sum -= gt * (m[j] * pi);
+                    }
+                }
+            }
+            *a = sum * inv_s + g;
+        });
+        self.particles.a = acc;
+        self.stage.forces += t0.elapsed().as_secs_f64();
+    }
+
+    fn integrate(&mut self, dt: f64) {
+        let t0 = Instant::now();
+        let domain = self.domain;
+        let p = &mut self.particles;
+        p.v.par_iter_mut().zip(p.x.par_iter_mut()).zip(p.a.par_iter()).for_each(|((v, x), a)| {
+            *v += *a * dt;
+            *x = domain.wrap(*x + *v * dt);
+        });
+        self.stage.integrate += t0.elapsed().as_secs_f64();
+    }
+
+    /// Kinetic energy ½ Σ S m |v|², J (with the scaled inertia that the run integrates).
+    pub fn kinetic_energy(&self) -> f64 {
+        let p = &self.particles;
+        0.5 * self.config.mass_scaling * det_sum(p.len(), |i| p.m[i] * p.v[i].length_squared())
+    }
+
+    /// Linear momentum Σ m v, kg·m/s (physical mass).
+    pub fn momentum(&self) -> DVec3 {
+        let p = &self.particles;
+        det_sum_vec(p.len(), |i| p.v[i] * p.m[i])
+    }
+
+    /// Viscous power Σ V_i τ_i : D_i, W.
+    pub fn viscous_power(&self) -> f64 {
+        let p = &self.particles;
+        det_sum(p.len(), |i| p.m[i] / p.rho[i] * p.tau[i].ddot(Sym3::sym(&p.l[i])))
+    }
+
+    /// Relative volume error (Σ m/ρ − Σ m/ρ0)/Σ m/ρ0.
+    pub fn volume_error(&self) -> f64 {
+        let p = &self.particles;
+        let v = det_sum(p.len(), |i| p.m[i] / p.rho[i]);
+        let v0 = det_sum(p.len(), |i| p.m[i] / p.rho0[i]);
+        (v - v0) / v0
+    }
+
+    /// Largest |J − 1| over the particles.
+    pub fn max_volume_strain(&self) -> f64 {
+        let p = &self.particles;
+        (0..p.len()).into_par_iter().map(|i| (p.j(i) - 1.0).abs()).reduce(|| 0.0, f64::max)
+    }
+
+    /// Mean number of neighbours inside the kernel support (excluding the particle itself).
+    pub fn neighbors_in_support(&self) -> f64 {
+        let r2 = (2.0 * self.config.h).powi(2);
+        let p = &self.particles;
+        let total: usize = (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                self.lists
+                    .of(i)
+                    .iter()
+                    .filter(|&&j| self.domain.separation(p.x[i], p.x[j as usize]).length_squared() < r2)
+                    .count()
+            })
+            .sum();
+        total as f64 / p.len().max(1) as f64
+    }
+
+    /// The first particle with a non-finite state, and what is wrong.
+    pub fn find_non_finite(&self) -> Option<(usize, &'static str)> {
+        let p = &self.particles;
+        (0..p.len()).into_par_iter().find_first(|&i| !(p.x[i].is_finite() && p.v[i].is_finite() && p.rho[i].is_finite() && p.tau[i].is_finite())).map(|i| {
+            let what = if !p.v[i].is_finite() {
+                "velocity"
+            } else if !p.x[i].is_finite() {
+                "position"
+            } else if !p.rho[i].is_finite() {
+                "density"
+            } else {
+                "stress"
+            };
+            (i, what)
+        })
+    }
+}
