@@ -48,6 +48,33 @@ pub fn effective_shear_viscosity(scene: &Scene) -> f64 {
     scene.material.viscosity.stress(f, d).xz
 }
 
+/// The symbol ĝ(k) of the corrected SPH gradient for a sine wave along z on a perfect cubic
+/// lattice of spacing dx: ĝ = Σ sin(k z_o) z_o f(r_o) / Σ z_o² f(r_o) over the lattice offsets o
+/// inside the support (f = (dW/dr)/r). ĝ → k as kh → 0; ĝ < k measures the kernel's smoothing.
+pub fn gradient_symbol(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, k: f64) -> f64 {
+    use crate::sph::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
+    let f = |r: f64| match kernel {
+        KernelName::WendlandC2 => WendlandC2::f(r, h),
+        KernelName::CubicSpline => CubicSpline::f(r, h),
+    };
+    let n = (2.0 * h / dx).ceil() as i64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for a in -n..=n {
+        for b in -n..=n {
+            for c in -n..=n {
+                let o = DVec3::new(a as f64, b as f64, c as f64) * dx;
+                let r = o.length();
+                if r == 0.0 || r >= 2.0 * h {
+                    continue;
+                }
+                num += (k * o.z).sin() * o.z * f(r);
+                den += o.z * o.z * f(r);
+            }
+        }
+    }
+    num / den
+}
+
 /// Least-squares slope of ln y against t over the points with y > 0.
 pub fn log_slope(t: &[f64], y: &[f64]) -> Option<f64> {
     let pts: Vec<(f64, f64)> = t.iter().zip(y).filter(|(_, y)| **y > 0.0 && y.is_finite()).map(|(t, y)| (*t, y.ln())).collect();
@@ -92,6 +119,12 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
             m.insert("decay_rate_expected".into(), json!(expected));
             m.insert("decay_rate".into(), json!(rate));
             m.insert("decay_rate_error".into(), json!(rate.map(|r| r / expected - 1.0)));
+            // What the discretisation itself predicts on a perfect lattice: η* ĝ(k)²/(Sρ) (the
+            // velocity gradient and the momentum divergence each contribute one ĝ).
+            if setup.jitter == 0.0 {
+                let g = gradient_symbol(setup.solver.kernel, setup.solver.h, setup.dx, k);
+                m.insert("decay_rate_discrete".into(), json!(eta * g * g / rho_inertia));
+            }
         }
         Initial::TaylorGreen { .. } => {
             let k = 2.0 * PI / solver.domain.size().x;

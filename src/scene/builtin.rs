@@ -23,6 +23,8 @@ pub const SCENES: &[Builtin] = &[
     scene!("regularization-damped", "element/regularization-damped.toml"),
     scene!("bulk-modulus", "element/bulk-modulus.toml"),
     scene!("shear-wave", "sph/shear-wave.toml"),
+    scene!("taylor-green", "sph/taylor-green.toml"),
+    scene!("at-rest", "sph/at-rest.toml"),
 ];
 
 pub fn find(name: &str) -> Option<&'static Builtin> {

@@ -160,13 +160,13 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             Some((_, c)) => *c += 1,
             None => binding_counts.push((info.binding, 1)),
         }
-        if let Some((i, what)) = solver.find_non_finite() {
+        if let Some((i, what)) = solver.find_unphysical() {
             let (name, lim) = info.limits.binding();
             return Err(Error::Diverged {
                 step: solver.step,
                 time: solver.time,
                 message: format!(
-                    "particle {} ({what} is not finite); dt = {:e} s, binding limit {name} = {lim:e} s",
+                    "particle {}: {what}; dt = {:e} s, binding limit {name} = {lim:e} s",
                     solver.particles.id[i], info.dt
                 ),
             });

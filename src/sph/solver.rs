@@ -463,20 +463,31 @@ impl Solver {
         total as f64 / p.len().max(1) as f64
     }
 
-    /// The first particle with a non-finite state, and what is wrong.
-    pub fn find_non_finite(&self) -> Option<(usize, &'static str)> {
+    /// The first particle whose state is non-finite or has exploded (speed above 100 times the
+    /// sound speed, or a volume ratio J outside [0.01, 100]), and what is wrong with it.
+    pub fn find_unphysical(&self) -> Option<(usize, String)> {
         let p = &self.particles;
-        (0..p.len()).into_par_iter().find_first(|&i| !(p.x[i].is_finite() && p.v[i].is_finite() && p.rho[i].is_finite() && p.tau[i].is_finite())).map(|i| {
-            let what = if !p.v[i].is_finite() {
-                "velocity"
-            } else if !p.x[i].is_finite() {
-                "position"
-            } else if !p.rho[i].is_finite() {
-                "density"
-            } else {
-                "stress"
-            };
-            (i, what)
-        })
+        let vlim = 100.0 * self.sound_speed();
+        let bad = |i: usize| -> Option<String> {
+            if !p.v[i].is_finite() {
+                return Some("velocity is not finite".into());
+            }
+            if !p.x[i].is_finite() {
+                return Some("position is not finite".into());
+            }
+            if !(p.rho[i].is_finite() && p.tau[i].is_finite()) {
+                return Some("density or stress is not finite".into());
+            }
+            let speed = p.v[i].length();
+            if speed > vlim {
+                return Some(format!("speed {speed:e} m/s exceeds 100 x the sound speed ({vlim:e} m/s)"));
+            }
+            let j = p.j(i);
+            if !(0.01..=100.0).contains(&j) {
+                return Some(format!("volume ratio J = {j:e} is outside [0.01, 100]"));
+            }
+            None
+        };
+        (0..p.len()).into_par_iter().find_map_first(|i| bad(i).map(|w| (i, w)))
     }
 }

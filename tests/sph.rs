@@ -1,0 +1,350 @@
+//! The particle engine against exact solutions: kernels, the shear-wave decay (against the
+//! continuum and against the discrete operator's own prediction), the Taylor–Green vortex, a
+//! box at rest, momentum conservation, thread-count independence, the optional stabilisers and
+//! the time-step limits.
+
+use fibersph::scene;
+use fibersph::sph::kernel::{CubicSpline, Kernel, WendlandC2};
+use fibersph::sph::run::{self, RunOptions};
+use fibersph::Error;
+use serde_json::Value;
+
+fn opts(threads: usize) -> RunOptions {
+    RunOptions { out: None, quiet: true, threads }
+}
+
+fn run_scene(name: &str, sets: &[String]) -> run::RunOutcome {
+    let s = scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
+    run::run(&s, &opts(0)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn metric(o: &run::RunOutcome, key: &str) -> f64 {
+    o.summary["metrics"][key].as_f64().unwrap_or_else(|| panic!("metric {key} in {}", o.summary["metrics"]))
+}
+
+/// Overrides that put `n` particles per wavelength on the shear-wave box (6 across x and y).
+fn resolution(n: usize) -> Vec<String> {
+    let dx = 0.02 / n as f64;
+    vec![format!("particles.dx={dx:e}"), format!("geometry.max=[{:e},{:e},0.02]", 6.0 * dx, 6.0 * dx)]
+}
+
+fn check_kernel<K: Kernel>() {
+    let h = 1.0;
+    // Midpoint quadrature on a fine lattice offset from the origin: ∫W = 1 and ∫∇W = 0.
+    let d = 0.05;
+    let n = (2.0 * h / d) as i64 + 1;
+    let off = [0.013, 0.007, 0.021];
+    let (mut int_w, mut int_g) = (0.0, [0.0f64; 3]);
+    for a in -n..=n {
+        for b in -n..=n {
+            for c in -n..=n {
+                let x = [(a as f64 + 0.5) * d + off[0], (b as f64 + 0.5) * d + off[1], (c as f64 + 0.5) * d + off[2]];
+                let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+                let w = K::w(r, h);
+                assert!(w >= 0.0, "{} W < 0 at r = {r}", K::NAME);
+                int_w += w * d * d * d;
+                for k in 0..3 {
+                    int_g[k] += x[k] * K::f(r, h) * d * d * d;
+                }
+            }
+        }
+    }
+    // Midpoint quadrature of a C2 (Wendland) or C2-piecewise (cubic) kernel at d = h/20:
+    // error O(d²) ≈ 1e-3 at most.
+    assert!((int_w - 1.0).abs() < 2e-3, "{}: ∫W = {int_w}", K::NAME);
+    for g in int_g {
+        assert!(g.abs() < 2e-3, "{}: ∫∇W = {int_g:?}", K::NAME);
+    }
+    // The gradient against a central finite difference of W.
+    for i in 1..40 {
+        let r = i as f64 * 0.05;
+        let e = 1e-6;
+        let fd = (K::w(r + e, h) - K::w(r - e, h)) / (2.0 * e);
+        let an = K::f(r, h) * r;
+        // Central differences err by O(e²·W''') ~ 1e-12; round-off ~1e-16/e ~ 1e-10.
+        assert!((fd - an).abs() < 1e-8, "{} dW/dr at r = {r}: {fd} vs {an}", K::NAME);
+    }
+    assert_eq!(K::w(2.0 * h, h), 0.0);
+    assert_eq!(K::f(2.0 * h, h), 0.0);
+}
+
+#[test]
+fn kernels_are_normalised_positive_and_consistent() {
+    check_kernel::<WendlandC2>();
+    check_kernel::<CubicSpline>();
+}
+
+/// The measured decay equals what the discrete operator predicts on the lattice, η*ĝ(k)²/ρ, to
+/// the forward-Euler time error (λΔt/2 ≤ 0.2% at safety 0.25), and converges to η*k²/ρ at
+/// second order. The kernel's smoothing sets the gap to the continuum: 16%, 4.3% and 1.1% at
+/// 10, 20 and 40 particles per wavelength for Wendland C2 at h = 1.3 dx.
+#[test]
+fn shear_wave_decay_matches_the_discrete_operator_and_converges_at_second_order() {
+    let mut errors = Vec::new();
+    for n in [10, 20, 40] {
+        let o = run_scene("shear-wave", &resolution(n));
+        let (rate, discrete, exact) = (metric(&o, "decay_rate"), metric(&o, "decay_rate_discrete"), metric(&o, "decay_rate_expected"));
+        assert!((rate / discrete - 1.0).abs() < 2e-3, "{n} per wavelength: {rate} vs discrete {discrete}");
+        assert!((metric(&o, "decay_rate_error") - (rate / exact - 1.0)).abs() < 1e-12);
+        errors.push((rate / exact - 1.0).abs());
+        eprintln!("{n} particles per wavelength: decay error {:.4}", rate / exact - 1.0);
+    }
+    let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    eprintln!("observed orders {orders:?}");
+    for q in orders {
+        assert!(q >= 1.5, "observed order {q}");
+    }
+    assert!(errors[2] < 0.012, "40 per wavelength: {}", errors[2]);
+}
+
+#[test]
+fn shear_wave_with_frozen_fibers_at_45_degrees_decays_with_a() {
+    let mut sets = resolution(20);
+    sets.extend(
+        [
+            "material.model=anisotropic",
+            "material.eta11=1000",
+            "material.eta22=30",
+            "material.eta12=10",
+            "material.bulk_modulus=1e9",
+            "fibers.directions=[[1,0,1]]",
+            "fibers.update=frozen",
+        ]
+        .map(String::from),
+    );
+    let o = run_scene("shear-wave", &sets);
+    let a = 1000.0f64.powi(2) / (4000.0 - 30.0);
+    assert!((metric(&o, "effective_viscosity") / a - 1.0).abs() < 1e-12);
+    let (rate, discrete) = (metric(&o, "decay_rate"), metric(&o, "decay_rate_discrete"));
+    // The fiber's normal stresses couple to a compression of order stress/K: with K = 1e9 Pa
+    // that stays below the 0.2% time error.
+    assert!((rate / discrete - 1.0).abs() < 3e-3, "{rate} vs {discrete}");
+}
+
+#[test]
+fn shear_wave_accepts_any_material_and_fiber_override() {
+    for sets in [
+        vec!["material.viscosity=7.5"],
+        vec!["material.model=anisotropic", "material.eta11=5e4", "material.eta22=100", "material.eta12=20", "fibers.directions=[[1,0,0],[0,1,1],[1,1,1]]", "fibers.weights=[1,2,3]"],
+        vec!["material.model=anisotropic", "material.eta11=50", "material.eta22=199", "material.eta12=50", "fibers.directions=[[0,0,1]]", "particles.jitter=0.1"],
+        vec!["sph.kernel=cubic-spline", "sph.h_factor=1.2", "time.mass_scaling=10"],
+    ] {
+        let mut s: Vec<String> = sets.iter().map(|x| x.to_string()).collect();
+        s.push("time.end=3e-5".into());
+        let o = run_scene("shear-wave", &s);
+        assert!(metric(&o, "max_speed").is_finite());
+        assert!(o.summary["steps"].as_u64().unwrap() > 0);
+    }
+}
+
+#[test]
+fn taylor_green_energy_decays_within_two_percent() {
+    let o = run_scene("taylor-green", &[]);
+    let err = metric(&o, "energy_decay_rate_error");
+    // 48 particles per wavelength: the smoothing error of the operator is about 1.4%.
+    assert!(err.abs() < 0.02, "energy decay error {err}");
+}
+
+#[test]
+fn a_jittered_box_at_rest_stays_at_rest() {
+    let o = run_scene("at-rest", &[]);
+    assert!(o.summary["steps"].as_u64().unwrap() >= 1000);
+    assert!(metric(&o, "max_speed_over_sound_speed") <= 1e-10);
+}
+
+#[test]
+fn linear_momentum_is_conserved_to_round_off() {
+    // A non-trivial flow: jittered particles, affine anisotropic fibers, a shear wave, δ-SPH and
+    // artificial viscosity on.
+    let sets: Vec<String> = [
+        "particles.jitter=0.2",
+        "material.model=anisotropic",
+        "material.eta11=2000",
+        "material.eta22=40",
+        "material.eta12=10",
+        "fibers.directions=[[1,0,1],[0,1,0]]",
+        "sph.density_diffusion=0.1",
+        "sph.artificial_viscosity=0.5",
+        "time.end=1e-4",
+    ]
+    .map(String::from)
+    .to_vec();
+    for (name, sets) in [("shear-wave", sets), ("taylor-green", vec!["time.end=1e-4".to_string()]), ("at-rest", vec![])] {
+        let o = run_scene(name, &sets);
+        let (drift, scale) = (metric(&o, "momentum_drift"), metric(&o, "momentum_scale"));
+        // Antisymmetric pair forces cancel exactly but for the rounding of each sum.
+        assert!(drift <= 1e-12 * scale.max(1e-12), "{name}: drift {drift:e} of {scale:e}");
+    }
+}
+
+#[test]
+fn results_are_bitwise_identical_for_one_and_two_threads() {
+    let sets: Vec<String> = [
+        "particles.jitter=0.2",
+        "material.model=anisotropic",
+        "material.eta11=2000",
+        "material.eta22=40",
+        "material.eta12=10",
+        "fibers.directions=[[1,0,1],[0,1,0]]",
+        "sph.density_diffusion=0.1",
+        "time.end=1e-4",
+    ]
+    .map(String::from)
+    .to_vec();
+    let s = scene::load("shear-wave", &sets).unwrap();
+    let a = run::run(&s, &opts(1)).unwrap();
+    let b = run::run(&s, &opts(2)).unwrap();
+    assert_eq!(a.summary["threads"], 1);
+    assert_eq!(b.summary["threads"], 2);
+    let (pa, pb) = (&a.solver.particles, &b.solver.particles);
+    assert_eq!(pa.x, pb.x);
+    assert_eq!(pa.v, pb.v);
+    assert_eq!(pa.rho, pb.rho);
+    assert_eq!(pa.tau, pb.tau);
+    assert_eq!(pa.fiber_dir, pb.fiber_dir);
+    for (ra, rb) in a.history.iter().zip(&b.history) {
+        assert_eq!(ra.kinetic_energy.to_bits(), rb.kinetic_energy.to_bits());
+        assert_eq!(ra.momentum, rb.momentum);
+    }
+}
+
+#[test]
+fn mass_scaling_raises_the_viscous_step_by_s_and_the_acoustic_by_sqrt_s() {
+    let s1 = scene::load("shear-wave", &[]).unwrap();
+    let s100 = scene::load("shear-wave", &["time.mass_scaling=100".into()]).unwrap();
+    let (_, p1) = run::preflight(&s1).unwrap();
+    let (_, p100) = run::preflight(&s100).unwrap();
+    assert!((p100.dt_limits.viscous / p1.dt_limits.viscous - 100.0).abs() < 1e-9);
+    // The acoustic limit is C h/(c + |v|max): |v|max/c = 4e-6 here bounds the departure from √S.
+    assert!((p100.dt_limits.acoustic / p1.dt_limits.acoustic - 10.0).abs() < 1e-3);
+    // The expected decay accounts for the scaled inertia.
+    let o = run_scene("shear-wave", &["time.mass_scaling=4".into()]);
+    assert!((metric(&o, "decay_rate") / metric(&o, "decay_rate_discrete") - 1.0).abs() < 3e-3);
+}
+
+#[test]
+fn a_fixed_step_above_the_limit_is_warned_about_and_its_divergence_is_caught() {
+    let s = scene::load("shear-wave", &["time.dt=2e-5".into(), "time.end=2e-3".into()]).unwrap();
+    let (_, pf) = run::preflight(&s).unwrap();
+    assert!(pf.warnings.iter().any(|w| w.contains("exceeds the acoustic limit")), "{:?}", pf.warnings);
+    match run::run(&s, &opts(0)) {
+        Err(Error::Diverged { step, message, .. }) => {
+            assert!(step > 0 && message.contains("particle") && message.contains("binding limit"), "{message}");
+        }
+        Err(e) => panic!("expected a divergence, got {e}"),
+        Ok(_) => panic!("a step 16x above the acoustic limit must diverge"),
+    }
+}
+
+/// δ-SPH diffuses density noise; without it the noise persists (it only rings acoustically).
+#[test]
+fn density_diffusion_smooths_density_noise() {
+    let spread = |delta: f64| -> (f64, f64) {
+        let s = scene::load("at-rest", &[format!("sph.density_diffusion={delta}"), "particles.jitter=0".into()]).unwrap();
+        let mut solver = fibersph::sph::setup::solver(&s).unwrap();
+        let n = solver.particles.len();
+        for i in 0..n {
+            // A deterministic ±0.1% checkerboard-like perturbation.
+            let f = if (i * 7919) % 13 < 6 { 1.001 } else { 0.999 };
+            solver.particles.rho[i] *= f;
+        }
+        solver.refresh_stress_state();
+        let std = |s: &fibersph::sph::solver::Solver| {
+            let p = &s.particles.rho;
+            let mean = p.iter().sum::<f64>() / p.len() as f64;
+            (p.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / p.len() as f64).sqrt() / mean
+        };
+        let before = std(&solver);
+        for _ in 0..200 {
+            solver.advance(f64::INFINITY);
+        }
+        (before, std(&solver))
+    };
+    let (b0, a0) = spread(0.0);
+    let (b1, a1) = spread(0.1);
+    assert_eq!(b0, b1);
+    assert!(a1 < 0.3 * b1, "with delta = 0.1 the noise must shrink: {b1:e} -> {a1:e}");
+    assert!(a0 > 0.5 * b0, "without diffusion the noise stays: {b0:e} -> {a0:e}");
+}
+
+/// Artificial viscosity damps an acoustic wave that the physical viscosity barely touches.
+#[test]
+fn artificial_viscosity_damps_acoustic_waves() {
+    let energy = |alpha: f64| -> f64 {
+        let s = scene::load(
+            "shear-wave",
+            &[
+                "material.viscosity=1e-3".into(),
+                "material.bulk_modulus=1e6".into(),
+                format!("sph.artificial_viscosity={alpha}"),
+                "time.end=2e-3".into(),
+                "time.safety=1".into(),
+            ],
+        )
+        .unwrap();
+        let mut solver = fibersph::sph::setup::solver(&s).unwrap();
+        // Turn the shear wave into a longitudinal one: v3 = U sin(kz).
+        for v in solver.particles.v.iter_mut() {
+            *v = glam::DVec3::new(0.0, 0.0, v.x);
+        }
+        let e0 = solver.kinetic_energy();
+        // About 16 acoustic periods.
+        while solver.time < 2e-3 {
+            solver.advance(2e-3 - solver.time);
+        }
+        // Kinetic plus elastic energy would be conserved without dissipation; the kinetic part
+        // alone oscillates, so compare the mean over the last steps instead.
+        let mut acc = 0.0;
+        for _ in 0..50 {
+            solver.advance(f64::INFINITY);
+            acc += solver.kinetic_energy();
+        }
+        acc / 50.0 / e0
+    };
+    let without = energy(0.0);
+    let with = energy(1.0);
+    assert!(without > 0.3, "the physical viscosity barely damps the wave: {without}");
+    assert!(with < 0.6 * without, "artificial viscosity must damp it: {with} vs {without}");
+}
+
+#[test]
+fn run_writes_history_and_summary_with_the_documented_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(["run", "shear-wave", "--quiet", "--threads", "2", "--out", dir.path().to_str().unwrap(), "--set", "time.end=5e-5"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "scene", "particles", "steps", "simulated_time", "wall_seconds", "particle_steps_per_second", "neighbors_per_particle",
+        "threads", "dt_min", "dt_max", "binding_limit", "volume_error_max", "stage_seconds", "metrics", "resolved_scene",
+    ] {
+        assert!(!summary[key].is_null(), "summary.json lacks {key}");
+    }
+    for stage in ["neighbors", "gradient", "material", "forces", "integrate"] {
+        assert!(summary["stage_seconds"][stage].as_f64().unwrap() >= 0.0);
+    }
+    assert_eq!(summary["threads"], 2);
+    assert_eq!(summary["resolved_scene"]["time"]["end"], 5e-5);
+    for key in ["decay_rate", "wavenumber", "decay_rate_expected"] {
+        assert!(summary["metrics"][key].is_number(), "metrics lacks {key}");
+    }
+    let hist = std::fs::read_to_string(dir.path().join("history.csv")).unwrap();
+    let header = hist.lines().next().unwrap();
+    for col in ["time", "kinetic_energy", "viscous_power", "volume_error", "dt", "binding_limit", "amplitude"] {
+        assert!(header.split(',').any(|c| c == col), "history lacks {col}: {header}");
+    }
+    assert!(hist.lines().count() > 3);
+
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph")).args(["check", "taylor-green", "--json"]).output().unwrap();
+    assert!(o.status.success());
+    let check: Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in ["particles", "dt_limits", "dt", "binding_limit", "predicted_steps", "memory_bytes"] {
+        assert!(!check[key].is_null(), "check --json lacks {key}");
+    }
+    assert_eq!(check["particles"], 48 * 48 * 6);
+    for lim in ["acoustic", "viscous", "force"] {
+        assert!(check["dt_limits"][lim].is_number() || check["dt_limits"][lim].is_null());
+    }
+}
