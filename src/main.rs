@@ -200,7 +200,7 @@ fn run(cli: Cli) -> Result<()> {
             if !(0.8..=3.0).contains(&h_factor) {
                 return Err(Error::range("--h-factor", h_factor, "0.8 <= h_factor <= 3"));
             }
-            if particles < 512 || particles > 50_000_000 {
+            if !(512..=50_000_000).contains(&particles) {
                 return Err(Error::range("--particles", particles as f64, "512 <= particles <= 5e7"));
             }
             if steps == 0 {

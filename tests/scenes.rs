@@ -23,6 +23,12 @@ fn good_scenes_load_and_run() {
     assert!(good.len() >= 3);
     for f in good {
         let s = scene::load(f.to_str().unwrap(), &[]).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        if let scene::SceneSetup::Sph(_) = &s.setup {
+            let opts = fibersph::sph::run::RunOptions { out: None, quiet: true, threads: 0 };
+            let run = fibersph::sph::run::run(&s, &opts).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            assert!(run.summary["steps"].as_u64().unwrap() > 0);
+            continue;
+        }
         let run = element::run(&s).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         assert!(!run.rows.is_empty());
     }
@@ -120,14 +126,26 @@ fn corrupted_scenes_never_panic() {
         let text = lines.join("\n");
         let result = std::panic::catch_unwind(|| {
             match scene::from_str(&text, "fuzz", SceneSource::Builtin("fuzz"), &[]) {
-                Ok(s) => {
-                    let scene::SceneSetup::Element(e) = &s.setup;
-                    if e.segments.iter().map(|s| s.steps).sum::<u64>() <= 20_000 {
-                        element::run(&s).map(|_| ()).map_err(|e| e.to_string())
-                    } else {
+                Ok(s) => match &s.setup {
+                    scene::SceneSetup::Element(e) => {
+                        if e.segments.iter().map(|s| s.steps).sum::<u64>() <= 20_000 {
+                            element::run(&s).map(|_| ()).map_err(|e| e.to_string())
+                        } else {
+                            Ok(())
+                        }
+                    }
+                    scene::SceneSetup::Sph(sph) => {
+                        let size = sph.domain.size() / sph.dx;
+                        if size.x * size.y * size.z <= 5000.0 {
+                            let mut solver = fibersph::sph::setup::solver(&s).map_err(|e| e.to_string())?;
+                            for _ in 0..3 {
+                                solver.advance(sph.end);
+                            }
+                            let _ = solver.find_unphysical();
+                        }
                         Ok(())
                     }
-                }
+                },
                 Err(e) => Err(e.to_string()),
             }
         });

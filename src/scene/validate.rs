@@ -44,7 +44,7 @@ pub struct FiberSetup {
 #[derive(Debug, Clone)]
 pub enum SceneSetup {
     Element(ElementSetup),
-    Sph(SphSetup),
+    Sph(Box<SphSetup>),
 }
 
 /// The region first filled with particles.
@@ -136,7 +136,7 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                 return Err(Error::invalid("element", "is only for kind = \"element\" scenes"));
             }
             let fiber_update = fibers.as_ref().map_or(FiberUpdate::Frozen, |f| f.update);
-            SceneSetup::Sph(sph(&file, fiber_update)?)
+            SceneSetup::Sph(Box::new(sph(&file, fiber_update)?))
         }
     };
     let name = match &source {
