@@ -269,21 +269,46 @@ impl Solver {
             let reorder = self.rebuilds_since_reorder + 1 >= self.config.reorder_every;
             self.rebuild(reorder);
         }
-        match self.config.kernel {
-            KernelName::WendlandC2 => self.gradient_pass::<WendlandC2>(),
-            KernelName::CubicSpline => self.gradient_pass::<CubicSpline>(),
-        }
+        self.stage_gradient();
         let mut info = self.next_dt();
         info.dt = info.dt.min(dt_cap);
         self.material_pass(info.dt);
-        match self.config.kernel {
-            KernelName::WendlandC2 => self.force_pass::<WendlandC2>(),
-            KernelName::CubicSpline => self.force_pass::<CubicSpline>(),
-        }
+        self.stage_forces();
         self.integrate(info.dt);
         self.step += 1;
         self.time += info.dt;
         info
+    }
+
+    /// Stage: neighbour lists rebuilt unconditionally (benchmarks).
+    pub fn stage_neighbors(&mut self) {
+        self.rebuild(false);
+    }
+
+    /// Stage: the gradient pass.
+    pub fn stage_gradient(&mut self) {
+        match self.config.kernel {
+            KernelName::WendlandC2 => self.gradient_pass::<WendlandC2>(),
+            KernelName::CubicSpline => self.gradient_pass::<CubicSpline>(),
+        }
+    }
+
+    /// Stage: the material pass with step `dt`.
+    pub fn stage_material(&mut self, dt: f64) {
+        self.material_pass(dt);
+    }
+
+    /// Stage: the force pass.
+    pub fn stage_forces(&mut self) {
+        match self.config.kernel {
+            KernelName::WendlandC2 => self.force_pass::<WendlandC2>(),
+            KernelName::CubicSpline => self.force_pass::<CubicSpline>(),
+        }
+    }
+
+    /// Stage: the integration with step `dt`.
+    pub fn stage_integrate(&mut self, dt: f64) {
+        self.integrate(dt);
     }
 
     fn gradient_pass<K: Kernel>(&mut self) {
