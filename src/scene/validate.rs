@@ -15,6 +15,9 @@ use glam::{DMat3, DVec3};
 /// The most increments one element run may take (the run keeps every row in memory).
 pub const MAX_ELEMENT_STEPS: i64 = 10_000_000;
 
+/// The most memory a particle run may plan for, bytes (the machines have 24 GB).
+pub const MAX_MEMORY_BYTES: f64 = 16e9;
+
 /// The largest strain one increment may take, |L|·Δt (dimensionless).
 pub const MAX_INCREMENT: f64 = 10.0;
 
@@ -507,6 +510,19 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate) -> Result<SphSetup> {
     let cells = (0..3).map(|a| (size[a] / dx).max(1.0)).product::<f64>();
     if cells > 5.0e7 {
         return Err(Error::range("particles.dx", dx, format!("a spacing giving at most 5e7 particles (this one gives about {cells:.3e})")));
+    }
+    // Verlet lists dominate memory: about (4π/3)((2h + skin)/dx)³ entries of 4 bytes each.
+    let list = 4.0 / 3.0 * std::f64::consts::PI * ((2.0 * h + skin) / dx).powi(3);
+    let bytes = cells * (1000.0 + 4.0 * list);
+    if bytes > MAX_MEMORY_BYTES {
+        return Err(Error::invalid(
+            "sph",
+            format!(
+                "this resolution needs about {:.1} GB ({cells:.3e} particles with {list:.0} list entries each); at most {:.0} GB allowed: raise particles.dx or lower sph.h_factor or sph.skin",
+                bytes / 1e9,
+                MAX_MEMORY_BYTES / 1e9
+            ),
+        ));
     }
 
     let end = finite_positive("time.end", tf.end, "s")?;
