@@ -11,5 +11,6 @@ pub mod material;
 pub mod output;
 pub mod scene;
 pub mod sph;
+pub mod walls;
 
 pub use error::{Error, Result};

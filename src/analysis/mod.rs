@@ -2,6 +2,7 @@
 //! to `metrics` in summary.json.
 
 use crate::material::Sym3;
+use crate::scene::schema::ReferenceName;
 use crate::scene::{Initial, Scene, SphSetup};
 use crate::sph::solver::{det_sum, Solver};
 use glam::DVec3;
@@ -10,17 +11,157 @@ use std::f64::consts::PI;
 
 /// Extra history columns of a scene.
 pub fn columns(setup: &SphSetup) -> Vec<&'static str> {
-    match setup.initial {
+    let mut c = match setup.initial {
         Initial::ShearWave { .. } => vec!["amplitude"],
         _ => vec![],
+    };
+    match setup.reference {
+        Some(ReferenceName::Couette) => c.push("profile_error"),
+        Some(ReferenceName::Poiseuille) => c.extend(["centerline_velocity", "profile_error"]),
+        Some(ReferenceName::Hydrostatic) => c.push("bottom_pressure"),
+        None => {}
     }
+    c
 }
 
 /// The values of [`columns`] now.
 pub fn sample(setup: &SphSetup, solver: &Solver) -> Vec<f64> {
-    match setup.initial {
+    let mut v = match setup.initial {
         Initial::ShearWave { .. } => vec![shear_wave_amplitude(solver)],
         _ => vec![],
+    };
+    if let Some(r) = setup.reference {
+        let ch = Channel::of(setup, solver);
+        match r {
+            ReferenceName::Couette => v.push(ch.profile_error(solver, |y, t| ch.couette(y, t))),
+            ReferenceName::Poiseuille => {
+                v.push(ch.centerline(solver));
+                v.push(ch.profile_error(solver, |y, t| ch.poiseuille(y, t)));
+            }
+            ReferenceName::Hydrostatic => v.push(ch.bottom_pressure(solver)),
+        }
+    }
+    v
+}
+
+/// A plane channel between y = y0 and y = y0 + height (the fill box), with the series solutions
+/// of its start-up flows (DESIGN §4).
+pub struct Channel {
+    pub y0: f64,
+    pub height: f64,
+    /// Kinematic viscosity μ/(Sρ), m²/s.
+    pub nu: f64,
+    /// Speed of the moving wall (Couette), m/s.
+    pub u_wall: f64,
+    /// Body force along x (Poiseuille), m/s².
+    pub g: DVec3,
+    /// Area of the bottom wall, m².
+    pub area: f64,
+    pub rho: f64,
+}
+
+impl Channel {
+    pub fn of(setup: &SphSetup, solver: &Solver) -> Channel {
+        let (min, max) = match setup.fill {
+            crate::scene::Fill::Box { min, max } => (min, max),
+            crate::scene::Fill::Cylinder { .. } => (DVec3::ZERO, DVec3::ONE),
+        };
+        let mu = match solver.material.viscosity {
+            crate::material::Viscosity::Newtonian(n) => n.viscosity,
+            crate::material::Viscosity::Anisotropic(a) => a.eta12,
+        };
+        let rho = solver.material.density;
+        let u_wall = solver.walls.iter().map(|w| w.velocity(0.0).x).fold(0.0, |a: f64, b| if b.abs() > a.abs() { b } else { a });
+        Channel {
+            y0: min.y,
+            height: max.y - min.y,
+            nu: mu / (rho * setup.solver.mass_scaling),
+            u_wall,
+            g: setup.solver.gravity,
+            area: (max.x - min.x) * (max.z - min.z),
+            rho,
+        }
+    }
+
+    /// Start-up Couette flow, wall at y0 + H moving at U:
+    /// u = U η + Σ 2U(−1)ⁿ/(nπ) sin(nπη) exp(−ν(nπ/H)²t), η = (y − y0)/H.
+    pub fn couette(&self, y: f64, t: f64) -> f64 {
+        let eta = (y - self.y0) / self.height;
+        let mut u = self.u_wall * eta;
+        for n in 1..2000 {
+            let k = n as f64 * PI;
+            let decay = (-self.nu * (k / self.height).powi(2) * t).exp();
+            if decay < 1e-17 {
+                break;
+            }
+            let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+            u += 2.0 * self.u_wall * sign / k * (k * eta).sin() * decay;
+        }
+        u
+    }
+
+    /// Start-up Poiseuille flow driven by g_x between stick plates:
+    /// u = (g/2ν) y'(H − y') − Σ_odd 4gH²/(ν(nπ)³) sin(nπη) exp(−ν(nπ/H)²t).
+    pub fn poiseuille(&self, y: f64, t: f64) -> f64 {
+        let yy = y - self.y0;
+        let h = self.height;
+        let g = self.g.x;
+        let mut u = g / (2.0 * self.nu) * yy * (h - yy);
+        for n in (1..4000).step_by(2) {
+            let k = n as f64 * PI;
+            let decay = (-self.nu * (k / h).powi(2) * t).exp();
+            if decay < 1e-17 {
+                break;
+            }
+            u -= 4.0 * g * h * h / (self.nu * k.powi(3)) * (k * yy / h).sin() * decay;
+        }
+        u
+    }
+
+    /// Steady centre-line velocity gH²/(8ν), m/s.
+    pub fn poiseuille_centerline(&self) -> f64 {
+        self.g.x * self.height * self.height / (8.0 * self.nu)
+    }
+
+    /// Largest |u_x − u_exact| over the particles, relative to the largest exact speed.
+    pub fn profile_error(&self, solver: &Solver, exact: impl Fn(f64, f64) -> f64) -> f64 {
+        let t = solver.time;
+        let p = &solver.particles;
+        let scale = (0..=64).map(|k| exact(self.y0 + self.height * k as f64 / 64.0, t).abs()).fold(0.0, f64::max);
+        if scale == 0.0 {
+            return 0.0;
+        }
+        (0..p.len()).map(|i| (p.v[i].x - exact(p.x[i].y, t)).abs()).fold(0.0, f64::max) / scale
+    }
+
+    /// The centre-line velocity, m/s: the mean u_x of the particles within one spacing of the
+    /// centre plane, scaled by the exact profile's centre value over its mean at those heights
+    /// (so the layers on both sides of the centre estimate the centre without bias).
+    pub fn centerline(&self, solver: &Solver) -> f64 {
+        let p = &solver.particles;
+        let t = solver.time;
+        let yc = self.y0 + 0.5 * self.height;
+        let band = solver.config.h / 1.3;
+        let (mut s, mut e, mut n) = (0.0, 0.0, 0usize);
+        for i in 0..p.len() {
+            if (p.x[i].y - yc).abs() < band {
+                s += p.v[i].x;
+                e += self.poiseuille(p.x[i].y, t);
+                n += 1;
+            }
+        }
+        if n == 0 || e == 0.0 {
+            f64::NAN
+        } else {
+            s / e * self.poiseuille(yc, t)
+        }
+    }
+
+    /// The bottom wall's normal reaction divided by its area, Pa.
+    pub fn bottom_pressure(&self, solver: &Solver) -> f64 {
+        let forces = solver.wall_forces();
+        // The first wall is the bottom in the hydrostatic scene; its reaction pushes along +y.
+        forces.first().map_or(f64::NAN, |f| -f.y / self.area)
     }
 }
 
@@ -75,6 +216,34 @@ pub fn gradient_symbol(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, 
     num / den
 }
 
+/// The decay rate that hourglass control adds to a sine wave along z on a perfect lattice,
+/// per unit μ_hg/ρ: −Σ 2|f| V [cos(k o_z) − 1 + ½ ĝ o_z sin(k o_z)] over the lattice offsets
+/// (zero at order k², so the term is consistent). `dx³` is the particle volume.
+pub fn hourglass_symbol(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, k: f64) -> f64 {
+    use crate::sph::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
+    let f = |r: f64| match kernel {
+        KernelName::WendlandC2 => WendlandC2::f(r, h),
+        KernelName::CubicSpline => CubicSpline::f(r, h),
+    };
+    let g = gradient_symbol(kernel, h, dx, k);
+    let n = (2.0 * h / dx).ceil() as i64;
+    let vol = dx * dx * dx;
+    let mut sum = 0.0;
+    for a in -n..=n {
+        for b in -n..=n {
+            for c in -n..=n {
+                let o = DVec3::new(a as f64, b as f64, c as f64) * dx;
+                let r = o.length();
+                if r == 0.0 || r >= 2.0 * h {
+                    continue;
+                }
+                sum += 2.0 * f(r).abs() * vol * ((k * o.z).cos() - 1.0 + 0.5 * g * o.z * (k * o.z).sin());
+            }
+        }
+    }
+    -sum
+}
+
 /// Least-squares slope of ln y against t over the points with y > 0.
 pub fn log_slope(t: &[f64], y: &[f64]) -> Option<f64> {
     let pts: Vec<(f64, f64)> = t.iter().zip(y).filter(|(_, y)| **y > 0.0 && y.is_finite()).map(|(t, y)| (*t, y.ln())).collect();
@@ -96,6 +265,8 @@ pub fn log_slope(t: &[f64], y: &[f64]) -> Option<f64> {
 pub struct Series<'a> {
     pub time: &'a [f64],
     pub kinetic_energy: &'a [f64],
+    /// Largest particle speed of each row, m/s.
+    pub max_speed: &'a [f64],
     pub momentum: &'a [DVec3],
     /// Σ m|v| at the start, kg·m/s (the scale of momentum round-off).
     pub momentum_scale: f64,
@@ -123,7 +294,11 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
             // velocity gradient and the momentum divergence each contribute one ĝ).
             if setup.jitter == 0.0 {
                 let g = gradient_symbol(setup.solver.kernel, setup.solver.h, setup.dx, k);
-                m.insert("decay_rate_discrete".into(), json!(eta * g * g / rho_inertia));
+                // Hourglass control adds c_hg·μ_eq·(its symbol)/ρ, μ_eq = λ_max/2.
+                let lam = solver.particles.lambda_max.first().copied().unwrap_or(0.0);
+                let mu_hg = setup.solver.hourglass * 0.5 * lam;
+                let hg = mu_hg * hourglass_symbol(setup.solver.kernel, setup.solver.h, setup.dx, k);
+                m.insert("decay_rate_discrete".into(), json!((eta * g * g + hg) / rho_inertia));
             }
         }
         Initial::TaylorGreen { .. } => {
@@ -139,6 +314,34 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
         }
         Initial::Rest | Initial::Uniform(_) => {}
     }
+    if let Some(r) = setup.reference {
+        let ch = Channel::of(setup, solver);
+        let last = |name: &str| s.extra.iter().find(|(n, _)| *n == name).and_then(|(_, v)| v.last().copied());
+        match r {
+            ReferenceName::Couette => {
+                m.insert("profile_error".into(), json!(last("profile_error")));
+            }
+            ReferenceName::Poiseuille => {
+                let expected = ch.poiseuille_centerline();
+                let got = last("centerline_velocity");
+                m.insert("centerline_velocity".into(), json!(got));
+                m.insert("centerline_velocity_expected".into(), json!(expected));
+                m.insert("centerline_velocity_error".into(), json!(got.map(|u| u / expected - 1.0)));
+                m.insert("profile_error".into(), json!(last("profile_error")));
+            }
+            ReferenceName::Hydrostatic => {
+                let g = -ch.g.y;
+                let expected = ch.rho * g * ch.height;
+                let got = last("bottom_pressure");
+                m.insert("bottom_pressure".into(), json!(got));
+                m.insert("bottom_pressure_expected".into(), json!(expected));
+                m.insert("bottom_pressure_error".into(), json!(got.map(|p| p / expected - 1.0)));
+                let vmax_run = s.max_speed.iter().copied().fold(0.0, f64::max);
+                m.insert("max_speed_over_sqrt_gh".into(), json!(vmax_run / (g * ch.height).sqrt()));
+            }
+        }
+    }
+    m.insert("leaks".into(), json!(solver.leaks));
     let c = solver.sound_speed();
     let vmax = solver.particles.v.iter().map(|v| v.length()).fold(0.0, f64::max);
     m.insert("max_speed".into(), json!(vmax));

@@ -25,6 +25,9 @@ pub const SCENES: &[Builtin] = &[
     scene!("shear-wave", "sph/shear-wave.toml"),
     scene!("taylor-green", "sph/taylor-green.toml"),
     scene!("at-rest", "sph/at-rest.toml"),
+    scene!("couette", "sph/couette.toml"),
+    scene!("poiseuille", "sph/poiseuille.toml"),
+    scene!("hydrostatic", "sph/hydrostatic.toml"),
 ];
 
 pub fn find(name: &str) -> Option<&'static Builtin> {

@@ -39,6 +39,12 @@ pub struct SceneFile {
     pub initial: Option<InitialFile>,
     #[serde(default)]
     pub output: Option<OutputFile>,
+    /// `[[walls]]`: mold surfaces and tools.
+    #[serde(default)]
+    pub walls: Vec<WallFile>,
+    /// `[reference]`: the exact solution the scene is checked against.
+    #[serde(default)]
+    pub reference: Option<ReferenceFile>,
 }
 
 /// Viscous law names.
@@ -204,6 +210,9 @@ pub struct SphFile {
     /// Artificial viscosity α (default 0 = off).
     #[serde(default)]
     pub artificial_viscosity: Option<f64>,
+    /// Hourglass-control coefficient (default 0.1; 0 = off).
+    #[serde(default)]
+    pub hourglass: Option<f64>,
     /// Body force per unit mass, m/s² (default [0, 0, 0]).
     #[serde(default)]
     pub gravity: Option<Vec<f64>>,
@@ -259,4 +268,91 @@ pub struct OutputFile {
     /// Rows of history.csv over the run (default 200).
     #[serde(default)]
     pub history_rows: Option<i64>,
+}
+
+/// Wall shape names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WallShapeName {
+    /// A plane with the solid behind it: `normal` points into the fluid.
+    HalfSpace,
+    /// A box with `half_extents`.
+    Cuboid,
+    /// A cylinder along the local z axis with `radius` and `half_height`.
+    Cylinder,
+    /// A closed triangle mesh from an STL `file`.
+    Mesh,
+}
+
+/// Which side of a closed wall holds the fluid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FluidSide {
+    /// The shape is a tool; the fluid surrounds it (default).
+    Outside,
+    /// The shape is a container; the fluid fills it.
+    Inside,
+}
+
+/// `[[walls]]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallFile {
+    /// A name for reports (default `wall{k}`).
+    #[serde(default)]
+    pub name: Option<String>,
+    pub shape: WallShapeName,
+    /// Position of the shape's origin (half-space: a point of the plane; cuboid, cylinder: the
+    /// centre), m. Default [0, 0, 0].
+    #[serde(default)]
+    pub position: Option<Vec<f64>>,
+    /// Rotation as an axis-angle vector, rad. Default [0, 0, 0].
+    #[serde(default)]
+    pub rotation: Option<Vec<f64>>,
+    /// Half-space normal, pointing into the fluid.
+    #[serde(default)]
+    pub normal: Option<Vec<f64>>,
+    /// Cuboid half extents, m.
+    #[serde(default)]
+    pub half_extents: Option<Vec<f64>>,
+    /// Cylinder radius, m.
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Cylinder half height, m.
+    #[serde(default)]
+    pub half_height: Option<f64>,
+    /// Mesh STL file (ascii or binary), relative to the scene file.
+    #[serde(default)]
+    pub file: Option<String>,
+    /// `outside` (default) or `inside` for closed shapes.
+    #[serde(default)]
+    pub fluid: Option<FluidSide>,
+    /// `stick` or `slip`.
+    pub contact: crate::walls::ContactLaw,
+    /// Constant velocity, m/s.
+    #[serde(default)]
+    pub velocity: Option<Vec<f64>>,
+    /// Displacement table: rows [t, dx, dy, dz] (s, m), times increasing.
+    #[serde(default)]
+    pub motion: Option<Vec<Vec<f64>>>,
+}
+
+/// Exact solutions a scene can be checked against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReferenceName {
+    /// Start-up of plane Couette flow: fill between y = min and y = max, the wall at max moving
+    /// along x.
+    Couette,
+    /// Body-force driven flow between plates at y = min and y = max (gravity along x).
+    Poiseuille,
+    /// A column at rest under gravity along −y on a wall at y = min.
+    Hydrostatic,
+}
+
+/// `[reference]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceFile {
+    pub kind: ReferenceName,
 }

@@ -15,6 +15,9 @@ use glam::{DMat3, DVec3};
 /// The most increments one element run may take (the run keeps every row in memory).
 pub const MAX_ELEMENT_STEPS: i64 = 10_000_000;
 
+/// Default hourglass-control coefficient (see `crate::sph::solver`).
+pub const DEFAULT_HOURGLASS: f64 = 0.1;
+
 /// The most memory a particle run may plan for, bytes (the machines have 24 GB).
 pub const MAX_MEMORY_BYTES: f64 = 16e9;
 
@@ -85,6 +88,8 @@ pub struct SphSetup {
     pub end: f64,
     pub initial: Initial,
     pub history_rows: usize,
+    pub walls: Vec<crate::walls::Wall>,
+    pub reference: Option<schema::ReferenceName>,
 }
 
 #[derive(Debug, Clone)]
@@ -123,6 +128,8 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                 ("time", file.time.is_some()),
                 ("initial", file.initial.is_some()),
                 ("output", file.output.is_some()),
+                ("walls", !file.walls.is_empty()),
+                ("reference", file.reference.is_some()),
             ] {
                 if present {
                     return Err(Error::invalid(key, "is only for kind = \"sph\" scenes"));
@@ -139,7 +146,11 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                 return Err(Error::invalid("element", "is only for kind = \"element\" scenes"));
             }
             let fiber_update = fibers.as_ref().map_or(FiberUpdate::Frozen, |f| f.update);
-            SceneSetup::Sph(Box::new(sph(&file, fiber_update)?))
+            let base = match &source {
+                SceneSource::File(p) => p.parent().map(|d| d.to_path_buf()).unwrap_or_default(),
+                SceneSource::Builtin(_) => std::path::PathBuf::from("."),
+            };
+            SceneSetup::Sph(Box::new(sph(&file, fiber_update, &base)?))
         }
     };
     let name = match &source {
@@ -382,7 +393,100 @@ fn finite_positive(path: &str, v: f64, unit: &str) -> Result<f64> {
     positive(path, v, unit)
 }
 
-fn sph(file: &SceneFile, fiber_update: FiberUpdate) -> Result<SphSetup> {
+fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate::walls::Wall>> {
+    use crate::walls::{self as w, Motion, Wall};
+    let mut out = Vec::with_capacity(files.len());
+    for (k, f) in files.iter().enumerate() {
+        let p = format!("walls[{k}]");
+        let name = f.name.clone().unwrap_or_else(|| format!("wall{k}"));
+        let position = match &f.position {
+            Some(v) => vec3(&format!("{p}.position"), v)?,
+            None => DVec3::ZERO,
+        };
+        let rotation = match &f.rotation {
+            Some(v) => {
+                let a = vec3(&format!("{p}.rotation"), v)?;
+                if a.length() > 0.0 { glam::DQuat::from_scaled_axis(a) } else { glam::DQuat::IDENTITY }
+            }
+            None => glam::DQuat::IDENTITY,
+        };
+        let only = |key: &str, present: bool, shape: &str| -> Result<()> {
+            if present {
+                Err(Error::invalid(format!("{p}.{key}"), format!("is not used by shape = \"{shape}\"")))
+            } else {
+                Ok(())
+            }
+        };
+        use schema::WallShapeName as S;
+        let shape_name = match f.shape {
+            S::HalfSpace => "half-space",
+            S::Cuboid => "cuboid",
+            S::Cylinder => "cylinder",
+            S::Mesh => "mesh",
+        };
+        only("normal", f.normal.is_some() && f.shape != S::HalfSpace, shape_name)?;
+        only("half_extents", f.half_extents.is_some() && f.shape != S::Cuboid, shape_name)?;
+        only("radius", f.radius.is_some() && f.shape != S::Cylinder, shape_name)?;
+        only("half_height", f.half_height.is_some() && f.shape != S::Cylinder, shape_name)?;
+        only("file", f.file.is_some() && f.shape != S::Mesh, shape_name)?;
+        only("fluid", f.fluid.is_some() && f.shape == S::HalfSpace, shape_name)?;
+        let geometry = match f.shape {
+            S::HalfSpace => {
+                let n = unit(&format!("{p}.normal"), required(&f.normal, &format!("{p}.normal"), " (required by shape = \"half-space\")")?)?;
+                w::plane(n)
+            }
+            S::Cuboid => {
+                let he = vec3(&format!("{p}.half_extents"), required(&f.half_extents, &format!("{p}.half_extents"), " (m, required by shape = \"cuboid\")")?)?;
+                if he.min_element() <= 0.0 {
+                    return Err(Error::Range { path: format!("{p}.half_extents"), value: format!("{:?}", he.to_array()), allowed: "> 0 m on every axis".into() });
+                }
+                w::cuboid(he)
+            }
+            S::Cylinder => {
+                let r = positive(&format!("{p}.radius"), *required(&f.radius, &format!("{p}.radius"), " (m)")?, "m")?;
+                let hh = positive(&format!("{p}.half_height"), *required(&f.half_height, &format!("{p}.half_height"), " (m)")?, "m")?;
+                w::cylinder(r, hh)
+            }
+            S::Mesh => {
+                let file = required(&f.file, &format!("{p}.file"), " (an STL file, required by shape = \"mesh\")")?;
+                w::mesh_from_stl(&base.join(file), &format!("{p}.file"))?
+            }
+        };
+        let motion = match (&f.velocity, &f.motion) {
+            (Some(_), Some(_)) => return Err(Error::invalid(p, "give either velocity or motion, not both")),
+            (Some(v), None) => Motion::Velocity(vec3(&format!("{p}.velocity"), v)?),
+            (None, Some(rows)) => {
+                let mut table = Vec::with_capacity(rows.len());
+                for (r, row) in rows.iter().enumerate() {
+                    if row.len() != 4 {
+                        return Err(Error::invalid(format!("{p}.motion[{r}]"), format!("must be [t, dx, dy, dz] (s, m), got {} numbers", row.len())));
+                    }
+                    if r > 0 && row[0] <= table.last().map_or(f64::MIN, |x: &(f64, DVec3)| x.0) {
+                        return Err(Error::range(format!("{p}.motion[{r}]"), row[0], "times increasing from row to row"));
+                    }
+                    table.push((row[0], DVec3::new(row[1], row[2], row[3])));
+                }
+                if table.len() < 2 {
+                    return Err(Error::invalid(format!("{p}.motion"), "needs at least two rows"));
+                }
+                Motion::Table(table)
+            }
+            (None, None) => Motion::Static,
+        };
+        out.push(Wall {
+            name,
+            geometry,
+            fluid_inside: f.fluid == Some(schema::FluidSide::Inside),
+            position,
+            rotation,
+            motion,
+            contact: f.contact,
+        });
+    }
+    Ok(out)
+}
+
+fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> Result<SphSetup> {
     let need = " (required by kind = \"sph\")";
     let g = required(&file.geometry, "geometry", need)?;
     let pf = required(&file.particles, "particles", need)?;
@@ -454,6 +558,7 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate) -> Result<SphSetup> {
         reorder_every: None,
         density_diffusion: None,
         artificial_viscosity: None,
+        hourglass: None,
         gravity: None,
     });
     let kernel = sf.kernel.unwrap_or(KernelName::WendlandC2);
@@ -478,6 +583,10 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate) -> Result<SphSetup> {
     let alpha = sf.artificial_viscosity.unwrap_or(0.0);
     if !(0.0..=10.0).contains(&alpha) {
         return Err(Error::range("sph.artificial_viscosity", alpha, "0 <= alpha <= 10 (0 = off)"));
+    }
+    let hourglass = sf.hourglass.unwrap_or(DEFAULT_HOURGLASS);
+    if !(0.0..=1.0).contains(&hourglass) {
+        return Err(Error::range("sph.hourglass", hourglass, "0 <= hourglass <= 1 (0.1 default, 0 = off)"));
     }
     let gravity = match &sf.gravity {
         Some(gv) => vec3("sph.gravity", gv)?,
@@ -580,7 +689,25 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate) -> Result<SphSetup> {
     if !(1..=1_000_000).contains(&history_rows) {
         return Err(Error::range("output.history_rows", history_rows as f64, "1 <= history_rows <= 1e6"));
     }
+    let walls = walls(&file.walls, base)?;
+    // No particle may start inside a wall.
+    let fill_points = crate::sph::setup::lattice(&fill, &domain, dx);
+    for (k, wall) in walls.iter().enumerate() {
+        let inside = fill_points.iter().filter(|x| wall.probe(**x, 0.0).distance <= 0.0).count();
+        if inside > 0 {
+            return Err(Error::invalid(
+                format!("walls[{k}]"),
+                format!("`{}` overlaps the initial fill: {inside} particles start inside it", wall.name),
+            ));
+        }
+    }
+    let reference = file.reference.as_ref().map(|r| r.kind);
+    if reference.is_some() && !matches!(fill, Fill::Box { .. }) {
+        return Err(Error::invalid("reference.kind", "the channel references need shape = \"box\""));
+    }
     Ok(SphSetup {
+        reference,
+        walls,
         fill,
         domain,
         dx,
@@ -593,6 +720,7 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate) -> Result<SphSetup> {
             reorder_every: reorder_every.min(u32::MAX as i64) as u32,
             density_diffusion: delta,
             artificial_viscosity: alpha,
+            hourglass,
             gravity,
             mass_scaling,
             safety,

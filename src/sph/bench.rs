@@ -114,6 +114,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         reorder_every: 20,
         density_diffusion: 0.0,
         artificial_viscosity: 0.0,
+        hourglass: crate::scene::DEFAULT_HOURGLASS,
         gravity: DVec3::ZERO,
         mass_scaling: 1.0,
         safety: 1.0,

@@ -199,3 +199,58 @@ pub fn max_displacement(list: &NeighborList, x: &[DVec3], domain: &Domain) -> f6
 pub fn locality_order(grid: &CellGrid) -> Vec<u32> {
     grid.sorted.clone()
 }
+
+/// Lists, for every query point, the targets within `radius` (minimum image on periodic
+/// axes); used for the fluid → ghost lists.
+pub fn build_cross_lists(query: &[DVec3], targets: &[DVec3], domain: &Domain, radius: f64) -> NeighborList {
+    let grid = CellGrid::build(targets, domain, radius);
+    let r2 = radius * radius;
+    let mut start = Vec::with_capacity(query.len() + 1);
+    start.push(0u32);
+    let mut idx = Vec::new();
+    if targets.is_empty() {
+        start.resize(query.len() + 1, 0);
+        return NeighborList { start, idx, radius, x_build: targets.to_vec() };
+    }
+    const CHUNK: usize = 2048;
+    let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..query.len().div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let range = c * CHUNK..((c + 1) * CHUNK).min(query.len());
+            let mut counts = Vec::with_capacity(range.len());
+            let mut list = Vec::new();
+            for i in range {
+                let xi = query[i];
+                let before = list.len();
+                // A query point outside the targets' box maps to the nearest edge cell; the
+                // distance test below keeps the result exact.
+                let ci = grid.cell_of(xi);
+                let (zs, nz) = grid.adjacent(2, ci[2]);
+                let (ys, ny) = grid.adjacent(1, ci[1]);
+                let (xs, nx) = grid.adjacent(0, ci[0]);
+                for &cz in &zs[..nz] {
+                    for &cy in &ys[..ny] {
+                        for &cx in &xs[..nx] {
+                            let c = grid.cell_index([cx, cy, cz]);
+                            for &j in &grid.sorted[grid.cell_start[c] as usize..grid.cell_start[c + 1] as usize] {
+                                if domain.separation(xi, targets[j as usize]).length_squared() < r2 {
+                                    list.push(j);
+                                }
+                            }
+                        }
+                    }
+                }
+                counts.push((list.len() - before) as u32);
+            }
+            (counts, list)
+        })
+        .collect();
+    for (counts, list) in chunks {
+        for c in counts {
+            let last = *start.last().expect("start has an entry");
+            start.push(last + c);
+        }
+        idx.extend_from_slice(&list);
+    }
+    NeighborList { start, idx, radius, x_build: targets.to_vec() }
+}

@@ -95,6 +95,12 @@ pub struct HistoryRow {
     pub max_volume_strain: f64,
     pub max_speed: f64,
     pub momentum: DVec3,
+    /// Reaction force on every wall, N.
+    pub wall_forces: Vec<DVec3>,
+    /// Force resisting the moving tools' motion, N (sum over moving walls of −F·v̂).
+    pub press_force: f64,
+    /// Leaks so far.
+    pub leaks: u64,
     pub extra: Vec<f64>,
 }
 
@@ -118,8 +124,29 @@ fn row(solver: &Solver, setup: &crate::scene::SphSetup, dt: f64, binding: &'stat
         max_volume_strain: solver.max_volume_strain(),
         max_speed: solver.particles.v.iter().map(|v| v.length()).fold(0.0, f64::max),
         momentum: solver.momentum(),
+        wall_forces: solver.wall_forces(),
+        press_force: press_force(solver),
+        leaks: solver.leaks,
         extra: analysis::sample(setup, solver),
     }
+}
+
+/// The force the fluid exerts against the motion of the moving walls, N.
+pub fn press_force(solver: &Solver) -> f64 {
+    let forces = solver.wall_forces();
+    solver
+        .walls
+        .iter()
+        .zip(&forces)
+        .map(|(w, f)| {
+            let v = w.velocity(solver.time);
+            if v.length() > 0.0 {
+                -f.dot(v.normalize())
+            } else {
+                0.0
+            }
+        })
+        .sum()
 }
 
 /// Runs a particle scene to its end time.
@@ -196,7 +223,8 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     let ke: Vec<f64> = history.iter().map(|r| r.kinetic_energy).collect();
     let mom: Vec<DVec3> = history.iter().map(|r| r.momentum).collect();
     let extra = columns.iter().enumerate().map(|(k, n)| (*n, history.iter().map(|r| r.extra[k]).collect())).collect();
-    let series = analysis::Series { time: &time, kinetic_energy: &ke, momentum: &mom, momentum_scale, extra };
+    let vmax: Vec<f64> = history.iter().map(|r| r.max_speed).collect();
+    let series = analysis::Series { time: &time, kinetic_energy: &ke, max_speed: &vmax, momentum: &mom, momentum_scale, extra };
     let metrics = analysis::metrics(scene, &setup, &solver, &series);
     let binding = binding_counts.iter().max_by_key(|(_, c)| *c).map_or(pf.binding_limit, |(n, _)| *n);
     let volume_error_max = history.iter().map(|r| r.volume_error.abs()).fold(0.0, f64::max);
@@ -220,12 +248,17 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         "volume_error_max": volume_error_max,
         "max_volume_strain_end": solver.max_volume_strain(),
         "neighbor_rebuilds": solver.rebuilds,
+        "leaks": solver.leaks,
+        "wall_corrections": solver.wall_corrections,
+        "ghosts": solver.ghosts.len(),
+        "wall_forces": solver.walls.iter().zip(solver.wall_forces()).map(|(w, f)| (w.name.clone(), json!(f.to_array()))).collect::<serde_json::Map<_, _>>(),
         "stage_seconds": stage_json(&solver.stage),
         "metrics": Value::Object(metrics),
         "resolved_scene": serde_json::to_value(&resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?,
     });
     if let Some(dir) = &opts.out {
-        write_history(&dir.join("history.csv"), &columns, &history)?;
+        let names: Vec<String> = solver.walls.iter().map(|w| w.name.clone()).collect();
+        write_history(&dir.join("history.csv"), &columns, &names, &history)?;
         let text = serde_json::to_string_pretty(&summary).expect("a JSON value serialises");
         write_atomic(&dir.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
     }
@@ -248,15 +281,22 @@ fn stage_json(s: &StageSeconds) -> Value {
         "material": s.material,
         "forces": s.forces,
         "integrate": s.integrate,
+        "walls": s.walls,
     })
 }
 
 /// history.csv: `step, time, dt, binding_limit, kinetic_energy, viscous_power, volume_error,
 /// max_volume_strain, max_speed, momentum_x, momentum_y, momentum_z`, then the scene's
 /// columns. Units: s, J, W, m/s, kg·m/s.
-pub fn write_history(path: &Path, columns: &[&str], rows: &[HistoryRow]) -> Result<()> {
+pub fn write_history(path: &Path, columns: &[&str], walls: &[String], rows: &[HistoryRow]) -> Result<()> {
     write_atomic(path, |w| {
         write!(w, "step,time,dt,binding_limit,kinetic_energy,viscous_power,volume_error,max_volume_strain,max_speed,momentum_x,momentum_y,momentum_z")?;
+        if !walls.is_empty() {
+            write!(w, ",press_force,leaks")?;
+            for name in walls {
+                write!(w, ",{name}_fx,{name}_fy,{name}_fz")?;
+            }
+        }
         for c in columns {
             write!(w, ",{c}")?;
         }
@@ -265,6 +305,12 @@ pub fn write_history(path: &Path, columns: &[&str], rows: &[HistoryRow]) -> Resu
             write!(w, "{},{},{},{}", r.step, num(r.time), num(r.dt), r.binding)?;
             for v in [r.kinetic_energy, r.viscous_power, r.volume_error, r.max_volume_strain, r.max_speed, r.momentum.x, r.momentum.y, r.momentum.z] {
                 write!(w, ",{}", num(v))?;
+            }
+            if !walls.is_empty() {
+                write!(w, ",{},{}", num(r.press_force), r.leaks)?;
+                for f in &r.wall_forces {
+                    write!(w, ",{},{},{}", num(f.x), num(f.y), num(f.z))?;
+                }
             }
             for v in &r.extra {
                 write!(w, ",{}", num(*v))?;

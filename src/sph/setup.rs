@@ -95,10 +95,19 @@ pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
         None => (0, vec![], vec![]),
     };
     let v = x.iter().map(|p| initial_velocity(&setup.initial, &setup.domain, *p)).collect();
+    // A hydrostatic reference starts in the penalty law's equilibrium:
+    // P = ρ0 |g| (y_top − y), J = 1 − P/K, ρ = ρ0/J.
+    let rho: Vec<f64> = match (setup.reference, setup.fill) {
+        (Some(crate::scene::schema::ReferenceName::Hydrostatic), Fill::Box { max, .. }) => {
+            let g = setup.solver.gravity.length();
+            x.iter().map(|p| rho0 / (1.0 - rho0 * g * (max.y - p.y) / scene.material.bulk_modulus)).collect()
+        }
+        _ => vec![rho0; n],
+    };
     Particles {
         v,
         m: vec![m; n],
-        rho: vec![rho0; n],
+        rho,
         rho0: vec![rho0; n],
         tau: vec![Sym3::ZERO; n],
         p: vec![0.0; n],
@@ -128,7 +137,7 @@ pub fn solver(scene: &Scene) -> Result<Solver> {
     if p.is_empty() {
         return Err(Error::invalid("geometry", "the fill holds no particle at this particles.dx"));
     }
-    Ok(Solver::new(p, setup.domain, scene.material, setup.solver.clone()))
+    Ok(Solver::with_walls(p, setup.domain, scene.material, setup.solver.clone(), setup.walls.clone()))
 }
 
 /// Estimated memory of a run, bytes: particle storage, scratch and Verlet lists.

@@ -25,6 +25,7 @@ use super::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
 use super::neighbors::{self, NeighborList};
 use super::particles::Particles;
 use crate::material::{FiberUpdate, Material, Sym3};
+use crate::walls::{ContactLaw, Wall};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -50,6 +51,8 @@ pub struct SolverConfig {
     pub density_diffusion: f64,
     /// Monaghan artificial-viscosity α (0 = off).
     pub artificial_viscosity: f64,
+    /// Hourglass-control coefficient c_hg (0 = off).
+    pub hourglass: f64,
     /// Body force per unit mass, m/s².
     pub gravity: DVec3,
     /// Mass scaling S ≥ 1 (inertia × S).
@@ -91,11 +94,13 @@ pub struct StageSeconds {
     pub material: f64,
     pub forces: f64,
     pub integrate: f64,
+    /// Ghost updates and contact.
+    pub walls: f64,
 }
 
 impl StageSeconds {
     pub fn total(&self) -> f64 {
-        self.neighbors + self.gradient + self.material + self.forces + self.integrate
+        self.neighbors + self.gradient + self.material + self.forces + self.integrate + self.walls
     }
 }
 
@@ -120,12 +125,63 @@ pub struct Solver {
     pub s: Vec<Sym3>,
     /// δ-SPH density rate, kg/m³/s.
     pub drho: Vec<f64>,
+    /// Mold walls and tools.
+    pub walls: Vec<Wall>,
+    /// Mirror ghosts of the particles near walls.
+    pub ghosts: Ghosts,
+    /// Fluid particle → ghost neighbour lists.
+    pub ghost_lists: NeighborList,
+    /// Reaction force of each wall from each particle's ghost pairs, N × walls, N.
+    pub wall_force: Vec<DVec3>,
+    /// Wall displacements when the lists were built, m.
+    wall_disp_build: Vec<DVec3>,
+    /// Particles pushed back out of a wall, summed over the run.
+    pub wall_corrections: u64,
+    /// Particles found inside a wall solid or crossing a wall surface, summed over the run.
+    pub leaks: u64,
+    /// Leaks of the last step.
+    pub leaks_last_step: u64,
     pub stage: StageSeconds,
     pub rebuilds: u64,
     pub step: u64,
     pub time: f64,
     rebuilds_since_reorder: u32,
 }
+
+/// Mirror ghost particles (see [`crate::walls`]): one per (particle, wall) pair within
+/// 2h + skin of the wall at the last list build.
+#[derive(Debug, Clone, Default)]
+pub struct Ghosts {
+    /// Source particle.
+    pub src: Vec<u32>,
+    /// Wall index.
+    pub wall: Vec<u16>,
+    pub x: Vec<DVec3>,
+    pub v: Vec<DVec3>,
+    /// Reflection R = I − 2nn.
+    pub r: Vec<DMat3>,
+    /// σ/ρ² of the ghost.
+    pub s: Vec<Sym3>,
+    /// Kernel-gradient correction of the ghost (R B_src R).
+    pub b: Vec<DMat3>,
+    /// Velocity gradient of the ghost's mirrored field (stick −L R, slip R L R).
+    pub l: Vec<DMat3>,
+    /// Hourglass viscosity of the source, Pa·s.
+    pub mu_hg: Vec<f64>,
+}
+
+impl Ghosts {
+    pub fn len(&self) -> usize {
+        self.src.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.src.is_empty()
+    }
+}
+
+/// Distance below which a particle is pushed back out of a wall, as a fraction of dx ≈ h/1.3.
+const CONTACT_GAP: f64 = 0.1;
 
 /// Chunk size of the deterministic reductions.
 const REDUCE_CHUNK: usize = 4096;
@@ -160,8 +216,22 @@ fn outer(a: DVec3, b: DVec3) -> DMat3 {
 
 impl Solver {
     pub fn new(particles: Particles, domain: Domain, material: Material, config: SolverConfig) -> Solver {
+        Solver::with_walls(particles, domain, material, config, Vec::new())
+    }
+
+    /// A solver with mold walls and tools.
+    pub fn with_walls(particles: Particles, domain: Domain, material: Material, config: SolverConfig, walls: Vec<Wall>) -> Solver {
         let n = particles.len();
+        let nw = walls.len();
         let mut s = Solver {
+            wall_disp_build: vec![DVec3::ZERO; nw],
+            wall_force: vec![DVec3::ZERO; n * nw],
+            walls,
+            ghosts: Ghosts::default(),
+            ghost_lists: NeighborList::default(),
+            wall_corrections: 0,
+            leaks: 0,
+            leaks_last_step: 0,
             particles,
             domain,
             material,
@@ -209,6 +279,7 @@ impl Solver {
             self.rebuilds_since_reorder += 1;
         }
         self.rebuilds += 1;
+        self.build_ghosts();
         let law = self.material.viscosity;
         let p = &self.particles;
         let lam: Vec<f64> = if law.uses_fibers() {
@@ -218,6 +289,150 @@ impl Solver {
         };
         self.particles.lambda_max = lam;
         self.stage.neighbors += t0.elapsed().as_secs_f64();
+    }
+
+    /// Creates a ghost for every particle within 2h + skin of a wall and the fluid → ghost
+    /// lists.
+    fn build_ghosts(&mut self) {
+        let t = self.time;
+        let reach = 2.0 * self.config.h + self.config.skin;
+        let mut g = Ghosts::default();
+        if !self.walls.is_empty() {
+            let x = &self.particles.x;
+            let walls = &self.walls;
+            let found: Vec<Vec<(u32, u16)>> = x
+                .par_chunks(REDUCE_CHUNK)
+                .enumerate()
+                .map(|(c, ch)| {
+                    let mut out = Vec::new();
+                    for (k, xi) in ch.iter().enumerate() {
+                        for (w, wall) in walls.iter().enumerate() {
+                            if wall.probe(*xi, t).distance < reach {
+                                out.push(((c * REDUCE_CHUNK + k) as u32, w as u16));
+                            }
+                        }
+                    }
+                    out
+                })
+                .collect();
+            for (i, w) in found.into_iter().flatten() {
+                g.src.push(i);
+                g.wall.push(w);
+            }
+            let n = g.src.len();
+            g.x = vec![DVec3::ZERO; n];
+            g.v = vec![DVec3::ZERO; n];
+            g.r = vec![DMat3::IDENTITY; n];
+            g.s = vec![Sym3::ZERO; n];
+            g.b = vec![DMat3::IDENTITY; n];
+            g.l = vec![DMat3::ZERO; n];
+            g.mu_hg = vec![0.0; n];
+        }
+        self.ghosts = g;
+        self.update_ghost_kinematics();
+        self.ghost_lists = neighbors::build_cross_lists(&self.particles.x, &self.ghosts.x, &self.domain, self.list_radius());
+        for (w, wall) in self.walls.iter().enumerate() {
+            self.wall_disp_build[w] = wall.motion.displacement(t);
+        }
+    }
+
+    /// Ghost positions, velocities and reflections from their sources at the current time.
+    fn update_ghost_kinematics(&mut self) {
+        if self.ghosts.is_empty() {
+            return;
+        }
+        let t = self.time;
+        let (walls, p, domain) = (&self.walls, &self.particles, &self.domain);
+        let g = &mut self.ghosts;
+        let (src, wall) = (&g.src, &g.wall);
+        g.x.par_iter_mut().zip(g.v.par_iter_mut()).zip(g.r.par_iter_mut()).enumerate().for_each(|(k, ((x, v), r))| {
+            let i = src[k] as usize;
+            let w = &walls[wall[k] as usize];
+            let pr = w.probe(p.x[i], t);
+            let n = pr.normal;
+            *x = domain.wrap(p.x[i] - n * (2.0 * pr.distance));
+            let vw = w.velocity(t);
+            *v = match w.contact {
+                ContactLaw::Stick => vw * 2.0 - p.v[i],
+                ContactLaw::Slip => p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n)),
+            };
+            *r = DMat3::IDENTITY - outer(n, n) * 2.0;
+        });
+    }
+
+    /// Ghost stresses from their sources after the material pass.
+    fn update_ghost_stress(&mut self) {
+        if self.ghosts.is_empty() {
+            return;
+        }
+        let gvec = self.config.gravity;
+        let (walls, p, b) = (&self.walls, &self.particles, &self.b);
+        let g = &mut self.ghosts;
+        let (src, wall, x, r) = (&g.src, &g.wall, &g.x, &g.r);
+        let c_hg = self.config.hourglass;
+        g.s.par_iter_mut().zip(g.b.par_iter_mut()).zip(g.l.par_iter_mut()).zip(g.mu_hg.par_iter_mut()).enumerate().for_each(|(k, (((s, bg), lg), mg))| {
+            let i = src[k] as usize;
+            let w = &walls[wall[k] as usize];
+            let rk = r[k];
+            let reflected = Sym3::sym(&(rk * p.tau[i].to_mat3() * rk));
+            let tau = match w.contact {
+                ContactLaw::Stick => reflected * -1.0,
+                ContactLaw::Slip => reflected,
+            };
+            // Adami et al. (2012), Eq. 27, for a wall at rest or moving uniformly.
+            let dxg = x[k] - p.x[i];
+            let pg = p.p[i] + p.rho[i] * gvec.dot(dxg);
+            let rho = p.rho[i];
+            *s = (tau - Sym3::IDENTITY * pg) * (1.0 / (rho * rho));
+            *bg = rk * b[i] * rk;
+            *lg = match w.contact {
+                ContactLaw::Stick => (p.l[i] * rk) * -1.0,
+                ContactLaw::Slip => rk * p.l[i] * rk,
+            };
+            *mg = 0.5 * c_hg * p.lambda_max[i];
+        });
+    }
+
+    /// Pushes particles that came closer than the contact gap back out of the walls, removes
+    /// their approach velocity, and counts particles found inside a wall or crossing one.
+    fn contact(&mut self, dt: f64) {
+        if self.ghosts.is_empty() {
+            self.leaks_last_step = 0;
+            return;
+        }
+        let t = self.time;
+        let gap = CONTACT_GAP * self.config.h / 1.3;
+        let mut leaks = 0u64;
+        for k in 0..self.ghosts.len() {
+            let i = self.ghosts.src[k] as usize;
+            let w = &self.walls[self.ghosts.wall[k] as usize];
+            // The unwrapped start of the step's motion.
+            let x0 = self.particles.x[i] - self.particles.v[i] * dt;
+            let crossed = w.crosses(x0, self.particles.x[i], t);
+            let pr = w.probe(self.particles.x[i], t);
+            if pr.distance < gap {
+                if pr.distance < 0.0 || crossed {
+                    leaks += 1;
+                }
+                self.particles.x[i] += pr.normal * (gap - pr.distance);
+                let vw = w.velocity(t);
+                let vn = (self.particles.v[i] - vw).dot(pr.normal);
+                if vn < 0.0 {
+                    self.particles.v[i] -= pr.normal * vn;
+                }
+                self.wall_corrections += 1;
+            } else if crossed {
+                leaks += 1;
+            }
+        }
+        self.leaks_last_step = leaks;
+        self.leaks += leaks;
+    }
+
+    /// Total reaction force on each wall from the last force pass, N.
+    pub fn wall_forces(&self) -> Vec<DVec3> {
+        let nw = self.walls.len();
+        (0..nw).map(|w| det_sum_vec(self.particles.len(), |i| self.wall_force[i * nw + w])).collect()
     }
 
     /// σ/ρ² and the pressure from the current τ and ρ (after setup or a restart).
@@ -265,16 +480,34 @@ impl Solver {
             self.stage.neighbors += t0.elapsed().as_secs_f64();
             d
         };
-        if 2.0 * disp > self.config.skin {
+        let wall_disp = self
+            .walls
+            .iter()
+            .zip(&self.wall_disp_build)
+            .map(|(w, d0)| (w.motion.displacement(self.time) - *d0).length())
+            .fold(0.0, f64::max);
+        if 2.0 * (disp + wall_disp) > self.config.skin {
             let reorder = self.rebuilds_since_reorder + 1 >= self.config.reorder_every;
             self.rebuild(reorder);
+        } else {
+            let t0 = Instant::now();
+            self.update_ghost_kinematics();
+            self.stage.walls += t0.elapsed().as_secs_f64();
         }
         self.stage_gradient();
         let mut info = self.next_dt();
         info.dt = info.dt.min(dt_cap);
         self.material_pass(info.dt);
+        let t0 = Instant::now();
+        self.update_ghost_stress();
+        self.stage.walls += t0.elapsed().as_secs_f64();
         self.stage_forces();
         self.integrate(info.dt);
+        let t0 = Instant::now();
+        self.time += info.dt;
+        self.contact(info.dt);
+        self.time -= info.dt;
+        self.stage.walls += t0.elapsed().as_secs_f64();
         self.step += 1;
         self.time += info.dt;
         info
@@ -318,7 +551,7 @@ impl Solver {
         let delta = self.config.density_diffusion;
         let dcoef = 2.0 * delta * h * self.sound_speed();
         let p = &mut self.particles;
-        let (lists, domain) = (&self.lists, &self.domain);
+        let (lists, domain, gl, gh) = (&self.lists, &self.domain, &self.ghost_lists, &self.ghosts);
         let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
         p.l
             .par_iter_mut()
@@ -344,6 +577,21 @@ impl Solver {
                     mm += outer(r * -vol, grad);
                     // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
                     diff -= vol * (rho[j] - ri) * f;
+                }
+                if !gh.is_empty() {
+                    for &k in gl.of(i) {
+                        let k = k as usize;
+                        let r = domain.separation(xi, gh.x[k]);
+                        let r2 = r.length_squared();
+                        if r2 >= r2max {
+                            continue;
+                        }
+                        let src = gh.src[k] as usize;
+                        let grad = r * K::f(r2.sqrt(), h);
+                        let vol = m[src] / rho[src];
+                        g += outer((gh.v[k] - vi) * vol, grad);
+                        mm += outer(r * -vol, grad);
+                    }
                 }
                 let det = mm.determinant();
                 let minv = if det > 1e-2 { mm.inverse() } else { DMat3::IDENTITY };
@@ -397,9 +645,40 @@ impl Solver {
         let alpha = self.config.artificial_viscosity;
         let c = self.sound_speed();
         let eps = 0.01 * h * h;
+        let c_hg = self.config.hourglass;
+        let lam = &self.particles.lambda_max;
+        let lgrad = &self.particles.l;
         let mut acc = std::mem::take(&mut self.particles.a);
+        let mut wf = std::mem::take(&mut self.wall_force);
+        let nw = self.walls.len();
         let (p, lists, domain, b, s) = (&self.particles, &self.lists, &self.domain, &self.b, &self.s);
+        let (gl, gh) = (&self.ghost_lists, &self.ghosts);
         let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
+        if nw > 0 {
+            wf.par_chunks_mut(nw).enumerate().for_each(|(i, f)| {
+                f.iter_mut().for_each(|x| *x = DVec3::ZERO);
+                let (xi, si, bi) = (x[i], s[i], b[i]);
+                for &k in gl.of(i) {
+                    let k = k as usize;
+                    let r = domain.separation(xi, gh.x[k]);
+                    let r2 = r.length_squared();
+                    if r2 >= r2max {
+                        continue;
+                    }
+                    let src = gh.src[k] as usize;
+                    let grad = r * K::f(r2.sqrt(), h);
+                    let gt = (bi + gh.b[k]) * (0.5 * grad);
+                    // Force on particle i from the ghost; the wall takes the opposite.
+                    let mut fi = (si + gh.s[k]).mul_vec(gt) * (m[src] * m[i]);
+                    if c_hg > 0.0 {
+                        let resid = (gh.v[k] - v[i]) + (lgrad[i] + gh.l[k]) * (r * 0.5);
+                        let mu = 0.25 * c_hg * lam[i] + 0.5 * gh.mu_hg[k];
+                        fi += resid * (-2.0 * mu * m[src] * m[i] / (rho[i] * rho[src]) * K::f(r2.sqrt(), h));
+                    }
+                    f[gh.wall[k] as usize] -= fi;
+                }
+            });
+        }
         acc.par_iter_mut().enumerate().for_each(|(i, a)| {
             let (xi, vi, si, bi) = (x[i], v[i], s[i], b[i]);
             let mut sum = DVec3::ZERO;
@@ -413,6 +692,14 @@ impl Solver {
                 let grad = r * K::f(r2.sqrt(), h);
                 let gt = (bi + b[j]) * (0.5 * grad);
                 sum += (si + s[j]).mul_vec(gt) * m[j];
+                if c_hg > 0.0 {
+                    // Hourglass control: a Morris-type viscosity acting only on the part of
+                    // the velocity difference that the pair's mean gradient does not explain;
+                    // zero for linear fields, it damps the modes the gradient cannot see.
+                    let resid = (v[j] - vi) + (lgrad[i] + lgrad[j]) * (r * 0.5);
+                    let mu = 0.25 * c_hg * (lam[i] + lam[j]);
+                    sum += resid * (-2.0 * mu * m[j] / (rho[i] * rho[j]) * K::f(r2.sqrt(), h));
+                }
                 if alpha > 0.0 {
                     let vr = (vi - v[j]).dot(r);
                     if vr < 0.0 {
@@ -422,9 +709,14 @@ impl Solver {
                     }
                 }
             }
+            if nw > 0 {
+                let wsum: DVec3 = wf[i * nw..(i + 1) * nw].iter().copied().sum();
+                sum -= wsum / m[i];
+            }
             *a = sum * inv_s + g;
         });
         self.particles.a = acc;
+        self.wall_force = wf;
         self.stage.forces += t0.elapsed().as_secs_f64();
     }
 

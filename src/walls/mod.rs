@@ -1,0 +1,262 @@
+//! Rigid mold walls and tools: parry3d shapes placed by a pose, static or moving. This is the
+//! only module where parry types appear.
+//!
+//! The boundary method is mirror ghost particles (Libersky et al. 1993; Takeda et al. 1994;
+//! the pressure extension of Adami, Hu & Adams 2012, Eq. 27). Every fluid particle within
+//! 2h + skin of a wall has a ghost reflected across the wall's tangent plane at its closest
+//! point. For a stick wall the ghost has v_g = 2v_w − v_i and τ_g = −Rτ_iR; for a slip wall it
+//! has v_g = v_i − 2((v_i − v_w)·n)n and τ_g = Rτ_iR, with R = I − 2nn. In both cases
+//! P_g = P_i + ρ_i(g − a_w)·(x_g − x_i). The extension is exact for linear velocity fields at
+//! plane walls, so Couette flow is reproduced exactly. The wall's reaction is minus the sum of
+//! the pair forces between the fluid and its ghosts.
+
+use crate::error::{Error, Result};
+use glam::{DQuat, DVec3};
+use parry3d_f64::math::Pose;
+use parry3d_f64::query::{PointQuery, Ray, RayCast};
+use parry3d_f64::shape::{Cuboid, Cylinder, HalfSpace, TriMesh, TriMeshFlags};
+
+/// Contact law of a wall.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ContactLaw {
+    /// Free slip: no tangential traction.
+    Slip,
+    /// No slip: the fluid sticks to the wall.
+    Stick,
+}
+
+/// The shape of a wall in its own frame.
+#[derive(Debug, Clone)]
+pub enum Geometry {
+    HalfSpace(HalfSpace),
+    Cuboid(Cuboid),
+    /// Axis along the local z axis (parry's y axis, rotated).
+    Cylinder(Cylinder),
+    Mesh(Box<TriMesh>),
+}
+
+/// How a wall moves.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Motion {
+    Static,
+    /// Constant translation velocity, m/s.
+    Velocity(DVec3),
+    /// Displacement against time, (s, m), linearly interpolated and held at both ends.
+    Table(Vec<(f64, DVec3)>),
+}
+
+/// A rigid wall.
+#[derive(Debug, Clone)]
+pub struct Wall {
+    pub name: String,
+    pub geometry: Geometry,
+    /// The fluid is inside the shape (a container) rather than outside it (a tool).
+    pub fluid_inside: bool,
+    /// Pose at t = 0.
+    pub position: DVec3,
+    pub rotation: DQuat,
+    pub motion: Motion,
+    pub contact: ContactLaw,
+}
+
+/// The wall seen from a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Probe {
+    /// Signed distance to the surface, positive on the fluid side, m.
+    pub distance: f64,
+    /// Unit normal pointing into the fluid.
+    pub normal: DVec3,
+    /// Closest surface point, m.
+    pub point: DVec3,
+}
+
+impl Motion {
+    /// Displacement from the t = 0 pose, m.
+    pub fn displacement(&self, t: f64) -> DVec3 {
+        match self {
+            Motion::Static => DVec3::ZERO,
+            Motion::Velocity(v) => *v * t,
+            Motion::Table(rows) => {
+                let first = rows[0];
+                if t <= first.0 {
+                    return first.1;
+                }
+                for w in rows.windows(2) {
+                    let (a, b) = (w[0], w[1]);
+                    if t <= b.0 {
+                        let s = (t - a.0) / (b.0 - a.0);
+                        return a.1 + (b.1 - a.1) * s;
+                    }
+                }
+                rows[rows.len() - 1].1
+            }
+        }
+    }
+
+    /// Velocity, m/s (the slope of the table segment holding t).
+    pub fn velocity(&self, t: f64) -> DVec3 {
+        match self {
+            Motion::Static => DVec3::ZERO,
+            Motion::Velocity(v) => *v,
+            Motion::Table(rows) => {
+                for w in rows.windows(2) {
+                    let (a, b) = (w[0], w[1]);
+                    if t >= a.0 && t < b.0 {
+                        return (b.1 - a.1) / (b.0 - a.0);
+                    }
+                }
+                DVec3::ZERO
+            }
+        }
+    }
+}
+
+impl Wall {
+    /// The parry pose at time t.
+    fn pose(&self, t: f64) -> Pose {
+        let mut rot = self.rotation;
+        if let Geometry::Cylinder(_) = self.geometry {
+            // parry's cylinder axis is y; ours is z.
+            rot *= DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2);
+        }
+        Pose::from_parts(self.position + self.motion.displacement(t), rot)
+    }
+
+    pub fn velocity(&self, t: f64) -> DVec3 {
+        self.motion.velocity(t)
+    }
+
+    fn project_local(&self, p: DVec3) -> (DVec3, bool) {
+        let proj = match &self.geometry {
+            Geometry::HalfSpace(s) => s.project_local_point(p, false),
+            Geometry::Cuboid(s) => s.project_local_point(p, false),
+            Geometry::Cylinder(s) => s.project_local_point(p, false),
+            Geometry::Mesh(s) => s.project_local_point(p, false),
+        };
+        (proj.point, proj.is_inside)
+    }
+
+    /// Signed distance, normal and closest point for a world point at time t.
+    pub fn probe(&self, x: DVec3, t: f64) -> Probe {
+        let pose = self.pose(t);
+        let local = pose.inverse_transform_point(x);
+        let (surf, inside) = self.project_local(local);
+        let in_solid = inside != self.fluid_inside;
+        let diff = local - surf;
+        let d = diff.length();
+        let mut n_local = if d > 1e-300 { diff / d } else { DVec3::ZERO };
+        if in_solid {
+            n_local = -n_local;
+        }
+        if d <= 1e-300 {
+            // On the surface: the normal from a probe slightly off it.
+            if let Geometry::HalfSpace(h) = &self.geometry {
+                n_local = h.normal;
+            } else {
+                let eps = 1e-9 * (1.0 + local.length());
+                let grad = DVec3::new(
+                    self.sd_local(local + DVec3::X * eps) - self.sd_local(local - DVec3::X * eps),
+                    self.sd_local(local + DVec3::Y * eps) - self.sd_local(local - DVec3::Y * eps),
+                    self.sd_local(local + DVec3::Z * eps) - self.sd_local(local - DVec3::Z * eps),
+                );
+                n_local = grad.normalize_or_zero();
+            }
+        }
+        Probe {
+            distance: if in_solid { -d } else { d },
+            normal: pose.rotation * n_local,
+            point: pose.transform_point(surf),
+        }
+    }
+
+    fn sd_local(&self, p: DVec3) -> f64 {
+        let (surf, inside) = self.project_local(p);
+        let d = (p - surf).length();
+        if inside != self.fluid_inside {
+            -d
+        } else {
+            d
+        }
+    }
+
+    /// Whether the segment x0 → x1 (at time t) crosses the wall's surface.
+    pub fn crosses(&self, x0: DVec3, x1: DVec3, t: f64) -> bool {
+        let pose = self.pose(t);
+        let a = pose.inverse_transform_point(x0);
+        let b = pose.inverse_transform_point(x1);
+        let dir = b - a;
+        if dir.length_squared() == 0.0 {
+            return false;
+        }
+        let ray = Ray::new(a, dir);
+        let hit = match &self.geometry {
+            Geometry::HalfSpace(s) => s.cast_local_ray(&ray, 1.0, false),
+            Geometry::Cuboid(s) => s.cast_local_ray(&ray, 1.0, false),
+            Geometry::Cylinder(s) => s.cast_local_ray(&ray, 1.0, false),
+            Geometry::Mesh(s) => s.cast_local_ray(&ray, 1.0, false),
+        };
+        hit.is_some_and(|toi| toi > 0.0 && toi < 1.0)
+    }
+}
+
+/// A half-space wall: the solid is on the side opposite to `normal` (which points into the
+/// fluid), bounded by the plane through `point`.
+pub fn half_space(name: &str, point: DVec3, normal: DVec3, motion: Motion, contact: ContactLaw) -> Wall {
+    Wall {
+        name: name.into(),
+        geometry: Geometry::HalfSpace(HalfSpace::new(normal.normalize())),
+        fluid_inside: false,
+        position: point,
+        rotation: DQuat::IDENTITY,
+        motion,
+        contact,
+    }
+}
+
+/// A plane whose normal points into the fluid.
+pub fn plane(normal: DVec3) -> Geometry {
+    Geometry::HalfSpace(HalfSpace::new(normal.normalize()))
+}
+
+/// A cuboid with half extents (m).
+pub fn cuboid(half_extents: DVec3) -> Geometry {
+    Geometry::Cuboid(Cuboid::new(half_extents))
+}
+
+/// A cylinder along z with a radius and half height (m).
+pub fn cylinder(radius: f64, half_height: f64) -> Geometry {
+    Geometry::Cylinder(Cylinder::new(half_height, radius))
+}
+
+/// A closed, outward-oriented triangle mesh read from an ASCII or binary STL file.
+pub fn mesh_from_stl(path: &std::path::Path, key: &str) -> Result<Geometry> {
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mesh = stl_io::read_stl(&mut f)
+        .map_err(|e| Error::invalid(key, format!("{}: not a readable STL file: {e}", path.display())))?;
+    if mesh.faces.is_empty() {
+        return Err(Error::invalid(key, format!("{}: the mesh has no triangles", path.display())));
+    }
+    let vertices: Vec<DVec3> =
+        mesh.vertices.iter().map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect();
+    let indices: Vec<[u32; 3]> =
+        mesh.faces.iter().map(|f| [f.vertices[0] as u32, f.vertices[1] as u32, f.vertices[2] as u32]).collect();
+    // A closed mesh: every edge is shared by exactly two triangles.
+    let mut edges = std::collections::HashMap::new();
+    for t in &indices {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            *edges.entry((a.min(b), a.max(b))).or_insert(0u32) += 1;
+        }
+    }
+    let open = edges.values().filter(|&&c| c != 2).count();
+    if open > 0 {
+        return Err(Error::invalid(
+            key,
+            format!("{}: the mesh is not closed ({open} edges are not shared by exactly two triangles)", path.display()),
+        ));
+    }
+    let tm = TriMesh::with_flags(vertices, indices, TriMeshFlags::ORIENTED | TriMeshFlags::MERGE_DUPLICATE_VERTICES)
+        .map_err(|e| Error::invalid(key, format!("{}: {e}", path.display())))?;
+    Ok(Geometry::Mesh(Box::new(tm)))
+}
