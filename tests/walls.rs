@@ -1,0 +1,164 @@
+//! Mold walls: geometry queries, motion tables, bad wall definitions, and the channel flows
+//! against their series solutions (Couette, Poiseuille) and a column at rest (hydrostatic).
+
+use fibersph::scene;
+use fibersph::sph::run::{self, RunOptions, RunOutcome};
+use fibersph::walls::{self, ContactLaw, Motion, Wall};
+use glam::{DQuat, DVec3};
+
+fn run_scene(name: &str, sets: &[String]) -> RunOutcome {
+    let s = scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
+    run::run(&s, &RunOptions { out: None, quiet: true, threads: 0 }).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn column(o: &RunOutcome, name: &str) -> Vec<(f64, f64)> {
+    let k = o.columns.iter().position(|c| *c == name).unwrap_or_else(|| panic!("no column {name}"));
+    o.history.iter().map(|r| (r.time, r.extra[k])).collect()
+}
+
+fn metric(o: &RunOutcome, key: &str) -> f64 {
+    o.summary["metrics"][key].as_f64().unwrap_or_else(|| panic!("metric {key}: {}", o.summary["metrics"]))
+}
+
+fn wall(geometry: walls::Geometry, fluid_inside: bool, position: DVec3, rotation: DQuat) -> Wall {
+    Wall { name: "w".into(), geometry, fluid_inside, position, rotation, motion: Motion::Static, contact: ContactLaw::Stick }
+}
+
+#[test]
+fn probes_give_signed_distance_and_fluid_normal() {
+    let plane = walls::half_space("p", DVec3::new(0.0, 1.0, 0.0), DVec3::Y, Motion::Static, ContactLaw::Slip);
+    let pr = plane.probe(DVec3::new(3.0, 1.25, -2.0), 0.0);
+    assert!((pr.distance - 0.25).abs() < 1e-15 && (pr.normal - DVec3::Y).length() < 1e-15);
+    assert!((plane.probe(DVec3::new(0.0, 0.5, 0.0), 0.0).distance + 0.5).abs() < 1e-15);
+
+    // A tool (fluid outside) and a container (fluid inside) of the same cylinder, axis z.
+    let tool = wall(walls::cylinder(1.0, 2.0), false, DVec3::ZERO, DQuat::IDENTITY);
+    let cont = wall(walls::cylinder(1.0, 2.0), true, DVec3::ZERO, DQuat::IDENTITY);
+    let x = DVec3::new(0.5, 0.0, 1.0);
+    let (a, b) = (tool.probe(x, 0.0), cont.probe(x, 0.0));
+    assert!((a.distance + 0.5).abs() < 1e-12 && (b.distance - 0.5).abs() < 1e-12, "{a:?} {b:?}");
+    assert!((b.normal + DVec3::X).length() < 1e-12, "container normal points inward: {b:?}");
+    // The axis is z: a point above the top cap is outside.
+    assert!(tool.probe(DVec3::new(0.0, 0.0, 2.5), 0.0).distance > 0.49);
+
+    // A rotated cuboid: 90° about z swaps the x and y extents.
+    let cub = wall(walls::cuboid(DVec3::new(2.0, 1.0, 1.0)), false, DVec3::ZERO, DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2));
+    assert!((cub.probe(DVec3::new(1.5, 0.0, 0.0), 0.0).distance - 0.5).abs() < 1e-12);
+    assert!(cub.probe(DVec3::new(0.0, 1.5, 0.0), 0.0).distance < 0.0);
+}
+
+#[test]
+fn motion_tables_interpolate_linearly_and_hold_at_the_ends() {
+    let m = Motion::Table(vec![(0.0, DVec3::ZERO), (1.0, DVec3::new(0.0, 0.0, -2.0)), (3.0, DVec3::new(0.0, 0.0, -3.0))]);
+    assert_eq!(m.displacement(0.5), DVec3::new(0.0, 0.0, -1.0));
+    assert_eq!(m.displacement(2.0), DVec3::new(0.0, 0.0, -2.5));
+    assert_eq!(m.displacement(9.0), DVec3::new(0.0, 0.0, -3.0));
+    assert_eq!(m.velocity(0.5), DVec3::new(0.0, 0.0, -2.0));
+    assert_eq!(m.velocity(2.0), DVec3::new(0.0, 0.0, -0.5));
+    assert_eq!(m.velocity(5.0), DVec3::ZERO);
+    assert_eq!(Motion::Velocity(DVec3::X).displacement(2.0), DVec3::new(2.0, 0.0, 0.0));
+}
+
+fn write_cube_stl(path: &std::path::Path, open: bool) {
+    let v = |x: f32, y: f32, z: f32| stl_io::Vector::new([x, y, z]);
+    let c = [
+        v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(1.0, 1.0, 0.0), v(0.0, 1.0, 0.0),
+        v(0.0, 0.0, 1.0), v(1.0, 0.0, 1.0), v(1.0, 1.0, 1.0), v(0.0, 1.0, 1.0),
+    ];
+    // Outward-oriented faces (counter-clockwise seen from outside).
+    let faces = [
+        [0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+        [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7],
+    ];
+    let n = if open { faces.len() - 1 } else { faces.len() };
+    let tris: Vec<stl_io::Triangle> = faces[..n]
+        .iter()
+        .map(|f| stl_io::Triangle { normal: v(0.0, 0.0, 0.0), vertices: [c[f[0]], c[f[1]], c[f[2]]] })
+        .collect();
+    let mut file = std::fs::File::create(path).unwrap();
+    stl_io::write_stl(&mut file, tris.iter()).unwrap();
+}
+
+#[test]
+fn closed_stl_meshes_load_and_open_ones_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("cube.stl");
+    write_cube_stl(&good, false);
+    let g = walls::mesh_from_stl(&good, "walls[0].file").unwrap();
+    let container = wall(g, true, DVec3::ZERO, DQuat::IDENTITY);
+    let pr = container.probe(DVec3::new(0.5, 0.5, 0.25), 0.0);
+    assert!((pr.distance - 0.25).abs() < 1e-6 && (pr.normal - DVec3::Z).length() < 1e-6, "{pr:?}");
+    assert!(container.probe(DVec3::new(0.5, 0.5, 1.5), 0.0).distance < 0.0);
+
+    let open = dir.path().join("open.stl");
+    write_cube_stl(&open, true);
+    let e = walls::mesh_from_stl(&open, "walls[0].file").unwrap_err().to_string();
+    assert!(e.contains("`walls[0].file`") && e.contains("not closed"), "{e}");
+    let junk = dir.path().join("junk.stl");
+    std::fs::write(&junk, b"solid x\nfacet nonsense\n").unwrap();
+    let e = walls::mesh_from_stl(&junk, "walls[0].file").unwrap_err().to_string();
+    assert!(e.contains("`walls[0].file`"), "{e}");
+}
+
+#[test]
+fn bad_wall_definitions_are_named_errors() {
+    let cases: [(&[&str], &str); 5] = [
+        (&["walls[0].shape=sphere"], "`walls[0].shape`: unknown name \"sphere\"; allowed: \"half-space\", \"cuboid\", \"cylinder\", \"mesh\""),
+        (&["walls[1].contact=glue"], "`walls[1].contact`: unknown name \"glue\"; allowed: \"slip\", \"stick\""),
+        (&["walls[0].position=[0.0, 0.01, 0.0]"], "`walls[0]`: `bottom` overlaps the initial fill: 360 particles start inside it"),
+        (&["walls[1].motion=[[0.0, 0.0, 0.0, 0.0]]", "walls[1].velocity=[0.0, 0.0, 0.0]"], "`walls[1]`: give either velocity or motion, not both"),
+        (&["walls[0].radius=1.0"], "`walls[0].radius`: is not used by shape = \"half-space\""),
+    ];
+    for (sets, expected) in cases {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let e = scene::load("couette", &sets).unwrap_err().to_string();
+        assert_eq!(e, expected);
+    }
+}
+
+/// Start-up Couette flow at 20 particles across: the profile is within 2% of the series
+/// solution at t = 0.05, 0.1, 0.2, 0.5 and 1 diffusion times H²/ν. Before about 0.02 H²/ν the
+/// boundary layer √(νt) is thinner than two particle spacings and no particle method resolves it
+/// at this resolution.
+#[test]
+fn couette_start_up_follows_the_series_solution() {
+    let o = run_scene("couette", &[]);
+    let err = column(&o, "profile_error");
+    let t_diff = 0.02f64.powi(2) / (100.0 / 1500.0);
+    for frac in [0.05, 0.1, 0.2, 0.5, 1.0] {
+        let (t, e) = err.iter().min_by(|a, b| (a.0 - frac * t_diff).abs().total_cmp(&(b.0 - frac * t_diff).abs())).unwrap();
+        assert!((t / t_diff - frac).abs() < 0.02, "a history row near {frac} H^2/nu");
+        assert!(*e < 0.02, "profile error {e} at t = {t}");
+    }
+    assert_eq!(o.summary["leaks"], 0);
+    // The wall shear stress at steady state: μU/H on each plate.
+    let forces = o.solver.wall_forces();
+    let expected = 100.0 * 0.001 / 0.02 * 0.006 * 0.006;
+    assert!((forces[0].x / expected - 1.0).abs() < 0.01 && (forces[1].x / expected + 1.0).abs() < 0.01, "{forces:?}");
+}
+
+/// Without hourglass control the corrected gradient cannot see the odd–even velocity mode that
+/// the wall's sudden start excites: pairs of layers move together and the profile is a staircase.
+#[test]
+fn without_hourglass_control_the_couette_profile_is_a_staircase() {
+    let o = run_scene("couette", &["sph.hourglass=0".into()]);
+    let last = column(&o, "profile_error").last().unwrap().1;
+    assert!(last > 0.02, "the zero-energy mode persists: {last}");
+}
+
+#[test]
+fn poiseuille_reaches_the_steady_centerline_velocity() {
+    let o = run_scene("poiseuille", &[]);
+    let err = metric(&o, "centerline_velocity_error");
+    // Mirror ghosts extend the parabola to second order near the walls.
+    assert!(err.abs() < 0.02, "centre-line error {err}");
+    assert_eq!(o.summary["leaks"], 0);
+}
+
+#[test]
+fn hydrostatic_column_carries_its_weight_and_stays_at_rest() {
+    let o = run_scene("hydrostatic", &[]);
+    assert!(metric(&o, "bottom_pressure_error").abs() < 0.02);
+    assert!(metric(&o, "max_speed_over_sqrt_gh") <= 1e-3);
+    assert_eq!(o.summary["leaks"], 0);
+}
