@@ -19,6 +19,7 @@ pub fn columns(setup: &SphSetup) -> Vec<&'static str> {
         Some(ReferenceName::Couette) => c.push("profile_error"),
         Some(ReferenceName::Poiseuille) => c.extend(["centerline_velocity", "profile_error"]),
         Some(ReferenceName::Hydrostatic) => c.push("bottom_pressure"),
+        Some(ReferenceName::Squeeze | ReferenceName::Stefan) => c.extend(["gap", "d1", "d2", "press_force_expected"]),
         None => {}
     }
     c
@@ -39,9 +40,114 @@ pub fn sample(setup: &SphSetup, solver: &Solver) -> Vec<f64> {
                 v.push(ch.profile_error(solver, |y, t| ch.poiseuille(y, t)));
             }
             ReferenceName::Hydrostatic => v.push(ch.bottom_pressure(solver)),
+            ReferenceName::Squeeze | ReferenceName::Stefan => {
+                let sq = Squeeze::of(setup, solver);
+                let (d1, d2) = sq.shape(solver);
+                v.extend([sq.gap(solver.time), d1, d2, sq.force_expected(r, solver.time).unwrap_or(f64::NAN)]);
+            }
         }
     }
     v
+}
+
+/// A disk squeezed between plates closing along z (DESIGN §4).
+pub struct Squeeze {
+    /// Initial gap (the fill height), m.
+    pub h0: f64,
+    /// Initial radius, m.
+    pub r0: f64,
+    /// Closing speed |ḣ|, m/s.
+    pub speed: f64,
+    /// Initial spreads √⟨(x − x̄)²⟩ and √⟨(y − ȳ)²⟩ of the lattice, m.
+    pub spread0: (f64, f64),
+    /// Newtonian viscosity, if the material is Newtonian, Pa·s.
+    pub mu: Option<f64>,
+}
+
+fn spreads(x: &[DVec3], m: Option<&[f64]>) -> (f64, f64) {
+    let w = |i: usize| m.map_or(1.0, |m| m[i]);
+    let total: f64 = (0..x.len()).map(w).sum();
+    let mean = (0..x.len()).fold(DVec3::ZERO, |a, i| a + x[i] * w(i)) / total;
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for i in 0..x.len() {
+        let d = x[i] - mean;
+        sx += w(i) * d.x * d.x;
+        sy += w(i) * d.y * d.y;
+    }
+    ((sx / total).sqrt(), (sy / total).sqrt())
+}
+
+impl Squeeze {
+    pub fn of(setup: &SphSetup, solver: &Solver) -> Squeeze {
+        let (h0, r0) = match setup.fill {
+            crate::scene::Fill::Cylinder { radius, height, .. } => (height, radius),
+            crate::scene::Fill::Box { min, max } => (max.z - min.z, 0.5 * (max.x - min.x)),
+        };
+        let speed = solver.walls.iter().map(|w| w.velocity(0.0).z.abs()).fold(0.0, f64::max);
+        let lattice = crate::sph::setup::lattice(&setup.fill, &setup.domain, setup.dx);
+        let mu = match solver.material.viscosity {
+            crate::material::Viscosity::Newtonian(n) => Some(n.viscosity),
+            crate::material::Viscosity::Anisotropic(_) => None,
+        };
+        Squeeze { h0, r0, speed, spread0: spreads(&lattice, None), mu }
+    }
+
+    pub fn gap(&self, t: f64) -> f64 {
+        self.h0 - self.speed * t
+    }
+
+    /// D1, D2 relative to their initial values (the homogeneous deformation scales the spreads
+    /// exactly).
+    pub fn shape(&self, solver: &Solver) -> (f64, f64) {
+        let (sx, sy) = spreads(&solver.particles.x, Some(&solver.particles.m));
+        (sx / self.spread0.0, sy / self.spread0.1)
+    }
+
+    /// The press force expected for a Newtonian fluid, N: lubricated 3μ(|ḣ|/h)πR², Stefan
+    /// 3πμR⁴|ḣ|/(2h³), with R² = R0² h0/h (volume conservation).
+    pub fn force_expected(&self, kind: ReferenceName, t: f64) -> Option<f64> {
+        let mu = self.mu?;
+        let h = self.gap(t);
+        let r2 = self.r0 * self.r0 * self.h0 / h;
+        Some(match kind {
+            ReferenceName::Stefan => 3.0 * PI * mu * r2 * r2 * self.speed / (2.0 * h * h * h),
+            _ => 3.0 * mu * self.speed / h * PI * r2,
+        })
+    }
+}
+
+/// The exact homogeneous lubricated squeeze (DESIGN §4): D = diag(r1, r2, −(r1 + r2)) with
+/// τ11 = τ22 at every instant, fibers moved affinely, integrated in s = ln(h0/h) with the
+/// midpoint rule. Returns (D1/D1₀, D2/D2₀) at h0/h. The stress is the material module's.
+pub fn squeeze_shape(law: &crate::material::Viscosity, population: &crate::material::FiberPopulation, h0_over_h: f64) -> (f64, f64) {
+    let steps = 4000;
+    let ds = h0_over_h.ln() / steps as f64;
+    let mut pop = population.clone();
+    let (mut l1, mut l2) = (0.0, 0.0);
+    let rates = |p: &crate::material::FiberPopulation| -> (f64, f64) {
+        // τ11 − τ22 is linear in (r1, r2): α r1 + β r2 = 0 with r1 + r2 = 1.
+        let diff = |d: Sym3| {
+            let t = law.stress(p.view(), d);
+            t.xx - t.yy
+        };
+        let a = diff(Sym3::new(1.0, 0.0, -1.0, 0.0, 0.0, 0.0));
+        let b = diff(Sym3::new(0.0, 1.0, -1.0, 0.0, 0.0, 0.0));
+        if (b - a).abs() < 1e-300 {
+            (0.5, 0.5)
+        } else {
+            (b / (b - a), -a / (b - a))
+        }
+    };
+    for _ in 0..steps {
+        let (r1, r2) = rates(&pop);
+        let mut mid = pop.clone();
+        mid.apply_affine(&glam::DMat3::from_diagonal(DVec3::new((r1 * ds / 2.0).exp(), (r2 * ds / 2.0).exp(), (-ds / 2.0).exp())));
+        let (m1, m2) = rates(&mid);
+        l1 += m1 * ds;
+        l2 += m2 * ds;
+        pop.apply_affine(&glam::DMat3::from_diagonal(DVec3::new((m1 * ds).exp(), (m2 * ds).exp(), (-ds).exp())));
+    }
+    (l1.exp(), l2.exp())
 }
 
 /// A plane channel between y = y0 and y = y0 + height (the fill box), with the series solutions
@@ -328,6 +434,25 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
                 m.insert("centerline_velocity_expected".into(), json!(expected));
                 m.insert("centerline_velocity_error".into(), json!(got.map(|u| u / expected - 1.0)));
                 m.insert("profile_error".into(), json!(last("profile_error")));
+            }
+            ReferenceName::Squeeze | ReferenceName::Stefan => {
+                let sq = Squeeze::of(setup, solver);
+                let h0h = sq.h0 / sq.gap(solver.time);
+                let (d1, d2) = (last("d1"), last("d2"));
+                let ratio = d1.zip(d2).map(|(a, b)| a / b);
+                m.insert("h0_over_h".into(), json!(h0h));
+                m.insert("d1_over_d2".into(), json!(ratio));
+                if r == ReferenceName::Squeeze {
+                    let pop = scene.fibers.as_ref().map(|f| f.population.clone()).unwrap_or_else(|| crate::material::FiberPopulation::single(DVec3::X));
+                    let (e1, e2) = squeeze_shape(&scene.material.viscosity, &pop, h0h);
+                    m.insert("d1_over_d2_exact".into(), json!(e1 / e2));
+                    m.insert("d1_over_d2_error".into(), json!(ratio.map(|x| x / (e1 / e2) - 1.0)));
+                }
+                let fe = sq.force_expected(r, solver.time);
+                let f = crate::sph::run::press_force(solver);
+                m.insert("press_force".into(), json!(f));
+                m.insert("press_force_expected".into(), json!(fe));
+                m.insert("press_force_error".into(), json!(fe.map(|e| f / e - 1.0)));
             }
             ReferenceName::Hydrostatic => {
                 let g = -ch.g.y;

@@ -28,6 +28,7 @@ pub const SCENES: &[Builtin] = &[
     scene!("couette", "sph/couette.toml"),
     scene!("poiseuille", "sph/poiseuille.toml"),
     scene!("hydrostatic", "sph/hydrostatic.toml"),
+    scene!("squeeze-flow", "sph/squeeze-flow.toml"),
 ];
 
 pub fn find(name: &str) -> Option<&'static Builtin> {

@@ -9,7 +9,7 @@ mod validate;
 use crate::error::{Error, Result};
 use std::path::Path;
 
-pub use validate::{DEFAULT_HOURGLASS, ElementSetup, FiberSetup, Fill, Initial, Loading, Scene, SceneSetup, Segment, SphSetup};
+pub use validate::{planar_midpoints, RandomPlanar, DEFAULT_HOURGLASS, ElementSetup, FiberSetup, Fill, Initial, Loading, Scene, SceneSetup, Segment, SphSetup};
 
 /// Where a scene came from.
 #[derive(Debug, Clone, PartialEq)]

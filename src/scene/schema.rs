@@ -45,6 +45,17 @@ pub struct SceneFile {
     /// `[reference]`: the exact solution the scene is checked against.
     #[serde(default)]
     pub reference: Option<ReferenceFile>,
+    /// `[squeeze]`: the end point of a squeeze between plates.
+    #[serde(default)]
+    pub squeeze: Option<SqueezeFile>,
+}
+
+/// `[squeeze]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SqueezeFile {
+    /// The run ends when h0/h reaches this value (> 1), h the gap between the plates.
+    pub h0_over_h: f64,
 }
 
 /// Viscous law names.
@@ -81,13 +92,38 @@ pub struct MaterialFile {
 #[serde(deny_unknown_fields)]
 pub struct FibersFile {
     /// Fiber directions (any non-zero length; normalised on load).
-    pub directions: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub directions: Option<Vec<Vec<f64>>>,
+    /// A generated population instead of `directions`: `planar-uniform` (in the x1–x2 plane,
+    /// symmetric about x1).
+    #[serde(default)]
+    pub distribution: Option<DistributionName>,
+    /// Half opening angle θ of `planar-uniform`, degrees, 0 < θ ≤ 90.
+    #[serde(default)]
+    pub half_angle_deg: Option<f64>,
+    /// Fibers per particle of `planar-uniform`.
+    #[serde(default)]
+    pub count: Option<i64>,
+    /// false (default): the midpoint angles −θ + (k + ½)·2θ/count for every particle; true: each
+    /// particle draws its own angles uniformly in [−θ, θ] (seeded).
+    #[serde(default)]
+    pub random: Option<bool>,
+    /// Seed of `random` (default 1).
+    #[serde(default)]
+    pub seed: Option<i64>,
     /// Volume weights, one per direction, positive; normalised to sum one. Default: equal.
     #[serde(default)]
     pub weights: Option<Vec<f64>>,
     /// `affine` (default) or `frozen`.
     #[serde(default)]
     pub update: Option<crate::material::FiberUpdate>,
+}
+
+/// Generated fiber distributions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DistributionName {
+    PlanarUniform,
 }
 
 /// Stress update names.
@@ -222,8 +258,9 @@ pub struct SphFile {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TimeFile {
-    /// End time, s.
-    pub end: f64,
+    /// End time, s (derived from `squeeze.h0_over_h` in squeeze scenes).
+    #[serde(default)]
+    pub end: Option<f64>,
     /// `"auto"` (default) or a fixed step in seconds.
     #[serde(default)]
     pub dt: Option<toml::Value>,
@@ -348,6 +385,11 @@ pub enum ReferenceName {
     Poiseuille,
     /// A column at rest under gravity along −y on a wall at y = min.
     Hydrostatic,
+    /// Lubricated (slip) squeeze flow of a disk between plates closing along z: D1/D2 against
+    /// the exact homogeneous solution, press force 3μ(|ḣ|/h)πR² for a Newtonian fluid.
+    Squeeze,
+    /// Squeeze flow between stick plates: Stefan's force 3πμR⁴|ḣ|/(2h³).
+    Stefan,
 }
 
 /// `[reference]`.

@@ -43,8 +43,33 @@ pub struct Scene {
 
 #[derive(Debug, Clone)]
 pub struct FiberSetup {
+    /// The population of every particle (for a random distribution: the midpoint population,
+    /// used by reports and references).
     pub population: FiberPopulation,
     pub update: FiberUpdate,
+    /// Each particle draws its own planar angles.
+    pub random: Option<RandomPlanar>,
+}
+
+/// A per-particle random planar population: `count` angles uniform in [−θ, θ] from x1 in the
+/// x1–x2 plane, equal weights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RandomPlanar {
+    /// θ, rad.
+    pub half_angle: f64,
+    pub count: usize,
+    pub seed: u64,
+}
+
+/// The planar midpoint population: angles −θ + (k + ½)·2θ/count, k = 0…count−1, equal weights.
+pub fn planar_midpoints(half_angle: f64, count: usize) -> FiberPopulation {
+    let dirs = (0..count)
+        .map(|k| {
+            let a = -half_angle + (k as f64 + 0.5) * 2.0 * half_angle / count as f64;
+            DVec3::new(a.cos(), a.sin(), 0.0)
+        })
+        .collect();
+    FiberPopulation::new(dirs, vec![1.0; count])
 }
 
 #[derive(Debug, Clone)]
@@ -130,6 +155,7 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                 ("output", file.output.is_some()),
                 ("walls", !file.walls.is_empty()),
                 ("reference", file.reference.is_some()),
+                ("squeeze", file.squeeze.is_some()),
             ] {
                 if present {
                     return Err(Error::invalid(key, "is only for kind = \"sph\" scenes"));
@@ -242,28 +268,78 @@ fn fibers(
         }
         return Ok(None);
     };
-    if f.directions.is_empty() {
-        return Err(Error::invalid("fibers.directions", "needs at least one direction"));
-    }
-    let dirs = f
-        .directions
-        .iter()
-        .enumerate()
-        .map(|(i, d)| unit(&format!("fibers.directions[{i}]"), d))
-        .collect::<Result<Vec<_>>>()?;
-    let weights = match &f.weights {
-        None => vec![1.0; dirs.len()],
-        Some(w) => {
-            if w.len() != dirs.len() {
-                return Err(Error::invalid(
-                    "fibers.weights",
-                    format!("needs one weight per direction: {} weights for {} directions (set both, or leave weights out for equal weights)", w.len(), dirs.len()),
-                ));
+    let mut random = None;
+    let (dirs, weights) = match (&f.directions, f.distribution) {
+        (Some(_), Some(_)) => {
+            return Err(Error::invalid("fibers", "give either directions or distribution, not both"));
+        }
+        (None, None) => {
+            return Err(Error::MissingKey {
+                path: "fibers.directions".into(),
+                why: " (or fibers.distribution = \"planar-uniform\")".into(),
+            })
+        }
+        (None, Some(schema::DistributionName::PlanarUniform)) => {
+            if f.weights.is_some() {
+                return Err(Error::invalid("fibers.weights", "is not used by a generated distribution (weights are equal)"));
             }
-            for (i, &x) in w.iter().enumerate() {
-                positive(&format!("fibers.weights[{i}]"), x, "(weights are normalised to sum 1)")?;
+            let theta = *f.half_angle_deg.as_ref().ok_or_else(|| Error::MissingKey {
+                path: "fibers.half_angle_deg".into(),
+                why: " (degrees, required by distribution = \"planar-uniform\")".into(),
+            })?;
+            if !(theta > 0.0 && theta <= 90.0) {
+                return Err(Error::range("fibers.half_angle_deg", theta, "0 < half_angle_deg <= 90"));
             }
-            w.clone()
+            let count = f.count.unwrap_or(8);
+            if !(1..=256).contains(&count) {
+                return Err(Error::range("fibers.count", count as f64, "1 <= count <= 256"));
+            }
+            let seed = f.seed.unwrap_or(1);
+            if seed < 0 {
+                return Err(Error::range("fibers.seed", seed as f64, "a whole number >= 0"));
+            }
+            if f.random.unwrap_or(false) {
+                random = Some(RandomPlanar { half_angle: theta.to_radians(), count: count as usize, seed: seed as u64 });
+            }
+            let p = planar_midpoints(theta.to_radians(), count as usize);
+            (p.directions, p.weights)
+        }
+        (Some(directions), None) => {
+            for key in ["half_angle_deg", "count", "random", "seed"] {
+                let present = match key {
+                    "half_angle_deg" => f.half_angle_deg.is_some(),
+                    "count" => f.count.is_some(),
+                    "random" => f.random.is_some(),
+                    _ => f.seed.is_some(),
+                };
+                if present {
+                    return Err(Error::invalid(format!("fibers.{key}"), "needs distribution = \"planar-uniform\""));
+                }
+            }
+            if directions.is_empty() {
+                return Err(Error::invalid("fibers.directions", "needs at least one direction"));
+            }
+            let dirs = directions
+                .iter()
+                .enumerate()
+                .map(|(i, d)| unit(&format!("fibers.directions[{i}]"), d))
+                .collect::<Result<Vec<_>>>()?;
+            let weights = match &f.weights {
+                None => vec![1.0; dirs.len()],
+                Some(w) => {
+                    if w.len() != dirs.len() {
+                        return Err(Error::invalid(
+                            "fibers.weights",
+                            format!("needs one weight per direction: {} weights for {} directions (set both, or leave weights out for equal weights)", w.len(), dirs.len()),
+                        ));
+                    }
+                    for (i, &x) in w.iter().enumerate() {
+                        positive(&format!("fibers.weights[{i}]"), x, "(weights are normalised to sum 1)")?;
+                    }
+                    w.clone()
+                }
+            };
+            (dirs, weights)
         }
     };
     if !law.uses_fibers() {
@@ -273,6 +349,7 @@ fn fibers(
     Ok(Some(FiberSetup {
         population: FiberPopulation::new(dirs, weights),
         update: f.update.unwrap_or(FiberUpdate::Affine),
+        random,
     }))
 }
 
@@ -634,7 +711,34 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         ));
     }
 
-    let end = finite_positive("time.end", tf.end, "s")?;
+    // A squeeze ends at a gap ratio: the closing speed of the moving plate gives the time.
+    let end = match (&file.squeeze, tf.end) {
+        (Some(_), Some(_)) => {
+            return Err(Error::invalid("time.end", "is derived from squeeze.h0_over_h in a squeeze scene; set one of them"))
+        }
+        (None, None) => return Err(Error::MissingKey { path: "time.end".into(), why: " (s)".into() }),
+        (None, Some(e)) => finite_positive("time.end", e, "s")?,
+        (Some(sq), None) => {
+            let r = sq.h0_over_h;
+            if !(r > 1.0 && r <= 20.0) {
+                return Err(Error::range("squeeze.h0_over_h", r, "1 < h0_over_h <= 20"));
+            }
+            let h0 = match fill {
+                Fill::Cylinder { height, .. } => height,
+                Fill::Box { min, max } => max.z - min.z,
+            };
+            let speed = file
+                .walls
+                .iter()
+                .filter_map(|w| w.velocity.as_ref())
+                .map(|v| v.get(2).copied().unwrap_or(0.0).abs())
+                .fold(0.0, f64::max);
+            if speed <= 0.0 {
+                return Err(Error::invalid("squeeze", "needs a wall with a constant velocity along z (the moving plate)"));
+            }
+            h0 * (1.0 - 1.0 / r) / speed
+        }
+    };
     let fixed_dt = match &tf.dt {
         None => None,
         Some(toml::Value::String(s)) if s == "auto" => None,
@@ -702,8 +806,16 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         }
     }
     let reference = file.reference.as_ref().map(|r| r.kind);
-    if reference.is_some() && !matches!(fill, Fill::Box { .. }) {
-        return Err(Error::invalid("reference.kind", "the channel references need shape = \"box\""));
+    match reference {
+        Some(schema::ReferenceName::Squeeze | schema::ReferenceName::Stefan) => {
+            if !matches!(fill, Fill::Cylinder { .. }) || file.squeeze.is_none() {
+                return Err(Error::invalid("reference.kind", "the squeeze references need shape = \"cylinder\" and a [squeeze] table"));
+            }
+        }
+        Some(_) if !matches!(fill, Fill::Box { .. }) => {
+            return Err(Error::invalid("reference.kind", "the channel references need shape = \"box\""));
+        }
+        _ => {}
     }
     Ok(SphSetup {
         reference,

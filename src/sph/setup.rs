@@ -86,8 +86,17 @@ pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
             let np = f.population.len();
             let mut d = Vec::with_capacity(n * np);
             let mut ww = Vec::with_capacity(n * np);
+            let mut rng = f.random.map(|r| (r, rand_chacha::ChaCha8Rng::seed_from_u64(r.seed)));
             for _ in 0..n {
-                d.extend_from_slice(&f.population.directions);
+                match rng.as_mut() {
+                    Some((r, g)) => {
+                        for _ in 0..r.count {
+                            let a: f64 = g.random_range(-r.half_angle..=r.half_angle);
+                            d.push(DVec3::new(a.cos(), a.sin(), 0.0));
+                        }
+                    }
+                    None => d.extend_from_slice(&f.population.directions),
+                }
                 ww.extend_from_slice(&f.population.weights);
             }
             (np, d, ww)

@@ -666,14 +666,15 @@ impl Solver {
                         continue;
                     }
                     let src = gh.src[k] as usize;
-                    let grad = r * K::f(r2.sqrt(), h);
+                    let fr = K::f(r2.sqrt(), h);
+                    let grad = r * fr;
                     let gt = (bi + gh.b[k]) * (0.5 * grad);
                     // Force on particle i from the ghost; the wall takes the opposite.
                     let mut fi = (si + gh.s[k]).mul_vec(gt) * (m[src] * m[i]);
                     if c_hg > 0.0 {
                         let resid = (gh.v[k] - v[i]) + (lgrad[i] + gh.l[k]) * (r * 0.5);
                         let mu = 0.25 * c_hg * lam[i] + 0.5 * gh.mu_hg[k];
-                        fi += resid * (-2.0 * mu * m[src] * m[i] / (rho[i] * rho[src]) * K::f(r2.sqrt(), h));
+                        fi += resid * (-2.0 * mu * m[src] * m[i] / (rho[i] * rho[src]) * fr);
                     }
                     f[gh.wall[k] as usize] -= fi;
                 }
@@ -689,7 +690,8 @@ impl Solver {
                 if r2 >= r2max {
                     continue;
                 }
-                let grad = r * K::f(r2.sqrt(), h);
+                let fr = K::f(r2.sqrt(), h);
+                let grad = r * fr;
                 let gt = (bi + b[j]) * (0.5 * grad);
                 sum += (si + s[j]).mul_vec(gt) * m[j];
                 if c_hg > 0.0 {
@@ -698,7 +700,7 @@ impl Solver {
                     // zero for linear fields, it damps the modes the gradient cannot see.
                     let resid = (v[j] - vi) + (lgrad[i] + lgrad[j]) * (r * 0.5);
                     let mu = 0.25 * c_hg * (lam[i] + lam[j]);
-                    sum += resid * (-2.0 * mu * m[j] / (rho[i] * rho[j]) * K::f(r2.sqrt(), h));
+                    sum += resid * (-2.0 * mu * m[j] / (rho[i] * rho[j]) * fr);
                 }
                 if alpha > 0.0 {
                     let vr = (vi - v[j]).dot(r);
