@@ -162,3 +162,38 @@ fn hydrostatic_column_carries_its_weight_and_stays_at_rest() {
     assert!(metric(&o, "max_speed_over_sqrt_gh") <= 1e-3);
     assert_eq!(o.summary["leaks"], 0);
 }
+
+fn squeeze(sets: &[&str]) -> RunOutcome {
+    run_scene("squeeze-flow", &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+}
+
+/// Lubricated squeeze to h0/h = 2 with planar fibers within ±30°: D1/D2 within 3% of the
+/// exact homogeneous solution for η11/η12 = 10 and 100 (measured 0.7% and 1.7%).
+#[test]
+fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
+    for sets in [vec![], vec!["material.eta11=1000", "time.mass_scaling=100", "material.bulk_modulus=1e5"]] {
+        let o = squeeze(&sets);
+        assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);
+        let (got, exact) = (metric(&o, "d1_over_d2"), metric(&o, "d1_over_d2_exact"));
+        assert!(exact < 0.6, "the fibers must make the shape eccentric: {exact}");
+        assert!((got / exact - 1.0).abs() < 0.03, "{sets:?}: D1/D2 {got} vs {exact}");
+        assert_eq!(o.summary["leaks"], 0);
+    }
+}
+
+/// A Newtonian disk stays round (D1/D2 = 1 within 1%) and the plates carry 3μ(|ḣ|/h)πR²:
+/// within 5% at the end and on average over h0/h = 1.1…2 (measured +3.6%: four particles across
+/// the gap). Not asserted pointwise: near h0/h ≈ 1.2, as the particle layers are compressed to
+/// 0.83 dx, the force shows transient spikes of up to +14% (an open problem, see the README).
+#[test]
+fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
+    let o = squeeze(&["material.model=newtonian", "material.viscosity=10"]);
+    assert!((metric(&o, "d1_over_d2") - 1.0).abs() < 0.01);
+    let (f, fe) = (column(&o, "press_force_expected"), o.history.iter().map(|r| r.press_force).collect::<Vec<_>>());
+    let gap = column(&o, "gap");
+    let dev: Vec<f64> = f.iter().zip(&fe).zip(&gap).filter(|(_, (_, h))| 0.004 / h >= 1.1).map(|(((_, e), g), _)| g / e - 1.0).collect();
+    assert!(dev.len() > 100);
+    let mean = dev.iter().sum::<f64>() / dev.len() as f64;
+    assert!(mean.abs() < 0.05, "mean press-force deviation {mean}");
+    assert!(metric(&o, "press_force_error").abs() < 0.05, "final press force error {}", metric(&o, "press_force_error"));
+}

@@ -225,7 +225,20 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     let extra = columns.iter().enumerate().map(|(k, n)| (*n, history.iter().map(|r| r.extra[k]).collect())).collect();
     let vmax: Vec<f64> = history.iter().map(|r| r.max_speed).collect();
     let series = analysis::Series { time: &time, kinetic_energy: &ke, max_speed: &vmax, momentum: &mom, momentum_scale, extra };
-    let metrics = analysis::metrics(scene, &setup, &solver, &series);
+    let mut metrics = analysis::metrics(scene, &setup, &solver, &series);
+    // The inertia monitor: kinetic energy against the viscous work done so far (trapezoid over
+    // the history rows), the largest value after the first tenth of the run (before that the
+    // work is still near zero); mass scaling is acceptable while this stays small.
+    let mut work = 0.0;
+    let mut ratio = 0.0f64;
+    for w in history.windows(2) {
+        work += 0.5 * (w[0].viscous_power + w[1].viscous_power) * (w[1].time - w[0].time);
+        if work > 0.0 && w[1].time >= 0.1 * end {
+            ratio = ratio.max(w[1].kinetic_energy / work);
+        }
+    }
+    metrics.insert("viscous_work".into(), json!(work));
+    metrics.insert("kinetic_to_viscous".into(), json!(ratio));
     let binding = binding_counts.iter().max_by_key(|(_, c)| *c).map_or(pf.binding_limit, |(n, _)| *n);
     let volume_error_max = history.iter().map(|r| r.volume_error.abs()).fold(0.0, f64::max);
     let resolved: toml::Table = toml::from_str(&scene.resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?;
