@@ -52,6 +52,10 @@ enum Command {
         /// Print nothing but warnings and errors.
         #[arg(long)]
         quiet: bool,
+        /// For squeeze scenes: draw D1/D2 against h0/h with the exact homogeneous solution and
+        /// Ericsson's relation (PNG).
+        #[arg(long, value_name = "FILE.png")]
+        plot: Option<PathBuf>,
     },
     /// Particle-throughput benchmark on a periodic box.
     Bench {
@@ -195,12 +199,21 @@ fn run(cli: Cli) -> Result<()> {
             println!("ok");
             Ok(())
         }
-        Command::Run { scene, out, threads, quiet } => {
+        Command::Run { scene, out, threads, quiet, plot } => {
             let s = load(&scene, quiet)?;
-            fibersph::sph::setup::sph_setup(&s)?;
+            let setup = fibersph::sph::setup::sph_setup(&s)?;
+            if plot.is_some() && setup.reference != Some(fibersph::scene::schema::ReferenceName::Squeeze) {
+                return Err(Error::Usage("--plot draws squeeze scenes (reference.kind = \"squeeze\")".into()));
+            }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(sanitize(&s.name)));
             let opts = fibersph::sph::run::RunOptions { out: Some(out), quiet, threads: threads.unwrap_or(0) };
-            fibersph::sph::run::run(&s, &opts)?;
+            let o = fibersph::sph::run::run(&s, &opts)?;
+            if let Some(path) = plot {
+                fibersph::analysis::squeeze_chart(&s, &o, &path)?;
+                if !quiet {
+                    println!("wrote {}", path.display());
+                }
+            }
             Ok(())
         }
         Command::Bench { particles, steps, model, fibers, kernel, h_factor, threads, json } => {

@@ -477,3 +477,42 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
     m.insert("momentum_scale".into(), json!(s.momentum_scale));
     m
 }
+
+/// Draws D1/D2 against h0/h for a squeeze run: the particles, the exact homogeneous solution
+/// for the scene's viscosities, and Ericsson's relation (the limit η11 → ∞, taken at
+/// η11 = 1e4·η12, where the shape has converged to the limit; DESIGN §4).
+pub fn squeeze_chart(scene: &Scene, run: &crate::sph::run::RunOutcome, path: &std::path::Path) -> crate::Result<()> {
+    use crate::output::plot::{xy_chart, Curve};
+    use plotters::style::RGBColor;
+    let col = |name: &str| run.columns.iter().position(|c| *c == name);
+    let (Some(kg), Some(k1), Some(k2)) = (col("gap"), col("d1"), col("d2")) else {
+        return Err(crate::Error::Usage("--plot needs a squeeze run".into()));
+    };
+    let h0 = run.history[0].extra[kg];
+    let sph: Vec<(f64, f64)> = run.history.iter().map(|r| (h0 / r.extra[kg], r.extra[k1] / r.extra[k2])).collect();
+    let pop = scene.fibers.as_ref().map(|f| f.population.clone()).unwrap_or_else(|| crate::material::FiberPopulation::single(DVec3::X));
+    let end = sph.last().map_or(2.0, |p| p.0);
+    let grid: Vec<f64> = (0..=40).map(|k| 1.0 + (end - 1.0) * k as f64 / 40.0).collect();
+    let curve = |law: &crate::material::Viscosity| -> Vec<(f64, f64)> {
+        grid.iter().map(|&r| {
+            let (a, b) = squeeze_shape(law, &pop, r);
+            (r, a / b)
+        }).collect()
+    };
+    let mut curves = vec![
+        Curve { label: "fibersph (SPH)".into(), color: RGBColor(0, 0, 200), points: sph, markers: true },
+        Curve { label: "exact homogeneous solution".into(), color: RGBColor(200, 0, 0), points: curve(&scene.material.viscosity), markers: false },
+    ];
+    if let crate::material::Viscosity::Anisotropic(a) = scene.material.viscosity {
+        if let Ok(stiff) = crate::material::Anisotropic::new(1e4 * a.eta12, a.eta22.min(3.9e4 * a.eta12), a.eta12) {
+            curves.push(Curve {
+                label: "Ericsson (η11 → ∞)".into(),
+                color: RGBColor(0, 140, 0),
+                points: curve(&crate::material::Viscosity::Anisotropic(stiff)),
+                markers: false,
+            });
+        }
+    }
+    let title = format!("lubricated squeeze: {}", scene.name);
+    xy_chart(path, &title, "h0/h", "D1/D2", &curves)
+}

@@ -145,3 +145,66 @@ type Component = fn(&crate::material::Sym3) -> f64;
 fn palette_color(p: &[RGBColor], i: usize) -> RGBColor {
     p[i % p.len()]
 }
+
+/// One curve of a chart: label, colour and points.
+pub struct Curve {
+    pub label: String,
+    pub color: RGBColor,
+    pub points: Vec<(f64, f64)>,
+    /// Draw markers instead of a line.
+    pub markers: bool,
+}
+
+/// A single x–y chart with a legend (PNG).
+pub fn xy_chart(path: &Path, title: &str, x_desc: &str, y_desc: &str, curves: &[Curve]) -> Result<()> {
+    register_font();
+    let err = |e: String| Error::Plot { path: path.to_path_buf(), message: e };
+    let tmp = super::temp_path(path).with_extension("png");
+    {
+        let root = BitMapBackend::new(&tmp, (900, 640)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        let (x0, x1) = range_of(curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)));
+        let (y0, y1) = range_of(curves.iter().flat_map(|c| c.points.iter().map(|p| p.1)));
+        let mut chart = ChartBuilder::on(&root)
+            .margin(20)
+            .caption(title, (FONT, 22))
+            .x_label_area_size(50)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(|e| err(e.to_string()))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        for c in curves {
+            let color = c.color;
+            if c.markers {
+                chart
+                    .draw_series(c.points.iter().map(|p| Circle::new(*p, 3, color.filled())))
+                    .map_err(|e| err(e.to_string()))?
+                    .label(c.label.clone())
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+            } else {
+                chart
+                    .draw_series(LineSeries::new(c.points.clone(), color.stroke_width(2)))
+                    .map_err(|e| err(e.to_string()))?
+                    .label(c.label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 15))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        root.present().map_err(|e| err(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
