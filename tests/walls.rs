@@ -21,7 +21,16 @@ fn metric(o: &RunOutcome, key: &str) -> f64 {
 }
 
 fn wall(geometry: walls::Geometry, fluid_inside: bool, position: DVec3, rotation: DQuat) -> Wall {
-    Wall { name: "w".into(), geometry, fluid_inside, position, rotation, motion: Motion::Static, contact: ContactLaw::Stick }
+    Wall {
+        name: "w".into(),
+        geometry,
+        fluid_inside,
+        position,
+        rotation,
+        motion: Motion::Static,
+        contact: ContactLaw::Stick,
+        force_state: Default::default(),
+    }
 }
 
 #[test]
@@ -84,7 +93,7 @@ fn closed_stl_meshes_load_and_open_ones_are_named_errors() {
     let dir = tempfile::tempdir().unwrap();
     let good = dir.path().join("cube.stl");
     write_cube_stl(&good, false);
-    let g = walls::mesh_from_stl(&good, "walls[0].file").unwrap();
+    let g = walls::mesh_from_stl(&good, "walls[0].file", "cube.stl").unwrap();
     let container = wall(g, true, DVec3::ZERO, DQuat::IDENTITY);
     let pr = container.probe(DVec3::new(0.5, 0.5, 0.25), 0.0);
     assert!((pr.distance - 0.25).abs() < 1e-6 && (pr.normal - DVec3::Z).length() < 1e-6, "{pr:?}");
@@ -92,21 +101,21 @@ fn closed_stl_meshes_load_and_open_ones_are_named_errors() {
 
     let open = dir.path().join("open.stl");
     write_cube_stl(&open, true);
-    let e = walls::mesh_from_stl(&open, "walls[0].file").unwrap_err().to_string();
+    let e = walls::mesh_from_stl(&open, "walls[0].file", "open.stl").unwrap_err().to_string();
     assert!(e.contains("`walls[0].file`") && e.contains("not closed"), "{e}");
     let junk = dir.path().join("junk.stl");
     std::fs::write(&junk, b"solid x\nfacet nonsense\n").unwrap();
-    let e = walls::mesh_from_stl(&junk, "walls[0].file").unwrap_err().to_string();
+    let e = walls::mesh_from_stl(&junk, "walls[0].file", "junk.stl").unwrap_err().to_string();
     assert!(e.contains("`walls[0].file`"), "{e}");
 }
 
 #[test]
 fn bad_wall_definitions_are_named_errors() {
     let cases: [(&[&str], &str); 5] = [
-        (&["walls[0].shape=sphere"], "`walls[0].shape`: unknown name \"sphere\"; allowed: \"half-space\", \"cuboid\", \"cylinder\", \"mesh\""),
+        (&["walls[0].shape=sphere"], "`walls[0].shape`: unknown name \"sphere\"; allowed: \"half-space\", \"cuboid\", \"cylinder\", \"mesh\", \"disk-cavity\""),
         (&["walls[1].contact=glue"], "`walls[1].contact`: unknown name \"glue\"; allowed: \"slip\", \"stick\""),
         (&["walls[0].position=[0.0, 0.01, 0.0]"], "`walls[0]`: `bottom` overlaps the initial fill: 360 particles start inside it"),
-        (&["walls[1].motion=[[0.0, 0.0, 0.0, 0.0]]", "walls[1].velocity=[0.0, 0.0, 0.0]"], "`walls[1]`: give either velocity or motion, not both"),
+        (&["walls[1].motion=[[0.0, 0.0, 0.0, 0.0]]", "walls[1].velocity=[0.0, 0.0, 0.0]"], "`walls[1]`: give at most one of velocity, motion and force"),
         (&["walls[0].radius=1.0"], "`walls[0].radius`: is not used by shape = \"half-space\""),
     ];
     for (sets, expected) in cases {
@@ -196,4 +205,64 @@ fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
     let mean = dev.iter().sum::<f64>() / dev.len() as f64;
     assert!(mean.abs() < 0.05, "mean press-force deviation {mean}");
     assert!(metric(&o, "press_force_error").abs() < 0.05, "final press force error {}", metric(&o, "press_force_error"));
+}
+
+#[test]
+fn the_disk_cavity_builder_bounds_cavity_and_reservoir() {
+    // Cavity radius 10, gap 1, reservoir radius 2 and height 5 (any length unit).
+    let mold = wall(walls::disk_cavity(10.0, 1.0, 2.0, 5.0), true, DVec3::ZERO, DQuat::IDENTITY);
+    let p = |x: f64, y: f64, z: f64| mold.probe(DVec3::new(x, y, z), 0.0);
+    // Inside the cavity, nearest the floor.
+    let a = p(5.0, 0.0, 0.25);
+    assert!((a.distance - 0.25).abs() < 1e-12 && (a.normal - DVec3::Z).length() < 1e-12, "{a:?}");
+    // Inside the cavity under the solid lid: the lid is at z = 1.
+    let b = p(0.0, 6.0, 0.8);
+    assert!((b.distance - 0.2).abs() < 1e-12 && (b.normal + DVec3::Z).length() < 1e-12, "{b:?}");
+    // Near the rim the normal points inward (−e_r).
+    let c = p(0.0, -9.7, 0.5);
+    assert!((c.distance - 0.3).abs() < 1e-12 && (c.normal - DVec3::Y).length() < 1e-12, "{c:?}");
+    // In the reservoir near its wall, and above the lid (solid).
+    let d = p(1.5, 0.0, 3.0);
+    assert!((d.distance - 0.5).abs() < 1e-12 && (d.normal + DVec3::X).length() < 1e-12, "{d:?}");
+    assert!(p(5.0, 0.0, 1.5).distance < 0.0);
+    assert!(p(11.0, 0.0, 0.5).distance < 0.0);
+    // The axis is not a surface: a point on it is as far as the nearest real wall.
+    assert!((p(0.0, 0.0, 3.0).distance - 2.0).abs() < 1e-12);
+}
+
+/// A force-controlled plunger on a lubricated Newtonian disk settles at the target force, and
+/// its speed then follows the lubrication law V = F h/(3μπR²), R² = R0²h0/h.
+#[test]
+fn a_force_controlled_plunger_holds_its_target_force() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/sph/squeeze-flow.toml")).unwrap();
+    // The same disk, with the plunger in force control and a fixed end time.
+    let mut t: toml::Table = toml::from_str(&text).unwrap();
+    t.remove("squeeze");
+    t.remove("reference");
+    t.remove("fibers");
+    let mut mat = t["material"].as_table().unwrap().clone();
+    mat.insert("model".into(), "newtonian".into());
+    mat.insert("viscosity".into(), 10.0.into());
+    for k in ["eta11", "eta22", "eta12"] {
+        mat.remove(k);
+    }
+    t.insert("material".into(), toml::Value::Table(mat));
+    t["time"].as_table_mut().unwrap().insert("end".into(), 1.0.into());
+    let walls = t["walls"].as_array_mut().unwrap();
+    let plunger = walls[1].as_table_mut().unwrap();
+    plunger.remove("velocity");
+    let target = 3e-3;
+    plunger.insert("force".into(), toml::Value::Table(toml::from_str(&format!("axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.005")).unwrap()));
+    let s = scene::from_str(&toml::to_string(&t).unwrap(), "force", scene::SceneSource::Builtin("force"), &[]).unwrap();
+    let o = run::run(&s, &RunOptions { out: None, quiet: true, threads: 0 }).unwrap();
+    let last = o.history.last().unwrap();
+    assert!((last.press_force / target - 1.0).abs() < 0.05, "press force {} vs target {target}", last.press_force);
+    let w = &o.solver.walls[1];
+    let h = 0.004 - w.force_state.travel;
+    let r2 = 0.008f64.powi(2) * 0.004 / h;
+    let v_expected = target * h / (3.0 * 10.0 * std::f64::consts::PI * r2);
+    // The lubrication force itself is reproduced to about 4% at this resolution (see the
+    // Newtonian squeeze test), so the speed that holds the target is off by as much.
+    assert!((w.force_state.speed / v_expected - 1.0).abs() < 0.08, "speed {} vs {v_expected}", w.force_state.speed);
+    assert!(w.force_state.travel > 0.0 && o.summary["leaks"] == 0);
 }

@@ -319,6 +319,9 @@ pub enum WallShapeName {
     Cylinder,
     /// A closed triangle mesh from an STL `file`.
     Mesh,
+    /// A center-gated disk mold (fluid inside): cavity `radius` and `gap` on the plane z = 0 of
+    /// the wall's frame, reservoir `gate_radius` and `reservoir_height` above its centre.
+    DiskCavity,
 }
 
 /// Which side of a closed wall holds the fluid.
@@ -361,6 +364,15 @@ pub struct WallFile {
     /// Mesh STL file (ascii or binary), relative to the scene file.
     #[serde(default)]
     pub file: Option<String>,
+    /// Disk-cavity thickness b, m.
+    #[serde(default)]
+    pub gap: Option<f64>,
+    /// Disk-cavity reservoir (gate) radius, m.
+    #[serde(default)]
+    pub gate_radius: Option<f64>,
+    /// Disk-cavity reservoir height above the cavity, m.
+    #[serde(default)]
+    pub reservoir_height: Option<f64>,
     /// `outside` (default) or `inside` for closed shapes.
     #[serde(default)]
     pub fluid: Option<FluidSide>,
@@ -372,6 +384,9 @@ pub struct WallFile {
     /// Displacement table: rows [t, dx, dy, dz] (s, m), times increasing.
     #[serde(default)]
     pub motion: Option<Vec<Vec<f64>>>,
+    /// Force control: `{ axis = [..], target = N, max_speed = m/s }`.
+    #[serde(default)]
+    pub force: Option<ForceFile>,
 }
 
 /// Exact solutions a scene can be checked against.
@@ -397,4 +412,16 @@ pub enum ReferenceName {
 #[serde(deny_unknown_fields)]
 pub struct ReferenceFile {
     pub kind: ReferenceName,
+}
+
+/// `force = { axis, target, max_speed }` of a force-controlled wall.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceFile {
+    /// Direction of motion (normalised).
+    pub axis: Vec<f64>,
+    /// The resisting force to hold, N (> 0).
+    pub target: f64,
+    /// Speed limit, m/s (> 0); the wall starts at this speed.
+    pub max_speed: f64,
 }

@@ -500,10 +500,14 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
             S::Cuboid => "cuboid",
             S::Cylinder => "cylinder",
             S::Mesh => "mesh",
+            S::DiskCavity => "disk-cavity",
         };
         only("normal", f.normal.is_some() && f.shape != S::HalfSpace, shape_name)?;
         only("half_extents", f.half_extents.is_some() && f.shape != S::Cuboid, shape_name)?;
-        only("radius", f.radius.is_some() && f.shape != S::Cylinder, shape_name)?;
+        only("radius", f.radius.is_some() && !matches!(f.shape, S::Cylinder | S::DiskCavity), shape_name)?;
+        only("gap", f.gap.is_some() && f.shape != S::DiskCavity, shape_name)?;
+        only("gate_radius", f.gate_radius.is_some() && f.shape != S::DiskCavity, shape_name)?;
+        only("reservoir_height", f.reservoir_height.is_some() && f.shape != S::DiskCavity, shape_name)?;
         only("half_height", f.half_height.is_some() && f.shape != S::Cylinder, shape_name)?;
         only("file", f.file.is_some() && f.shape != S::Mesh, shape_name)?;
         only("fluid", f.fluid.is_some() && f.shape == S::HalfSpace, shape_name)?;
@@ -524,13 +528,38 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
                 let hh = positive(&format!("{p}.half_height"), *required(&f.half_height, &format!("{p}.half_height"), " (m)")?, "m")?;
                 w::cylinder(r, hh)
             }
+            S::DiskCavity => {
+                let num = |v: &Option<f64>, key: &str| -> Result<f64> {
+                    let x = *required(v, &format!("{p}.{key}"), " (m, required by shape = \"disk-cavity\")")?;
+                    positive(&format!("{p}.{key}"), x, "m")
+                };
+                let radius = num(&f.radius, "radius")?;
+                let gap = num(&f.gap, "gap")?;
+                let gate = num(&f.gate_radius, "gate_radius")?;
+                let reservoir = num(&f.reservoir_height, "reservoir_height")?;
+                if gate >= radius {
+                    return Err(Error::range(format!("{p}.gate_radius"), gate, format!("< radius = {radius} m")));
+                }
+                w::disk_cavity(radius, gap, gate, reservoir)
+            }
             S::Mesh => {
                 let file = required(&f.file, &format!("{p}.file"), " (an STL file, required by shape = \"mesh\")")?;
-                w::mesh_from_stl(&base.join(file), &format!("{p}.file"))?
+                w::mesh_from_stl(&base.join(file), &format!("{p}.file"), file)?
             }
         };
+        let given = [f.velocity.is_some(), f.motion.is_some(), f.force.is_some()].iter().filter(|x| **x).count();
+        if given > 1 {
+            return Err(Error::invalid(p, "give at most one of velocity, motion and force"));
+        }
         let motion = match (&f.velocity, &f.motion) {
-            (Some(_), Some(_)) => return Err(Error::invalid(p, "give either velocity or motion, not both")),
+            (Some(_), Some(_)) => unreachable!("checked above"),
+            (None, None) if f.force.is_some() => {
+                let fc = f.force.as_ref().expect("checked");
+                let axis = unit(&format!("{p}.force.axis"), &fc.axis)?;
+                let target = positive(&format!("{p}.force.target"), fc.target, "N")?;
+                let max_speed = positive(&format!("{p}.force.max_speed"), fc.max_speed, "m/s")?;
+                Motion::Force { axis, target, max_speed }
+            }
             (Some(v), None) => Motion::Velocity(vec3(&format!("{p}.velocity"), v)?),
             (None, Some(rows)) => {
                 let mut table = Vec::with_capacity(rows.len());
@@ -550,10 +579,15 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
             }
             (None, None) => Motion::Static,
         };
+        let mut force_state = w::ForceState::default();
+        if let Motion::Force { max_speed, .. } = motion {
+            force_state.speed = max_speed;
+        }
         out.push(Wall {
+            force_state,
             name,
             geometry,
-            fluid_inside: f.fluid == Some(schema::FluidSide::Inside),
+            fluid_inside: f.fluid == Some(schema::FluidSide::Inside) || f.shape == S::DiskCavity,
             position,
             rotation,
             motion,

@@ -332,7 +332,7 @@ impl Solver {
         self.update_ghost_kinematics();
         self.ghost_lists = neighbors::build_cross_lists(&self.particles.x, &self.ghosts.x, &self.domain, self.list_radius());
         for (w, wall) in self.walls.iter().enumerate() {
-            self.wall_disp_build[w] = wall.motion.displacement(t);
+            self.wall_disp_build[w] = wall.displacement(t);
         }
     }
 
@@ -484,7 +484,7 @@ impl Solver {
             .walls
             .iter()
             .zip(&self.wall_disp_build)
-            .map(|(w, d0)| (w.motion.displacement(self.time) - *d0).length())
+            .map(|(w, d0)| (w.displacement(self.time) - *d0).length())
             .fold(0.0, f64::max);
         if 2.0 * (disp + wall_disp) > self.config.skin {
             let reorder = self.rebuilds_since_reorder + 1 >= self.config.reorder_every;
@@ -504,6 +504,14 @@ impl Solver {
         self.stage_forces();
         self.integrate(info.dt);
         let t0 = Instant::now();
+        if self.walls.iter().any(|w| matches!(w.motion, crate::walls::Motion::Force { .. })) {
+            let forces = self.wall_forces();
+            for (w, f) in self.walls.iter_mut().zip(forces) {
+                if let crate::walls::Motion::Force { axis, .. } = w.motion {
+                    w.control(-f.dot(axis), info.dt);
+                }
+            }
+        }
         self.time += info.dt;
         self.contact(info.dt);
         self.time -= info.dt;

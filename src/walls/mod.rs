@@ -34,6 +34,70 @@ pub enum Geometry {
     /// Axis along the local z axis (parry's y axis, rotated).
     Cylinder(Cylinder),
     Mesh(Box<TriMesh>),
+    /// A solid of revolution about the local z axis: a closed polygon in (r, z) with r ≥ 0, its
+    /// edges on the axis excluded from the surface. The disk-cavity builder makes one.
+    Revolved(Vec<[f64; 2]>),
+}
+
+/// The profile of a center-gated disk mold (fluid inside), revolved about z: a cavity of
+/// radius `radius` and thickness `gap` on z = 0, and a reservoir of radius `gate` and height
+/// `reservoir` above its centre (m).
+pub fn disk_cavity(radius: f64, gap: f64, gate: f64, reservoir: f64) -> Geometry {
+    Geometry::Revolved(vec![
+        [0.0, 0.0],
+        [radius, 0.0],
+        [radius, gap],
+        [gate, gap],
+        [gate, gap + reservoir],
+        [0.0, gap + reservoir],
+    ])
+}
+
+/// Closest point on segment ab to p (2-D).
+fn closest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    [a[0] + t * dx, a[1] + t * dy]
+}
+
+/// Even–odd point-in-polygon test (2-D).
+fn in_polygon(p: [f64; 2], poly: &[[f64; 2]]) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// Local projection onto a revolved profile: (closest surface point, inside the solid of
+/// revolution).
+fn project_revolved(poly: &[[f64; 2]], p: DVec3) -> (DVec3, bool) {
+    let r = (p.x * p.x + p.y * p.y).sqrt();
+    let q = [r, p.z];
+    let mut best = (f64::INFINITY, [0.0, 0.0]);
+    let n = poly.len();
+    for k in 0..n {
+        let (a, b) = (poly[k], poly[(k + 1) % n]);
+        if a[0] == 0.0 && b[0] == 0.0 {
+            continue; // the axis is not a surface
+        }
+        let c = closest_on_segment(q, a, b);
+        let d = (c[0] - q[0]).powi(2) + (c[1] - q[1]).powi(2);
+        if d < best.0 {
+            best = (d, c);
+        }
+    }
+    let er = if r > 0.0 { DVec3::new(p.x / r, p.y / r, 0.0) } else { DVec3::X };
+    let point = er * best.1[0] + DVec3::Z * best.1[1];
+    (point, in_polygon(q, poly))
 }
 
 /// How a wall moves.
@@ -44,6 +108,18 @@ pub enum Motion {
     Velocity(DVec3),
     /// Displacement against time, (s, m), linearly interpolated and held at both ends.
     Table(Vec<(f64, DVec3)>),
+    /// Force control: the wall moves along `axis` at up to `max_speed` (m/s), slowing so that the
+    /// fluid's resistance stays at `target` (N). The solver integrates its state.
+    Force { axis: DVec3, target: f64, max_speed: f64 },
+}
+
+/// The integrated state of a force-controlled wall.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ForceState {
+    /// Distance travelled along the axis, m.
+    pub travel: f64,
+    /// Current speed along the axis, m/s.
+    pub speed: f64,
 }
 
 /// A rigid wall.
@@ -58,6 +134,8 @@ pub struct Wall {
     pub rotation: DQuat,
     pub motion: Motion,
     pub contact: ContactLaw,
+    /// State of a force-controlled wall (unused otherwise).
+    pub force_state: ForceState,
 }
 
 /// The wall seen from a point.
@@ -77,6 +155,7 @@ impl Motion {
         match self {
             Motion::Static => DVec3::ZERO,
             Motion::Velocity(v) => *v * t,
+            Motion::Force { .. } => DVec3::ZERO,
             Motion::Table(rows) => {
                 let first = rows[0];
                 if t <= first.0 {
@@ -99,6 +178,7 @@ impl Motion {
         match self {
             Motion::Static => DVec3::ZERO,
             Motion::Velocity(v) => *v,
+            Motion::Force { .. } => DVec3::ZERO,
             Motion::Table(rows) => {
                 for w in rows.windows(2) {
                     let (a, b) = (w[0], w[1]);
@@ -120,11 +200,35 @@ impl Wall {
             // parry's cylinder axis is y; ours is z.
             rot *= DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2);
         }
-        Pose::from_parts(self.position + self.motion.displacement(t), rot)
+        Pose::from_parts(self.position + self.displacement(t), rot)
     }
 
+    /// Displacement from the t = 0 pose, m.
+    pub fn displacement(&self, t: f64) -> DVec3 {
+        match self.motion {
+            Motion::Force { axis, .. } => axis * self.force_state.travel,
+            _ => self.motion.displacement(t),
+        }
+    }
+
+    /// Velocity, m/s.
     pub fn velocity(&self, t: f64) -> DVec3 {
-        self.motion.velocity(t)
+        match self.motion {
+            Motion::Force { axis, .. } => axis * self.force_state.speed,
+            _ => self.motion.velocity(t),
+        }
+    }
+
+    /// Advances a force-controlled wall by dt given the fluid's resistance `resist` (N, the
+    /// reaction against the axis). The speed follows v ← v·√(target/resist), capped at
+    /// max_speed: a viscous resistance grows with speed, so this settles at the target.
+    pub fn control(&mut self, resist: f64, dt: f64) {
+        if let Motion::Force { target, max_speed, .. } = self.motion {
+            self.force_state.travel += self.force_state.speed * dt;
+            let v = self.force_state.speed;
+            let next = if resist > 0.0 { v * (target / resist).sqrt() } else { max_speed };
+            self.force_state.speed = next.clamp(0.0, max_speed);
+        }
     }
 
     fn project_local(&self, p: DVec3) -> (DVec3, bool) {
@@ -133,6 +237,7 @@ impl Wall {
             Geometry::Cuboid(s) => s.project_local_point(p, false),
             Geometry::Cylinder(s) => s.project_local_point(p, false),
             Geometry::Mesh(s) => s.project_local_point(p, false),
+            Geometry::Revolved(poly) => return project_revolved(poly, p),
         };
         (proj.point, proj.is_inside)
     }
@@ -195,6 +300,8 @@ impl Wall {
             Geometry::Cuboid(s) => s.cast_local_ray(&ray, 1.0, false),
             Geometry::Cylinder(s) => s.cast_local_ray(&ray, 1.0, false),
             Geometry::Mesh(s) => s.cast_local_ray(&ray, 1.0, false),
+            // A revolved profile is thick: a crossing shows as a change of side.
+            Geometry::Revolved(_) => return (self.sd_local(a) > 0.0) != (self.sd_local(b) > 0.0),
         };
         hit.is_some_and(|toi| toi > 0.0 && toi < 1.0)
     }
@@ -211,6 +318,7 @@ pub fn half_space(name: &str, point: DVec3, normal: DVec3, motion: Motion, conta
         rotation: DQuat::IDENTITY,
         motion,
         contact,
+        force_state: ForceState::default(),
     }
 }
 
@@ -229,13 +337,14 @@ pub fn cylinder(radius: f64, half_height: f64) -> Geometry {
     Geometry::Cylinder(Cylinder::new(half_height, radius))
 }
 
-/// A closed, outward-oriented triangle mesh read from an ASCII or binary STL file.
-pub fn mesh_from_stl(path: &std::path::Path, key: &str) -> Result<Geometry> {
-    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+/// A closed, outward-oriented triangle mesh read from an ASCII or binary STL file. Messages
+/// name the file as `shown` (the scene's own spelling).
+pub fn mesh_from_stl(path: &std::path::Path, key: &str, shown: &str) -> Result<Geometry> {
+    let mut f = std::fs::File::open(path).map_err(|e| Error::invalid(key, format!("{shown}: {e}")))?;
     let mesh = stl_io::read_stl(&mut f)
-        .map_err(|e| Error::invalid(key, format!("{}: not a readable STL file: {e}", path.display())))?;
+        .map_err(|e| Error::invalid(key, format!("{}: not a readable STL file: {e}", shown)))?;
     if mesh.faces.is_empty() {
-        return Err(Error::invalid(key, format!("{}: the mesh has no triangles", path.display())));
+        return Err(Error::invalid(key, format!("{}: the mesh has no triangles", shown)));
     }
     let vertices: Vec<DVec3> =
         mesh.vertices.iter().map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect();
@@ -253,10 +362,10 @@ pub fn mesh_from_stl(path: &std::path::Path, key: &str) -> Result<Geometry> {
     if open > 0 {
         return Err(Error::invalid(
             key,
-            format!("{}: the mesh is not closed ({open} edges are not shared by exactly two triangles)", path.display()),
+            format!("{}: the mesh is not closed ({open} edges are not shared by exactly two triangles)", shown),
         ));
     }
     let tm = TriMesh::with_flags(vertices, indices, TriMeshFlags::ORIENTED | TriMeshFlags::MERGE_DUPLICATE_VERTICES)
-        .map_err(|e| Error::invalid(key, format!("{}: {e}", path.display())))?;
+        .map_err(|e| Error::invalid(key, format!("{}: {e}", shown)))?;
     Ok(Geometry::Mesh(Box::new(tm)))
 }
