@@ -20,6 +20,7 @@ pub fn columns(setup: &SphSetup) -> Vec<&'static str> {
         Some(ReferenceName::Poiseuille) => c.extend(["centerline_velocity", "profile_error"]),
         Some(ReferenceName::Hydrostatic) => c.push("bottom_pressure"),
         Some(ReferenceName::Squeeze | ReferenceName::Stefan) => c.extend(["gap", "d1", "d2", "press_force_expected"]),
+        Some(ReferenceName::DiskFill) => c.extend(["fill_fraction", "front_r1", "front_r2", "front_radius_expected"]),
         None => {}
     }
     c
@@ -40,6 +41,11 @@ pub fn sample(setup: &SphSetup, solver: &Solver) -> Vec<f64> {
                 v.push(ch.profile_error(solver, |y, t| ch.poiseuille(y, t)));
             }
             ReferenceName::Hydrostatic => v.push(ch.bottom_pressure(solver)),
+            ReferenceName::DiskFill => {
+                let d = DiskFill::of(solver);
+                let (fill, r1, r2, re) = d.sample(solver);
+                v.extend([fill, r1, r2, re]);
+            }
             ReferenceName::Squeeze | ReferenceName::Stefan => {
                 let sq = Squeeze::of(setup, solver);
                 let (d1, d2) = sq.shape(solver);
@@ -48,6 +54,60 @@ pub fn sample(setup: &SphSetup, solver: &Solver) -> Vec<f64> {
         }
     }
     v
+}
+
+/// A center-gated disk fill (DESIGN §4): the cavity of the disk-cavity wall.
+pub struct DiskFill {
+    pub radius: f64,
+    pub gap: f64,
+    pub gate: f64,
+    pub floor: DVec3,
+    pub dx: f64,
+}
+
+impl DiskFill {
+    pub fn of(solver: &Solver) -> DiskFill {
+        let (radius, gap, gate, floor) = solver.walls.iter().find_map(|w| w.disk_cavity()).unwrap_or((1.0, 1.0, 0.5, DVec3::ZERO));
+        DiskFill { radius, gap, gate, floor, dx: solver.config.h / 1.3 }
+    }
+
+    /// (fill fraction, front radius along x1, along x2, volume-conservation radius) now.
+    /// The fill fraction is the particle volume below the lid outside the gate radius over the
+    /// cavity volume π(R² − r_g²)b; a front radius is the largest |x1| (|x2|) of cavity particles
+    /// within 1.5 dx of the x1 (x2) axis; the volume-conservation radius is
+    /// √(r_g² + V_in/(πb)) with V_in that particle volume.
+    pub fn sample(&self, solver: &Solver) -> (f64, f64, f64, f64) {
+        let p = &solver.particles;
+        let (mut vol, mut r1, mut r2) = (0.0, self.gate, self.gate);
+        let band = 1.5 * self.dx;
+        for i in 0..p.len() {
+            let d = p.x[i] - self.floor;
+            let r = (d.x * d.x + d.y * d.y).sqrt();
+            if d.z < self.gap && r > self.gate {
+                vol += p.m[i] / p.rho[i];
+                if d.y.abs() < band {
+                    r1 = r1.max(d.x.abs());
+                }
+                if d.x.abs() < band {
+                    r2 = r2.max(d.y.abs());
+                }
+            }
+        }
+        let cavity = PI * (self.radius * self.radius - self.gate * self.gate) * self.gap;
+        let expected = (self.gate * self.gate + vol / (PI * self.gap)).sqrt();
+        (vol / cavity, r1, r2, expected)
+    }
+}
+
+/// Linear interpolation of y at the first crossing of x = x0 in a series (NaN if never).
+fn at_crossing(x: &[f64], y: &[f64], x0: f64) -> f64 {
+    for k in 1..x.len() {
+        if x[k - 1] < x0 && x[k] >= x0 {
+            let s = (x0 - x[k - 1]) / (x[k] - x[k - 1]);
+            return y[k - 1] + s * (y[k] - y[k - 1]);
+        }
+    }
+    f64::NAN
 }
 
 /// A disk squeezed between plates closing along z (DESIGN §4).
@@ -69,8 +129,8 @@ fn spreads(x: &[DVec3], m: Option<&[f64]>) -> (f64, f64) {
     let total: f64 = (0..x.len()).map(w).sum();
     let mean = (0..x.len()).fold(DVec3::ZERO, |a, i| a + x[i] * w(i)) / total;
     let (mut sx, mut sy) = (0.0, 0.0);
-    for i in 0..x.len() {
-        let d = x[i] - mean;
+    for (i, xi) in x.iter().enumerate() {
+        let d = *xi - mean;
         sx += w(i) * d.x * d.x;
         sy += w(i) * d.y * d.y;
     }
@@ -299,54 +359,46 @@ pub fn effective_shear_viscosity(scene: &Scene) -> f64 {
 /// lattice of spacing dx: ĝ = Σ sin(k z_o) z_o f(r_o) / Σ z_o² f(r_o) over the lattice offsets o
 /// inside the support (f = (dW/dr)/r). ĝ → k as kh → 0; ĝ < k measures the kernel's smoothing.
 pub fn gradient_symbol(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, k: f64) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    for_lattice_offsets(kernel, h, dx, |o, f| {
+        num += (k * o.z).sin() * o.z * f;
+        den += o.z * o.z * f;
+    });
+    num / den
+}
+
+/// Calls `g(offset, f(|offset|))` for every non-zero offset of a cubic lattice of spacing dx
+/// inside the kernel support 2h (f = (dW/dr)/r).
+fn for_lattice_offsets(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, mut g: impl FnMut(DVec3, f64)) {
     use crate::sph::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
     let f = |r: f64| match kernel {
         KernelName::WendlandC2 => WendlandC2::f(r, h),
         KernelName::CubicSpline => CubicSpline::f(r, h),
     };
     let n = (2.0 * h / dx).ceil() as i64;
-    let (mut num, mut den) = (0.0, 0.0);
     for a in -n..=n {
         for b in -n..=n {
             for c in -n..=n {
                 let o = DVec3::new(a as f64, b as f64, c as f64) * dx;
                 let r = o.length();
-                if r == 0.0 || r >= 2.0 * h {
-                    continue;
+                if r > 0.0 && r < 2.0 * h {
+                    g(o, f(r));
                 }
-                num += (k * o.z).sin() * o.z * f(r);
-                den += o.z * o.z * f(r);
             }
         }
     }
-    num / den
 }
 
 /// The decay rate that hourglass control adds to a sine wave along z on a perfect lattice,
 /// per unit μ_hg/ρ: −Σ 2|f| V [cos(k o_z) − 1 + ½ ĝ o_z sin(k o_z)] over the lattice offsets
 /// (zero at order k², so the term is consistent). `dx³` is the particle volume.
 pub fn hourglass_symbol(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, k: f64) -> f64 {
-    use crate::sph::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
-    let f = |r: f64| match kernel {
-        KernelName::WendlandC2 => WendlandC2::f(r, h),
-        KernelName::CubicSpline => CubicSpline::f(r, h),
-    };
     let g = gradient_symbol(kernel, h, dx, k);
-    let n = (2.0 * h / dx).ceil() as i64;
     let vol = dx * dx * dx;
     let mut sum = 0.0;
-    for a in -n..=n {
-        for b in -n..=n {
-            for c in -n..=n {
-                let o = DVec3::new(a as f64, b as f64, c as f64) * dx;
-                let r = o.length();
-                if r == 0.0 || r >= 2.0 * h {
-                    continue;
-                }
-                sum += 2.0 * f(r).abs() * vol * ((k * o.z).cos() - 1.0 + 0.5 * g * o.z * (k * o.z).sin());
-            }
-        }
-    }
+    for_lattice_offsets(kernel, h, dx, |o, f| {
+        sum += 2.0 * f.abs() * vol * ((k * o.z).cos() - 1.0 + 0.5 * g * o.z * (k * o.z).sin());
+    });
     -sum
 }
 
@@ -434,6 +486,28 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
                 m.insert("centerline_velocity_expected".into(), json!(expected));
                 m.insert("centerline_velocity_error".into(), json!(got.map(|u| u / expected - 1.0)));
                 m.insert("profile_error".into(), json!(last("profile_error")));
+            }
+            ReferenceName::DiskFill => {
+                let col = |name: &str| s.extra.iter().find(|(n, _)| *n == name).map(|(_, v)| v.clone()).unwrap_or_default();
+                let (fill, r1, r2, re) = (col("fill_fraction"), col("front_r1"), col("front_r2"), col("front_radius_expected"));
+                let ecc: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| b / a).collect();
+                m.insert("fill_fraction".into(), json!(fill.last()));
+                m.insert("front_r1".into(), json!(r1.last()));
+                m.insert("front_r2".into(), json!(r2.last()));
+                m.insert("front_radius_expected".into(), json!(re.last()));
+                m.insert("eccentricity_17".into(), json!(at_crossing(&fill, &ecc, 0.17)));
+                m.insert("eccentricity_63".into(), json!(at_crossing(&fill, &ecc, 0.63)));
+                let mean_r: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| 0.5 * (a + b)).collect();
+                let err: Vec<f64> = mean_r.iter().zip(&re).map(|(a, b)| a / b - 1.0).collect();
+                m.insert("front_radius_error_63".into(), json!(at_crossing(&fill, &err, 0.63)));
+                let mu_min = match scene.material.viscosity {
+                    crate::material::Viscosity::Newtonian(n) => n.viscosity,
+                    crate::material::Viscosity::Anisotropic(a) => a.eta12.min(a.b()),
+                };
+                let d = DiskFill::of(solver);
+                let vmax_run = s.max_speed.iter().copied().fold(0.0, f64::max);
+                // With the scaled inertia the run integrates.
+                m.insert("reynolds".into(), json!(rho_inertia * vmax_run * d.gap / mu_min));
             }
             ReferenceName::Squeeze | ReferenceName::Stefan => {
                 let sq = Squeeze::of(setup, solver);

@@ -405,6 +405,9 @@ pub enum ReferenceName {
     Squeeze,
     /// Squeeze flow between stick plates: Stefan's force 3πμR⁴|ḣ|/(2h³).
     Stefan,
+    /// Center-gated disk fill: fill fraction, flow-front radii along x1 and x2, eccentricity,
+    /// against the volume-conservation radius √(R0² + V_in/(πb)).
+    DiskFill,
 }
 
 /// `[reference]`.

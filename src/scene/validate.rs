@@ -840,16 +840,19 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         }
     }
     let reference = file.reference.as_ref().map(|r| r.kind);
-    match reference {
-        Some(schema::ReferenceName::Squeeze | schema::ReferenceName::Stefan) => {
-            if !matches!(fill, Fill::Cylinder { .. }) || file.squeeze.is_none() {
-                return Err(Error::invalid("reference.kind", "the squeeze references need shape = \"cylinder\" and a [squeeze] table"));
-            }
+    use schema::ReferenceName as R;
+    let problem = match reference {
+        Some(R::Squeeze | R::Stefan) => (!matches!(fill, Fill::Cylinder { .. }) || file.squeeze.is_none())
+            .then_some("the squeeze references need shape = \"cylinder\" and a [squeeze] table"),
+        Some(R::DiskFill) => (!file.walls.iter().any(|w| w.shape == schema::WallShapeName::DiskCavity))
+            .then_some("\"disk-fill\" needs a wall with shape = \"disk-cavity\""),
+        Some(R::Couette | R::Poiseuille | R::Hydrostatic) => {
+            (!matches!(fill, Fill::Box { .. })).then_some("the channel references need shape = \"box\"")
         }
-        Some(_) if !matches!(fill, Fill::Box { .. }) => {
-            return Err(Error::invalid("reference.kind", "the channel references need shape = \"box\""));
-        }
-        _ => {}
+        None => None,
+    };
+    if let Some(message) = problem {
+        return Err(Error::invalid("reference.kind", message));
     }
     Ok(SphSetup {
         reference,

@@ -116,6 +116,26 @@ impl CellGrid {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
+    /// Calls `f(j)` for every particle j in the 27 (distinct) cells around the cell of `x`, in a
+    /// fixed order. A point outside the grid maps to the nearest edge cell.
+    #[inline]
+    pub fn for_each_near(&self, x: DVec3, mut f: impl FnMut(u32)) {
+        let ci = self.cell_of(x);
+        let (zs, nz) = self.adjacent(2, ci[2]);
+        let (ys, ny) = self.adjacent(1, ci[1]);
+        let (xs, nx) = self.adjacent(0, ci[0]);
+        for &cz in &zs[..nz] {
+            for &cy in &ys[..ny] {
+                for &cx in &xs[..nx] {
+                    let c = self.cell_index([cx, cy, cz]);
+                    for &j in &self.sorted[self.cell_start[c] as usize..self.cell_start[c + 1] as usize] {
+                        f(j);
+                    }
+                }
+            }
+        }
+    }
+
     /// The distinct cells along one axis adjacent to coordinate k (wrapping when periodic).
     fn adjacent(&self, a: usize, k: usize) -> ([usize; 3], usize) {
         let n = self.dims[a];
@@ -151,23 +171,12 @@ pub fn build_lists(x: &[DVec3], domain: &Domain, radius: f64) -> (NeighborList, 
             let mut idx = Vec::with_capacity(range.len() * 64);
             for i in range {
                 let xi = x[i];
-                let ci = grid.cell_of(xi);
                 let before = idx.len();
-                let (zs, nz) = grid.adjacent(2, ci[2]);
-                let (ys, ny) = grid.adjacent(1, ci[1]);
-                let (xs, nx) = grid.adjacent(0, ci[0]);
-                for &cz in &zs[..nz] {
-                    for &cy in &ys[..ny] {
-                        for &cx in &xs[..nx] {
-                            let c = grid.cell_index([cx, cy, cz]);
-                            for &j in &grid.sorted[grid.cell_start[c] as usize..grid.cell_start[c + 1] as usize] {
-                                if j as usize != i && domain.separation(xi, x[j as usize]).length_squared() < r2 {
-                                    idx.push(j);
-                                }
-                            }
-                        }
+                grid.for_each_near(xi, |j| {
+                    if j as usize != i && domain.separation(xi, x[j as usize]).length_squared() < r2 {
+                        idx.push(j);
                     }
-                }
+                });
                 counts.push((idx.len() - before) as u32);
             }
             (counts, idx)
@@ -223,23 +232,12 @@ pub fn build_cross_lists(query: &[DVec3], targets: &[DVec3], domain: &Domain, ra
                 let xi = query[i];
                 let before = list.len();
                 // A query point outside the targets' box maps to the nearest edge cell; the
-                // distance test below keeps the result exact.
-                let ci = grid.cell_of(xi);
-                let (zs, nz) = grid.adjacent(2, ci[2]);
-                let (ys, ny) = grid.adjacent(1, ci[1]);
-                let (xs, nx) = grid.adjacent(0, ci[0]);
-                for &cz in &zs[..nz] {
-                    for &cy in &ys[..ny] {
-                        for &cx in &xs[..nx] {
-                            let c = grid.cell_index([cx, cy, cz]);
-                            for &j in &grid.sorted[grid.cell_start[c] as usize..grid.cell_start[c + 1] as usize] {
-                                if domain.separation(xi, targets[j as usize]).length_squared() < r2 {
-                                    list.push(j);
-                                }
-                            }
-                        }
+                // distance test keeps the result exact.
+                grid.for_each_near(xi, |j| {
+                    if domain.separation(xi, targets[j as usize]).length_squared() < r2 {
+                        list.push(j);
                     }
-                }
+                });
                 counts.push((list.len() - before) as u32);
             }
             (counts, list)

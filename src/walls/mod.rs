@@ -203,6 +203,14 @@ impl Wall {
         Pose::from_parts(self.position + self.displacement(t), rot)
     }
 
+    /// For a disk-cavity wall: (cavity radius, gap, gate radius, the cavity floor's centre), m.
+    pub fn disk_cavity(&self) -> Option<(f64, f64, f64, DVec3)> {
+        match &self.geometry {
+            Geometry::Revolved(p) if p.len() == 6 => Some((p[1][0], p[2][1], p[3][0], self.position)),
+            _ => None,
+        }
+    }
+
     /// Displacement from the t = 0 pose, m.
     pub fn displacement(&self, t: f64) -> DVec3 {
         match self.motion {
