@@ -30,6 +30,7 @@ fn wall(geometry: walls::Geometry, fluid_inside: bool, position: DVec3, rotation
         motion: Motion::Static,
         contact: ContactLaw::Stick,
         force_state: Default::default(),
+        friction: 0.0,
     }
 }
 
@@ -113,7 +114,7 @@ fn closed_stl_meshes_load_and_open_ones_are_named_errors() {
 fn bad_wall_definitions_are_named_errors() {
     let cases: [(&[&str], &str); 5] = [
         (&["walls[0].shape=sphere"], "`walls[0].shape`: unknown name \"sphere\"; allowed: \"half-space\", \"cuboid\", \"cylinder\", \"mesh\", \"disk-cavity\""),
-        (&["walls[1].contact=glue"], "`walls[1].contact`: unknown name \"glue\"; allowed: \"slip\", \"stick\""),
+        (&["walls[1].contact=glue"], "`walls[1].contact`: unknown name \"glue\"; allowed: \"slip\", \"stick\", \"coulomb\""),
         (&["walls[0].position=[0.0, 0.01, 0.0]"], "`walls[0]`: `bottom` overlaps the initial fill: 360 particles start inside it"),
         (&["walls[1].motion=[[0.0, 0.0, 0.0, 0.0]]", "walls[1].velocity=[0.0, 0.0, 0.0]"], "`walls[1]`: give at most one of velocity, motion and force"),
         (&["walls[0].radius=1.0"], "`walls[0].radius`: is not used by shape = \"half-space\""),
@@ -265,4 +266,26 @@ fn a_force_controlled_plunger_holds_its_target_force() {
     // Newtonian squeeze test), so the speed that holds the target is off by as much.
     assert!((w.force_state.speed / v_expected - 1.0).abs() < 0.08, "speed {} vs {v_expected}", w.force_state.speed);
     assert!(w.force_state.travel > 0.0 && o.summary["leaks"] == 0);
+}
+
+/// Coulomb friction on the bottom plate of a Couette cell loaded by gravity (normal traction
+/// ρgH/2 ≈ 147 Pa against the needed shear μU/H = 5 Pa): friction 0 slips, friction 0.1 sticks
+/// (the stick profile), and friction 0.02 slides at the limit, the plate's tangential force at
+/// most μ × its normal force and at least 85% of it (the stick fraction relaxes over steps).
+#[test]
+fn coulomb_friction_limits_the_wall_shear() {
+    let ratio = |mu: f64| -> (f64, f64) {
+        let o = run_scene(
+            "couette",
+            &["walls[0].contact=coulomb".into(), format!("walls[0].friction={mu}"), "sph.gravity=[0,-9.81,0]".into()],
+        );
+        let f = o.solver.wall_forces()[0];
+        (f.x / f.y.abs(), column(&o, "profile_error").last().unwrap().1)
+    };
+    let (r0, _) = ratio(0.0);
+    assert!(r0.abs() < 1e-6, "no friction, no shear: {r0}");
+    let (r_stick, err) = ratio(0.1);
+    assert!(r_stick < 0.1 && err < 0.02, "friction 0.1 sticks: ratio {r_stick}, profile error {err}");
+    let (r, _) = ratio(0.02);
+    assert!(r <= 0.02 * 1.0001 && r >= 0.85 * 0.02, "friction 0.02 slides at the limit: {r}");
 }

@@ -376,8 +376,11 @@ pub struct WallFile {
     /// `outside` (default) or `inside` for closed shapes.
     #[serde(default)]
     pub fluid: Option<FluidSide>,
-    /// `stick` or `slip`.
+    /// `stick`, `slip` or `coulomb`.
     pub contact: crate::walls::ContactLaw,
+    /// Coulomb friction coefficient (with `contact = "coulomb"`), ≥ 0.
+    #[serde(default)]
+    pub friction: Option<f64>,
     /// Constant velocity, m/s.
     #[serde(default)]
     pub velocity: Option<Vec<f64>>,

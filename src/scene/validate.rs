@@ -579,11 +579,25 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
             }
             (None, None) => Motion::Static,
         };
+        let friction = match (f.contact, f.friction) {
+            (crate::walls::ContactLaw::Coulomb, Some(mu)) => {
+                if !(0.0..=100.0).contains(&mu) {
+                    return Err(Error::range(format!("{p}.friction"), mu, "0 <= friction <= 100"));
+                }
+                mu
+            }
+            (crate::walls::ContactLaw::Coulomb, None) => {
+                return Err(Error::MissingKey { path: format!("{p}.friction"), why: " (required by contact = \"coulomb\")".into() })
+            }
+            (_, Some(_)) => return Err(Error::invalid(format!("{p}.friction"), "needs contact = \"coulomb\"")),
+            (_, None) => 0.0,
+        };
         let mut force_state = w::ForceState::default();
         if let Motion::Force { max_speed, .. } = motion {
             force_state.speed = max_speed;
         }
         out.push(Wall {
+            friction,
             force_state,
             name,
             geometry,

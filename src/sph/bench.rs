@@ -104,6 +104,8 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         lambda_max: vec![0.0; n],
         a: vec![DVec3::ZERO; n],
         l: vec![DMat3::ZERO; n],
+        wall_beta: Vec::new(),
+        walls: 0,
         x,
     };
     let material = Material { viscosity, density: rho0, bulk_modulus: 1e6 };

@@ -36,6 +36,11 @@ pub struct Particles {
     pub a: Vec<DVec3>,
     /// Velocity gradient L = ∂v/∂x of the last step, 1/s.
     pub l: Vec<DMat3>,
+    /// Stick fraction of each particle at each wall (`walls` per particle; Coulomb walls
+    /// relax it so that the wall shear traction stays at μ × the normal traction).
+    pub wall_beta: Vec<f64>,
+    /// Walls per particle in `wall_beta`.
+    pub walls: usize,
 }
 
 impl Particles {
@@ -94,6 +99,7 @@ impl Particles {
         apply(&mut self.l, perm);
         apply_blocks(&mut self.fiber_dir, perm, self.np);
         apply_blocks(&mut self.fiber_w, perm, self.np);
+        apply_blocks(&mut self.wall_beta, perm, self.walls);
     }
 
     /// Bytes of particle storage (for the memory estimate).

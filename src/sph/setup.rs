@@ -127,6 +127,8 @@ pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
         lambda_max: vec![0.0; n],
         a: vec![DVec3::ZERO; n],
         l: vec![DMat3::ZERO; n],
+        wall_beta: Vec::new(),
+        walls: 0,
         x: std::mem::take(&mut x),
     }
 }

@@ -25,7 +25,7 @@ use super::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
 use super::neighbors::{self, NeighborList};
 use super::particles::Particles;
 use crate::material::{FiberUpdate, Material, Sym3};
-use crate::walls::{ContactLaw, Wall};
+use crate::walls::Wall;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -168,6 +168,8 @@ pub struct Ghosts {
     pub l: Vec<DMat3>,
     /// Hourglass viscosity of the source, Pa·s.
     pub mu_hg: Vec<f64>,
+    /// Stick fraction β (1 stick, 0 slip; between for Coulomb friction).
+    pub beta: Vec<f64>,
 }
 
 impl Ghosts {
@@ -223,6 +225,9 @@ impl Solver {
     pub fn with_walls(particles: Particles, domain: Domain, material: Material, config: SolverConfig, walls: Vec<Wall>) -> Solver {
         let n = particles.len();
         let nw = walls.len();
+        let mut particles = particles;
+        particles.walls = nw;
+        particles.wall_beta = (0..n).flat_map(|_| walls.iter().map(|w| if w.contact == crate::walls::ContactLaw::Slip { 0.0 } else { 1.0 })).collect();
         let mut s = Solver {
             wall_disp_build: vec![DVec3::ZERO; nw],
             wall_force: vec![DVec3::ZERO; n * nw],
@@ -327,6 +332,7 @@ impl Solver {
             g.b = vec![DMat3::IDENTITY; n];
             g.l = vec![DMat3::ZERO; n];
             g.mu_hg = vec![0.0; n];
+            g.beta = vec![1.0; n];
         }
         self.ghosts = g;
         self.update_ghost_kinematics();
@@ -345,17 +351,18 @@ impl Solver {
         let (walls, p, domain) = (&self.walls, &self.particles, &self.domain);
         let g = &mut self.ghosts;
         let (src, wall) = (&g.src, &g.wall);
-        g.x.par_iter_mut().zip(g.v.par_iter_mut()).zip(g.r.par_iter_mut()).enumerate().for_each(|(k, ((x, v), r))| {
+        let nw = walls.len();
+        g.x.par_iter_mut().zip(g.v.par_iter_mut()).zip(g.r.par_iter_mut()).zip(g.beta.par_iter_mut()).enumerate().for_each(|(k, (((x, v), r), beta))| {
             let i = src[k] as usize;
             let w = &walls[wall[k] as usize];
             let pr = w.probe(p.x[i], t);
             let n = pr.normal;
             *x = domain.wrap(p.x[i] - n * (2.0 * pr.distance));
             let vw = w.velocity(t);
-            *v = match w.contact {
-                ContactLaw::Stick => vw * 2.0 - p.v[i],
-                ContactLaw::Slip => p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n)),
-            };
+            let stick = vw * 2.0 - p.v[i];
+            let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
+            *beta = p.wall_beta[i * nw + wall[k] as usize];
+            *v = stick * *beta + slip * (1.0 - *beta);
             *r = DMat3::IDENTITY - outer(n, n) * 2.0;
         });
     }
@@ -366,29 +373,24 @@ impl Solver {
             return;
         }
         let gvec = self.config.gravity;
-        let (walls, p, b) = (&self.walls, &self.particles, &self.b);
+        let (p, b) = (&self.particles, &self.b);
         let g = &mut self.ghosts;
-        let (src, wall, x, r) = (&g.src, &g.wall, &g.x, &g.r);
+        let (src, x, r) = (&g.src, &g.x, &g.r);
         let c_hg = self.config.hourglass;
         g.s.par_iter_mut().zip(g.b.par_iter_mut()).zip(g.l.par_iter_mut()).zip(g.mu_hg.par_iter_mut()).enumerate().for_each(|(k, (((s, bg), lg), mg))| {
             let i = src[k] as usize;
-            let w = &walls[wall[k] as usize];
             let rk = r[k];
             let reflected = Sym3::sym(&(rk * p.tau[i].to_mat3() * rk));
-            let tau = match w.contact {
-                ContactLaw::Stick => reflected * -1.0,
-                ContactLaw::Slip => reflected,
-            };
+            // Stick: −RτR; slip: RτR; Coulomb blends them with the stick fraction β.
+            let beta = g.beta[k];
+            let tau = reflected * (1.0 - 2.0 * beta);
             // Adami et al. (2012), Eq. 27, for a wall at rest or moving uniformly.
             let dxg = x[k] - p.x[i];
             let pg = p.p[i] + p.rho[i] * gvec.dot(dxg);
             let rho = p.rho[i];
             *s = (tau - Sym3::IDENTITY * pg) * (1.0 / (rho * rho));
             *bg = rk * b[i] * rk;
-            *lg = match w.contact {
-                ContactLaw::Stick => (p.l[i] * rk) * -1.0,
-                ContactLaw::Slip => rk * p.l[i] * rk,
-            };
+            *lg = (p.l[i] * rk) * (-beta) + (rk * p.l[i] * rk) * (1.0 - beta);
             *mg = 0.5 * c_hg * p.lambda_max[i];
         });
     }
@@ -427,6 +429,27 @@ impl Solver {
         }
         self.leaks_last_step = leaks;
         self.leaks += leaks;
+    }
+
+    /// Updates every particle's stick fraction at the Coulomb walls it has a ghost at.
+    fn relax_friction(&mut self) {
+        if !self.walls.iter().any(|w| w.contact == crate::walls::ContactLaw::Coulomb) {
+            return;
+        }
+        let nw = self.walls.len();
+        let t = self.time;
+        for k in 0..self.ghosts.len() {
+            let w = &self.walls[self.ghosts.wall[k] as usize];
+            if w.contact != crate::walls::ContactLaw::Coulomb {
+                continue;
+            }
+            let i = self.ghosts.src[k] as usize;
+            let p = &self.particles;
+            let n = w.probe(p.x[i], t).normal;
+            let slot = i * nw + self.ghosts.wall[k] as usize;
+            let next = w.relax_stick_fraction(p.wall_beta[slot], self.wall_force[slot], n);
+            self.particles.wall_beta[slot] = next;
+        }
     }
 
     /// Total reaction force on each wall from the last force pass, N.
@@ -502,6 +525,7 @@ impl Solver {
         self.update_ghost_stress();
         self.stage.walls += t0.elapsed().as_secs_f64();
         self.stage_forces();
+        self.relax_friction();
         self.integrate(info.dt);
         let t0 = Instant::now();
         if self.walls.iter().any(|w| matches!(w.motion, crate::walls::Motion::Force { .. })) {

@@ -24,6 +24,8 @@ pub enum ContactLaw {
     Slip,
     /// No slip: the fluid sticks to the wall.
     Stick,
+    /// Coulomb friction with coefficient `friction` (see [`Wall::relax_stick_fraction`]).
+    Coulomb,
 }
 
 /// The shape of a wall in its own frame.
@@ -136,6 +138,8 @@ pub struct Wall {
     pub contact: ContactLaw,
     /// State of a force-controlled wall (unused otherwise).
     pub force_state: ForceState,
+    /// Coulomb friction coefficient μ_f (with `ContactLaw::Coulomb`), dimensionless.
+    pub friction: f64,
 }
 
 /// The wall seen from a point.
@@ -224,6 +228,28 @@ impl Wall {
         match self.motion {
             Motion::Force { axis, .. } => axis * self.force_state.speed,
             _ => self.motion.velocity(t),
+        }
+    }
+
+    /// The next stick fraction β of a particle at this wall, given the force `f` (N) that the
+    /// particle's ghost pairs exerted on the wall in the last step and the fluid normal n.
+    /// Stick walls give 1 and slip walls 0. A Coulomb wall limits the tangential part of f to
+    /// μ_f·max(−f·n, 0), the normal push. The transmitted shear grows with β, so
+    /// β ← clamp(β·(limit/|f_t|)^0.02, 0, 1) (ratio clamped to [1/2, 2]) settles where
+    /// |f_t| = limit while sliding and returns to 1 (stick) below the limit. The gain is small
+    /// because the near-wall layer takes several steps to answer a change of β.
+    pub fn relax_stick_fraction(&self, beta: f64, f: DVec3, n: DVec3) -> f64 {
+        match self.contact {
+            ContactLaw::Stick => 1.0,
+            ContactLaw::Slip => 0.0,
+            ContactLaw::Coulomb => {
+                const GAIN: f64 = 0.02;
+                let fnormal = f.dot(n);
+                let ft = (f - n * fnormal).length();
+                let limit = self.friction * (-fnormal).max(0.0);
+                let ratio = if ft > 1e-300 { (limit / ft).clamp(0.5, 2.0) } else { 2.0 };
+                (beta.max(1e-6) * ratio.powf(GAIN)).clamp(0.0, 1.0)
+            }
         }
     }
 
@@ -327,6 +353,7 @@ pub fn half_space(name: &str, point: DVec3, normal: DVec3, motion: Motion, conta
         motion,
         contact,
         force_state: ForceState::default(),
+        friction: 0.0,
     }
 }
 
