@@ -348,3 +348,12 @@ fn run_writes_history_and_summary_with_the_documented_keys() {
         assert!(check["dt_limits"][lim].is_number() || check["dt_limits"][lim].is_null());
     }
 }
+
+/// The solver and its parts can move between threads (rayon workers, a future async front end).
+#[test]
+fn the_solver_is_send_and_sync() {
+    fn check<T: Send + Sync>() {}
+    check::<fibersph::sph::solver::Solver>();
+    check::<fibersph::scene::Scene>();
+    check::<fibersph::walls::Wall>();
+}
