@@ -8,7 +8,12 @@ use std::hint::black_box;
 
 fn stages(c: &mut Criterion) {
     for (name, anisotropic, fibers) in [("anisotropic-8", true, 8), ("newtonian", false, 0)] {
-        let opts = BenchOptions { particles: 20_000, anisotropic, fibers, ..Default::default() };
+        let opts = BenchOptions {
+            particles: 20_000,
+            anisotropic,
+            fibers,
+            ..Default::default()
+        };
         let mut s = solver(&opts);
         s.advance(f64::INFINITY);
         let dt = s.next_dt().dt;
@@ -20,7 +25,9 @@ fn stages(c: &mut Criterion) {
         g.bench_function("gradient", |b| b.iter(|| s.stage_gradient()));
         g.bench_function("material", |b| b.iter(|| s.stage_material(black_box(dt))));
         g.bench_function("forces", |b| b.iter(|| s.stage_forces()));
-        g.bench_function("integrate", |b| b.iter(|| s.stage_integrate(black_box(0.0))));
+        g.bench_function("integrate", |b| {
+            b.iter(|| s.stage_integrate(black_box(0.0)))
+        });
         g.bench_function("step", |b| b.iter(|| s.advance(black_box(dt))));
         g.finish();
     }
@@ -33,11 +40,15 @@ fn material_law(c: &mut Criterion) {
     let mut g = c.benchmark_group("material/stress");
     for np in [1usize, 8, 32] {
         let pop = FiberPopulation::new(
-            (0..np).map(|k| DVec3::new((k as f64).cos(), (k as f64).sin(), 0.1)).collect(),
+            (0..np)
+                .map(|k| DVec3::new((k as f64).cos(), (k as f64).sin(), 0.1))
+                .collect(),
             vec![1.0; np],
         );
         let d = Sym3::new(0.1, -0.05, -0.05, 0.02, 0.3, 0.7);
-        g.bench_function(format!("fibers-{np}"), |b| b.iter(|| law.stress(black_box(pop.view()), black_box(d))));
+        g.bench_function(format!("fibers-{np}"), |b| {
+            b.iter(|| law.stress(black_box(pop.view()), black_box(d)))
+        });
     }
     g.finish();
 }

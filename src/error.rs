@@ -9,7 +9,10 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 pub enum Error {
     /// The scene text is not valid TOML.
     #[error("{source_name}: TOML syntax error: {message}")]
-    Syntax { source_name: String, message: String },
+    Syntax {
+        source_name: String,
+        message: String,
+    },
 
     /// A key that the scene schema does not know.
     #[error("unknown key `{path}`{hint}")]
@@ -25,7 +28,11 @@ pub enum Error {
 
     /// A value outside its allowed range.
     #[error("`{path}` = {value} is out of range: allowed {allowed}")]
-    Range { path: String, value: String, allowed: String },
+    Range {
+        path: String,
+        value: String,
+        allowed: String,
+    },
 
     /// A bad `--set KEY=VALUE` override.
     #[error("--set {arg}: {message}")]
@@ -37,11 +44,18 @@ pub enum Error {
 
     /// An I/O failure on a named file.
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 
     /// A run that produced a non-finite or exploding state.
     #[error("run diverged at step {step} (t = {time} s): {message}")]
-    Diverged { step: u64, time: f64, message: String },
+    Diverged {
+        step: u64,
+        time: f64,
+        message: String,
+    },
 
     /// A failure while drawing a chart.
     #[error("plot {}: {message}", path.display())]
@@ -54,15 +68,25 @@ pub enum Error {
 
 impl Error {
     pub fn range(path: impl Into<String>, value: f64, allowed: impl Into<String>) -> Self {
-        Error::Range { path: path.into(), value: format!("{value}"), allowed: allowed.into() }
+        Error::Range {
+            path: path.into(),
+            value: format!("{value}"),
+            allowed: allowed.into(),
+        }
     }
 
     pub fn invalid(path: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Invalid { path: path.into(), message: message.into() }
+        Error::Invalid {
+            path: path.into(),
+            message: message.into(),
+        }
     }
 
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io {
+            path: path.into(),
+            source,
+        }
     }
 
     /// Process exit code: 2 for bad input, 1 for failures during a run.

@@ -7,7 +7,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "fibersph", version, about = "SPH flow simulation of fiber-filled polymers")]
+#[command(
+    name = "fibersph",
+    version,
+    about = "SPH flow simulation of fiber-filled polymers"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -143,20 +147,36 @@ fn load(args: &SceneArgs, quiet: bool) -> Result<Scene> {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Scenes => {
-            let width = builtin::SCENES.iter().map(|s| s.name.len()).max().unwrap_or(0);
+            let width = builtin::SCENES
+                .iter()
+                .map(|s| s.name.len())
+                .max()
+                .unwrap_or(0);
             for s in builtin::SCENES {
-                println!("{:width$}  {:8} {}", s.name, builtin::kind(s), builtin::description(s));
+                println!(
+                    "{:width$}  {:8} {}",
+                    s.name,
+                    builtin::kind(s),
+                    builtin::description(s)
+                );
             }
             Ok(())
         }
-        Command::Check { scene, resolved, json } => {
+        Command::Check {
+            scene,
+            resolved,
+            json,
+        } => {
             let s = load(&scene, json)?;
             if let SceneSetup::Sph(_) = &s.setup {
                 let (_, pf) = fibersph::sph::run::preflight(&s)?;
                 if json {
                     let mut v = serde_json::to_value(&pf).expect("serialisable");
                     v["scene"] = serde_json::json!(s.name);
-                    println!("{}", serde_json::to_string_pretty(&v).expect("serialisable"));
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&v).expect("serialisable")
+                    );
                     return Ok(());
                 }
                 println!("scene: {}", s.name);
@@ -174,22 +194,35 @@ fn run(cli: Cli) -> Result<()> {
                 return Ok(());
             }
             if json {
-                return Err(Error::Usage("--json reports particle scenes (kind = \"sph\")".into()));
+                return Err(Error::Usage(
+                    "--json reports particle scenes (kind = \"sph\")".into(),
+                ));
             }
             println!("scene: {}", s.name);
             if !s.description.is_empty() {
                 println!("description: {}", s.description);
             }
             println!("material: {:?}", s.material.viscosity);
-            println!("density: {} kg/m^3, bulk modulus: {} Pa", s.material.density, s.material.bulk_modulus);
+            println!(
+                "density: {} kg/m^3, bulk modulus: {} Pa",
+                s.material.density, s.material.bulk_modulus
+            );
             if let Some(f) = &s.fibers {
-                println!("fibers: {} directions, update {:?}", f.population.len(), f.update);
+                println!(
+                    "fibers: {} directions, update {:?}",
+                    f.population.len(),
+                    f.update
+                );
             }
             match &s.setup {
                 SceneSetup::Element(e) => {
                     let steps: u64 = e.segments.iter().map(|s| s.steps).sum();
                     let time: f64 = e.segments.iter().map(|s| s.duration).sum();
-                    println!("element: {} segments, {steps} increments over {time} s, update {:?}", e.segments.len(), e.update);
+                    println!(
+                        "element: {} segments, {steps} increments over {time} s, update {:?}",
+                        e.segments.len(),
+                        e.update
+                    );
                 }
                 SceneSetup::Sph(_) => unreachable!("particle scenes are reported above"),
             }
@@ -199,14 +232,28 @@ fn run(cli: Cli) -> Result<()> {
             println!("ok");
             Ok(())
         }
-        Command::Run { scene, out, threads, quiet, plot } => {
+        Command::Run {
+            scene,
+            out,
+            threads,
+            quiet,
+            plot,
+        } => {
             let s = load(&scene, quiet)?;
             let setup = fibersph::sph::setup::sph_setup(&s)?;
-            if plot.is_some() && setup.reference != Some(fibersph::scene::schema::ReferenceName::Squeeze) {
-                return Err(Error::Usage("--plot draws squeeze scenes (reference.kind = \"squeeze\")".into()));
+            if plot.is_some()
+                && setup.reference != Some(fibersph::scene::schema::ReferenceName::Squeeze)
+            {
+                return Err(Error::Usage(
+                    "--plot draws squeeze scenes (reference.kind = \"squeeze\")".into(),
+                ));
             }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(sanitize(&s.name)));
-            let opts = fibersph::sph::run::RunOptions { out: Some(out), quiet, threads: threads.unwrap_or(0) };
+            let opts = fibersph::sph::run::RunOptions {
+                out: Some(out),
+                quiet,
+                threads: threads.unwrap_or(0),
+            };
             let o = fibersph::sph::run::run(&s, &opts)?;
             if let Some(path) = plot {
                 fibersph::analysis::squeeze_chart(&s, &o, &path)?;
@@ -216,12 +263,25 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Bench { particles, steps, model, fibers, kernel, h_factor, threads, json } => {
+        Command::Bench {
+            particles,
+            steps,
+            model,
+            fibers,
+            kernel,
+            h_factor,
+            threads,
+            json,
+        } => {
             if !(0.8..=3.0).contains(&h_factor) {
                 return Err(Error::range("--h-factor", h_factor, "0.8 <= h_factor <= 3"));
             }
             if !(512..=50_000_000).contains(&particles) {
-                return Err(Error::range("--particles", particles as f64, "512 <= particles <= 5e7"));
+                return Err(Error::range(
+                    "--particles",
+                    particles as f64,
+                    "512 <= particles <= 5e7",
+                ));
             }
             if steps == 0 {
                 return Err(Error::range("--steps", 0.0, "steps >= 1"));
@@ -240,20 +300,34 @@ fn run(cli: Cli) -> Result<()> {
             };
             let r = fibersph::sph::bench::run(&opts)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&r).expect("serialisable"));
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&r).expect("serialisable")
+                );
             } else {
                 println!("particles: {}, {} steps, model {} ({} fibers), kernel {} h_factor {}, threads {}", r.particles, r.steps, r.model, r.fibers_per_particle, r.kernel, r.h_factor, r.threads);
-                println!("neighbours per particle: {:.1}, pair passes per step: {}", r.neighbors_per_particle, r.pair_passes_per_step);
+                println!(
+                    "neighbours per particle: {:.1}, pair passes per step: {}",
+                    r.neighbors_per_particle, r.pair_passes_per_step
+                );
                 println!("particle-steps/s: {:.4e}, pair interactions/s: {:.4e}, ns per particle-step: {:.1}", r.particle_steps_per_second, r.pair_interactions_per_second, r.ns_per_particle_step);
                 let s = &r.stage_ns_per_particle_step;
                 println!("stage ns per particle-step: neighbours {:.1}, gradient {:.1}, material {:.1}, forces {:.1}, integrate {:.1}", s.neighbors, s.gradient, s.material, s.forces, s.integrate);
             }
             Ok(())
         }
-        Command::Element { scene, out, plot, quiet } => {
+        Command::Element {
+            scene,
+            out,
+            plot,
+            quiet,
+        } => {
             let s = load(&scene, quiet)?;
             if !matches!(s.setup, SceneSetup::Element(_)) {
-                return Err(Error::Usage(format!("`{}` is not an element scene (kind = \"element\")", s.name)));
+                return Err(Error::Usage(format!(
+                    "`{}` is not an element scene (kind = \"element\")",
+                    s.name
+                )));
             }
             let run = element::run(&s)?;
             if let Some(path) = &out {
@@ -263,7 +337,10 @@ fn run(cli: Cli) -> Result<()> {
                 output::plot::element(path, &run, &format!("fibersph element: {}", s.name))?;
             }
             if !quiet {
-                let last = run.rows.last().expect("a validated scene has at least one increment");
+                let last = run
+                    .rows
+                    .last()
+                    .expect("a validated scene has at least one increment");
                 println!(
                     "{}: {} increments to t = {} s; final tau12 = {:.6e} Pa, pressure = {:.6e} Pa, J = {:.12}",
                     s.name, last.step, last.t, last.tau.xy, last.pressure, last.j
@@ -282,6 +359,17 @@ fn run(cli: Cli) -> Result<()> {
 
 /// A folder name from a scene name or path.
 fn sanitize(name: &str) -> String {
-    let stem = std::path::Path::new(name).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+    let stem = std::path::Path::new(name)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    stem.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }

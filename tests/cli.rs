@@ -3,7 +3,10 @@
 use std::process::{Command, Output};
 
 fn fibersph(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fibersph")).args(args).output().expect("run fibersph")
+    Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args)
+        .output()
+        .expect("run fibersph")
 }
 
 fn stderr(o: &Output) -> String {
@@ -16,7 +19,10 @@ fn scenes_lists_every_builtin_with_a_description() {
     assert!(o.status.success());
     let out = String::from_utf8(o.stdout).unwrap();
     for b in fibersph::scene::builtin::SCENES {
-        let line = out.lines().find(|l| l.starts_with(b.name)).unwrap_or_else(|| panic!("{} not listed", b.name));
+        let line = out
+            .lines()
+            .find(|l| l.starts_with(b.name))
+            .unwrap_or_else(|| panic!("{} not listed", b.name));
         assert!(line.len() > b.name.len() + 20, "{line}");
     }
 }
@@ -45,7 +51,10 @@ fn element_writes_csv_and_png_with_overrides() {
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
     // No temporary files are left behind.
-    let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(names.len(), 2, "{names:?}");
 }
 
@@ -53,23 +62,39 @@ fn element_writes_csv_and_png_with_overrides() {
 fn bad_input_exits_2_with_a_named_error_and_no_panic() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.toml");
-    std::fs::write(&bad, "kind = \"element\"\n[material]\nmodel = \"anisotropic\"\n").unwrap();
+    std::fs::write(
+        &bad,
+        "kind = \"element\"\n[material]\nmodel = \"anisotropic\"\n",
+    )
+    .unwrap();
     for args in [
         vec!["element", bad.to_str().unwrap()],
         vec!["element", "no-such-scene"],
         vec!["element", "simple-shear", "--set", "material.eta11"],
         vec!["element", "simple-shear", "--set", "material.eta11=[1,"],
-        vec!["element", "simple-shear", "--set", "element.segment[9].steps=1"],
+        vec![
+            "element",
+            "simple-shear",
+            "--set",
+            "element.segment[9].steps=1",
+        ],
         vec!["element", "simple-shear", "--set", "material.eta22=5000"],
         vec!["check", "simple-shear", "--set", "fibers.weights=[1, 2]"],
     ] {
         let o = fibersph(&args);
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
-        assert!(e.starts_with("error: ") && !e.contains("panicked"), "{args:?}: {e}");
+        assert!(
+            e.starts_with("error: ") && !e.contains("panicked"),
+            "{args:?}: {e}"
+        );
     }
     let o = fibersph(&["element", bad.to_str().unwrap()]);
-    assert!(stderr(&o).contains("missing key `material.density`"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("missing key `material.density`"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -88,7 +113,10 @@ fn a_diverging_run_exits_1_and_leaves_existing_output_intact() {
     ]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{e}");
-    assert!(e.contains("run diverged at step") && e.contains("not finite"), "{e}");
+    assert!(
+        e.contains("run diverged at step") && e.contains("not finite"),
+        "{e}"
+    );
     assert_eq!(std::fs::read_to_string(&csv).unwrap(), "previous results\n");
 }
 
@@ -97,5 +125,8 @@ fn check_validates_without_running() {
     let o = fibersph(&["check", "transverse-uniaxial-stress", "--resolved"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8(o.stdout).unwrap();
-    assert!(out.contains("1000 increments") && out.contains("uniaxial_stress") && out.ends_with("ok\n"), "{out}");
+    assert!(
+        out.contains("1000 increments") && out.contains("uniaxial_stress") && out.ends_with("ok\n"),
+        "{out}"
+    );
 }

@@ -58,7 +58,12 @@ fn extension_along_the_fiber_gives_eta11_at_every_rate() {
         for row in &r.rows {
             let ratio = (row.tau.xx - row.tau.yy) / row.d.xx;
             // The fiber stays exactly on x1, so only round-off separates the ratio from η11.
-            assert!((ratio / eta.0 - 1.0).abs() < 1e-12, "{ratio} vs {} at t = {}", eta.0, row.t);
+            assert!(
+                (ratio / eta.0 - 1.0).abs() < 1e-12,
+                "{ratio} vs {} at t = {}",
+                eta.0,
+                row.t
+            );
         }
         let rates: Vec<f64> = r.rows.iter().map(|row| row.d.xx).collect();
         assert!(rates.contains(&0.1) && rates.contains(&1.0) && rates.contains(&10.0));
@@ -74,9 +79,17 @@ fn uniaxial_stress_across_the_fiber_gives_eta22() {
             let s22 = sigma.yy;
             // A 4×4 linear solve per increment: round-off relative to the condition of the
             // stiffness (up to ~1e6 here).
-            assert!((s22 / row.d.yy / eta.1 - 1.0).abs() < 1e-9, "sigma22/D22 = {} vs {}", s22 / row.d.yy, eta.1);
+            assert!(
+                (s22 / row.d.yy / eta.1 - 1.0).abs() < 1e-9,
+                "sigma22/D22 = {} vs {}",
+                s22 / row.d.yy,
+                eta.1
+            );
             for other in [sigma.xx, sigma.zz, sigma.yz, sigma.xz, sigma.xy] {
-                assert!(other.abs() < 1e-9 * s22.abs(), "free components must vanish: {sigma:?}");
+                assert!(
+                    other.abs() < 1e-9 * s22.abs(),
+                    "free components must vanish: {sigma:?}"
+                );
             }
             assert!((row.j - 1.0).abs() < 1e-12);
         }
@@ -88,7 +101,12 @@ fn prescribed_transverse_kinematics_is_not_uniaxial_stress() {
     // The classic mistake: D = diag(-r/2, r, -r/2) gives (η11 + 3B) r / 2, not η22.
     for eta in sweep() {
         let (_, b) = ab(eta);
-        let r = custom([[-0.5, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -0.5]], [1.0, 0.0, 0.0], eta, "");
+        let r = custom(
+            [[-0.5, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -0.5]],
+            [1.0, 0.0, 0.0],
+            eta,
+            "",
+        );
         let row = &r.rows[100];
         let expected = (eta.0 + 3.0 * b) / 2.0;
         assert!(((row.tau.yy - row.tau.xx) / expected - 1.0).abs() < 1e-12);
@@ -100,12 +118,22 @@ fn axial_and_transverse_shear_give_eta12_and_b() {
     for eta in sweep() {
         let (_, b) = ab(eta);
         // v1 = γ̇ x2: L12 = γ̇; the fiber on x1 does not rotate (L e1 = 0).
-        let r = custom([[0.0, 2.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], [1.0, 0.0, 0.0], eta, "");
+        let r = custom(
+            [[0.0, 2.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+            [1.0, 0.0, 0.0],
+            eta,
+            "",
+        );
         for row in &r.rows {
             assert!((row.tau.xy / 2.0 / eta.2 - 1.0).abs() < 1e-12);
         }
         // v2 = γ̇ x3: L23 = γ̇.
-        let r = custom([[0.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 0.0]], [1.0, 0.0, 0.0], eta, "");
+        let r = custom(
+            [[0.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, 0.0, 0.0]],
+            [1.0, 0.0, 0.0],
+            eta,
+            "",
+        );
         for row in &r.rows {
             assert!((row.tau.yz / 2.0 / b - 1.0).abs() < 1e-12);
         }
@@ -125,7 +153,10 @@ fn simple_shear_follows_the_affine_rotation_and_effective_viscosity() {
             let g = gdot * row.t;
             let p = row.fibers[0];
             let exact = DVec3::new(1.0, g, 0.0) / (1.0 + g * g).sqrt();
-            assert!((p - exact).length() < 1e-12, "fiber {p} vs {exact} at gamma {g}");
+            assert!(
+                (p - exact).length() < 1e-12,
+                "fiber {p} vs {exact} at gamma {g}"
+            );
             // The explicit update lags one increment: its stress is the exact one at γ − Δγ.
             let lagged = eta_eff(g - gdot * dt);
             assert!((row.tau.xy / gdot / lagged - 1.0).abs() < 1e-10);
@@ -167,20 +198,39 @@ fn plane_strain_rotates_fibers_and_starts_at_the_planar_isotropic_value() {
     let (a, _) = ab(eta);
     let r = run("plane-strain-elongation", &[]);
     let ratios: Vec<f64> = r.rows.iter().map(|row| row.apparent_viscosity).collect();
-    let (imin, min) = ratios.iter().enumerate().fold((0, f64::MAX), |b, (i, &v)| if v < b.1 { (i, v) } else { b });
-    assert!(imin > 0 && imin < ratios.len() - 1, "minimum at row {imin} of {}", ratios.len());
+    let (imin, min) =
+        ratios
+            .iter()
+            .enumerate()
+            .fold((0, f64::MAX), |b, (i, &v)| if v < b.1 { (i, v) } else { b });
+    assert!(
+        imin > 0 && imin < ratios.len() - 1,
+        "minimum at row {imin} of {}",
+        ratios.len()
+    );
     let expected_min = 4.0 * (a - eta.2) / 3.0 + 4.0 * eta.2;
     // The minimum is flat (zero slope), so sampling it every increment errs by O(Δt²).
-    assert!((min / expected_min - 1.0).abs() < 1e-6, "{min} vs {expected_min}");
+    assert!(
+        (min / expected_min - 1.0).abs() < 1e-6,
+        "{min} vs {expected_min}"
+    );
     let t_min = 0.25 * 3f64.ln();
-    assert!((r.rows[imin].t - t_min).abs() < 2.0 * 1.5 / 3000.0, "minimum at t = {}", r.rows[imin].t);
+    assert!(
+        (r.rows[imin].t - t_min).abs() < 2.0 * 1.5 / 3000.0,
+        "minimum at t = {}",
+        r.rows[imin].t
+    );
     assert!(ratios[ratios.len() - 1] > ratios[0]);
 }
 
 /// Error of (τ11 − τ22)/D11 against η11 for every row of the second segment.
 fn jump_errors(name: &str) -> Vec<f64> {
     let r = run(name, &[]);
-    r.rows.iter().filter(|row| row.segment == 1).map(|row| row.apparent_viscosity - 1000.0).collect()
+    r.rows
+        .iter()
+        .filter(|row| row.segment == 1)
+        .map(|row| row.apparent_viscosity - 1000.0)
+        .collect()
 }
 
 #[test]
@@ -194,9 +244,16 @@ fn midpoint_rule_oscillates_after_a_rate_jump_and_regularisation_damps_it() {
     }
     // ξ = 0.5: the error alternates in sign and never decays.
     let e = jump_errors("regularization-midpoint");
-    assert!(e[0].abs() > 100.0, "a visible overshoot after the jump: {}", e[0]);
+    assert!(
+        e[0].abs() > 100.0,
+        "a visible overshoot after the jump: {}",
+        e[0]
+    );
     for w in e.windows(2) {
-        assert!(w[0] * w[1] < 0.0 && (w[1].abs() / w[0].abs() - 1.0).abs() < 1e-9, "{w:?}");
+        assert!(
+            w[0] * w[1] < 0.0 && (w[1].abs() / w[0].abs() - 1.0).abs() < 1e-9,
+            "{w:?}"
+        );
     }
     // ξ = 0.4: the error shrinks by ξ/(1 − ξ) = 2/3 each increment, alternating in sign.
     let e = jump_errors("regularization-damped");
@@ -212,7 +269,10 @@ fn penalty_pressure_is_linear_in_the_bulk_modulus() {
         let r = run("bulk-modulus", &[format!("material.bulk_modulus={k:e}")]);
         for row in &r.rows {
             assert!((row.pressure - (-k * (row.j - 1.0))).abs() <= 1e-12 * k);
-            assert!(row.tau.norm() < 1e-9, "isotropic compression has no deviatoric stress");
+            assert!(
+                row.tau.norm() < 1e-9,
+                "isotropic compression has no deviatoric stress"
+            );
         }
         let last = r.rows.last().unwrap();
         assert!((last.j - 0.97).abs() < 1e-12, "det F = {}", last.j);
@@ -228,10 +288,15 @@ fn random_velocity_gradients_fibers_and_viscosities() {
     let mut r = rng(11);
     for case in 0..20 {
         let eta = viscosities(&mut r);
-        let l: [[f64; 3]; 3] = std::array::from_fn(|_| std::array::from_fn(|_| r.random_range(-1.0..1.0)));
+        let l: [[f64; 3]; 3] =
+            std::array::from_fn(|_| std::array::from_fn(|_| r.random_range(-1.0..1.0)));
         let n = 1 + r.random_range(0..6usize);
         let pop = population(&mut r, n);
-        let dirs: Vec<[f64; 3]> = pop.directions.iter().map(|p| (*p * r.random_range(0.5..3.0)).to_array()).collect();
+        let dirs: Vec<[f64; 3]> = pop
+            .directions
+            .iter()
+            .map(|p| (*p * r.random_range(0.5..3.0)).to_array())
+            .collect();
         let w: Vec<f64> = (0..n).map(|_| r.random_range(0.1..2.0)).collect();
         let text = format!(
             "kind = \"element\"\n[material]\nmodel = \"anisotropic\"\neta11 = {:e}\neta22 = {:e}\neta12 = {:e}\n\
@@ -243,7 +308,10 @@ fn random_velocity_gradients_fibers_and_viscosities() {
         let run = element::run(&s).unwrap();
         assert_eq!(run.rows.len(), 2000);
         let lm = DMat3::from_cols_array_2d(&l).transpose();
-        let p0 = FiberPopulation::new(dirs.iter().map(|d| DVec3::from_array(*d)).collect(), w.clone());
+        let p0 = FiberPopulation::new(
+            dirs.iter().map(|d| DVec3::from_array(*d)).collect(),
+            w.clone(),
+        );
         let last = run.rows.last().unwrap();
         let e = exp3(&(lm * last.t));
         for (p, q0) in last.fibers.iter().zip(&p0.directions) {
@@ -254,7 +322,11 @@ fn random_velocity_gradients_fibers_and_viscosities() {
         for row in &run.rows {
             let expected = explicit_stress(&s.material, previous.view(), row.d);
             let scale = expected.norm().max(1e-300);
-            assert!(rel(row.tau, expected, scale) < 1e-9, "case {case} step {}", row.step);
+            assert!(
+                rel(row.tau, expected, scale) < 1e-9,
+                "case {case} step {}",
+                row.step
+            );
             previous.directions.clone_from(&row.fibers);
         }
     }
@@ -269,9 +341,9 @@ fn csv_has_the_columns_and_round_trips_every_number() {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     for col in [
-        "t", "F11", "F12", "F13", "F21", "F22", "F23", "F31", "F32", "F33", "J", "pressure", "tau11", "tau22",
-        "tau33", "tau23", "tau13", "tau12", "a11", "a22", "a33", "a23", "a13", "a12", "fiber0_x", "fiber0_y",
-        "fiber0_z", "fiber2_x", "fiber2_y", "fiber2_z",
+        "t", "F11", "F12", "F13", "F21", "F22", "F23", "F31", "F32", "F33", "J", "pressure",
+        "tau11", "tau22", "tau33", "tau23", "tau13", "tau12", "a11", "a22", "a33", "a23", "a13",
+        "a12", "fiber0_x", "fiber0_y", "fiber0_z", "fiber2_x", "fiber2_y", "fiber2_z",
     ] {
         assert!(header.contains(&col), "missing column {col}");
     }
@@ -282,11 +354,19 @@ fn csv_has_the_columns_and_round_trips_every_number() {
         let cells: Vec<&str> = line.split(',').collect();
         for c in &cells[2..] {
             // At least 12 significant digits: a mantissa with 17 digits.
-            let mantissa = c.split('e').next().unwrap().trim_start_matches('-').replace('.', "");
+            let mantissa = c
+                .split('e')
+                .next()
+                .unwrap()
+                .trim_start_matches('-')
+                .replace('.', "");
             assert!(mantissa.len() >= 12, "cell {c}");
         }
         assert_eq!(cells[col("tau12")].parse::<f64>().unwrap(), row.tau.xy);
         assert_eq!(cells[col("F21")].parse::<f64>().unwrap(), row.f.col(0)[1]);
-        assert_eq!(cells[col("fiber1_y")].parse::<f64>().unwrap(), row.fibers[1].y);
+        assert_eq!(
+            cells[col("fiber1_y")].parse::<f64>().unwrap(),
+            row.fibers[1].y
+        );
     }
 }

@@ -5,7 +5,9 @@
 mod common;
 
 use common::*;
-use fibersph::material::{Anisotropic, FiberPopulation, Fibers, Newtonian, StressUpdate, Sym3, Viscosity};
+use fibersph::material::{
+    Anisotropic, FiberPopulation, Fibers, Newtonian, StressUpdate, Sym3, Viscosity,
+};
 use glam::{DMat3, DVec3};
 use nalgebra::Matrix6;
 
@@ -44,7 +46,9 @@ fn rotated_compliance(s: &Matrix6<f64>, r: &DMat3) -> Matrix6<f64> {
         let tau = Sym3::mandel_basis(k).to_mat3();
         let local = Sym3::sym(&(r.transpose() * tau * *r)).to_mandel();
         let d_local = s * nalgebra::Vector6::from_row_slice(&local);
-        let d_local = Sym3::from_mandel([d_local[0], d_local[1], d_local[2], d_local[3], d_local[4], d_local[5]]);
+        let d_local = Sym3::from_mandel([
+            d_local[0], d_local[1], d_local[2], d_local[3], d_local[4], d_local[5],
+        ]);
         let d = Sym3::sym(&(*r * d_local.to_mat3() * r.transpose())).to_mandel();
         for i in 0..6 {
             out[(i, k)] = d[i];
@@ -59,7 +63,9 @@ fn rotated_compliance(s: &Matrix6<f64>, r: &DMat3) -> Matrix6<f64> {
 fn pseudo_inverse(s: &Matrix6<f64>) -> Matrix6<f64> {
     let e = nalgebra::SymmetricEigen::new(*s);
     let top = e.eigenvalues.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let inv = e.eigenvalues.map(|x| if x.abs() > 1e-12 * top { 1.0 / x } else { 0.0 });
+    let inv = e
+        .eigenvalues
+        .map(|x| if x.abs() > 1e-12 * top { 1.0 / x } else { 0.0 });
     e.eigenvectors * Matrix6::from_diagonal(&inv) * e.eigenvectors.transpose()
 }
 
@@ -81,13 +87,17 @@ fn stiffness_is_the_pseudo_inverse_of_the_compliance_in_random_frames() {
         let diff = (c - pinv).norm() / pinv.norm();
         let b = eta11 * eta22 / (4.0 * eta11 - eta22);
         let spectrum = [2.0 * eta11 / 3.0, 2.0 * b, 2.0 * eta12];
-        let kappa = spectrum.iter().fold(0.0f64, |m, x| m.max(*x)) / spectrum.iter().fold(f64::INFINITY, |m, x| m.min(*x));
+        let kappa = spectrum.iter().fold(0.0f64, |m, x| m.max(*x))
+            / spectrum.iter().fold(f64::INFINITY, |m, x| m.min(*x));
         worst = worst.max(diff / kappa);
         // Inverting a matrix of condition number κ loses a factor κ of the f64 round-off
         // (~1e-16): the bar is the 1e-10 wherever κ ≤ 1e6 (η11/η12 up to 1e6 with η22 not
         // near 4η11) and 1e-14·κ beyond.
         let tol = if kappa <= 1e6 { 1e-10 } else { 1e-14 * kappa };
-        assert!(diff < tol, "relative difference {diff:e} (kappa {kappa:e}) for eta = ({eta11}, {eta22}, {eta12})");
+        assert!(
+            diff < tol,
+            "relative difference {diff:e} (kappa {kappa:e}) for eta = ({eta11}, {eta22}, {eta12})"
+        );
         // The Penrose conditions C S C = C, S C S = S, (CS)ᵀ = CS hold independently of any
         // decomposition, to round-off amplified by κ.
         let pen = 1e-14 * kappa.max(10.0);
@@ -104,18 +114,30 @@ fn single_fiber_spectrum_and_lambda_max() {
     for _ in 0..100 {
         let (eta11, eta22, eta12) = viscosities(&mut r);
         let law = aniso(eta11, eta22, eta12);
-        let Viscosity::Anisotropic(a) = law else { unreachable!() };
+        let Viscosity::Anisotropic(a) = law else {
+            unreachable!()
+        };
         let b = a.b();
         let fiber = FiberPopulation::single(unit(&mut r));
         let m = to_matrix(law.mandel_stiffness(fiber.view()));
         let mut eig: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
         eig.sort_by(f64::total_cmp);
-        let mut expected = vec![0.0, 2.0 * eta11 / 3.0, 2.0 * b, 2.0 * b, 2.0 * eta12, 2.0 * eta12];
+        let mut expected = vec![
+            0.0,
+            2.0 * eta11 / 3.0,
+            2.0 * b,
+            2.0 * b,
+            2.0 * eta12,
+            2.0 * eta12,
+        ];
         expected.sort_by(f64::total_cmp);
         let scale = expected[5];
         for (x, y) in eig.iter().zip(&expected) {
             // Eigenvalues of a symmetric matrix are accurate to ~1e-15 of its norm.
-            assert!((x - y).abs() < 1e-12 * scale, "eigenvalues {eig:?} expected {expected:?}");
+            assert!(
+                (x - y).abs() < 1e-12 * scale,
+                "eigenvalues {eig:?} expected {expected:?}"
+            );
         }
         assert!((law.lambda_max(fiber.view()) - scale).abs() < 1e-12 * scale);
         assert!((law.lambda_max_bound() - scale).abs() < 1e-12 * scale);
@@ -137,8 +159,14 @@ fn isotropic_limit_gives_newtonian_stress_for_every_orientation_state() {
         let d = strain_rate(&mut r);
         let tau = law.stress(pop.view(), d);
         let expected = d.dev() * (2.0 * mu);
-        let empty = Fibers { directions: &[], weights: &[] };
-        assert!(rel(tau, expected, mu * d.norm()) < 1e-13, "{tau:?} vs {expected:?}");
+        let empty = Fibers {
+            directions: &[],
+            weights: &[],
+        };
+        assert!(
+            rel(tau, expected, mu * d.norm()) < 1e-13,
+            "{tau:?} vs {expected:?}"
+        );
         assert!(rel(newton.stress(empty, d), expected, mu * d.norm()) < 1e-15);
     }
 }
@@ -148,7 +176,9 @@ fn stress_is_traceless_for_compressible_strain_rates() {
     let mut r = rng(4);
     for _ in 0..500 {
         let (eta11, eta22, eta12) = viscosities(&mut r);
-        let Viscosity::Anisotropic(a) = aniso(eta11, eta22, eta12) else { unreachable!() };
+        let Viscosity::Anisotropic(a) = aniso(eta11, eta22, eta12) else {
+            unreachable!()
+        };
         let c_max = a.coefficients().iter().fold(0.0f64, |m, c| m.max(c.abs()));
         let n = 1 + rand::Rng::random_range(&mut r, 0..10usize);
         let pop = population(&mut r, n);
@@ -157,7 +187,11 @@ fn stress_is_traceless_for_compressible_strain_rates() {
         let tau = a.stress(pop.view(), d);
         // c1 + 3c2 + 4c3 = 0 and c2 + 3c4 + 2c5 = 0 cancel exactly; what remains is round-off
         // of sums of terms as large as c_max·|D|.
-        assert!(tau.trace().abs() < 1e-13 * c_max * d.norm(), "tr tau = {:e}", tau.trace());
+        assert!(
+            tau.trace().abs() < 1e-13 * c_max * d.norm(),
+            "tr tau = {:e}",
+            tau.trace()
+        );
     }
 }
 
@@ -188,7 +222,9 @@ fn regularised_first_increment_uses_half_start_half_end_stiffness() {
     let law = aniso(1000.0, 30.0, 10.0);
     let start = population(&mut r, 3);
     let mut end = start.clone();
-    end.apply_affine(&DMat3::from_cols_array(&[1.0, 0.3, 0.0, 0.2, 1.0, 0.1, 0.0, 0.0, 1.0]));
+    end.apply_affine(&DMat3::from_cols_array(&[
+        1.0, 0.3, 0.0, 0.2, 1.0, 0.1, 0.0, 0.0, 1.0,
+    ]));
     let d = strain_rate(&mut r);
     let tau0 = Sym3::new(5.0, -3.0, -2.0, 1.0, 0.5, 4.0);
     let up = StressUpdate::Regularized { xi: 0.4 };
@@ -208,7 +244,9 @@ fn regularised_first_increment_uses_half_start_half_end_stiffness() {
 
 #[test]
 fn invalid_viscosities_are_rejected_with_the_rule() {
-    let e = Anisotropic::new(1000.0, 4000.0, 10.0).unwrap_err().to_string();
+    let e = Anisotropic::new(1000.0, 4000.0, 10.0)
+        .unwrap_err()
+        .to_string();
     assert_eq!(
         e,
         "`material.eta22` = 4000 is out of range: allowed 0 < eta22 < 4*eta11 = 4000 Pa s (otherwise the compliance is not positive definite)"
@@ -217,4 +255,3 @@ fn invalid_viscosities_are_rejected_with_the_rule() {
     assert!(Anisotropic::new(1.0, 1.0, 0.0).is_err());
     assert!(Newtonian::new(f64::NAN).is_err());
 }
-

@@ -7,7 +7,9 @@ use fibersph::{element, Error};
 use std::path::{Path, PathBuf};
 
 fn files(dir: &str) -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes").join(dir);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/scenes")
+        .join(dir);
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -22,10 +24,16 @@ fn good_scenes_load_and_run() {
     let good = files("good");
     assert!(good.len() >= 3);
     for f in good {
-        let s = scene::load(f.to_str().unwrap(), &[]).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let s = scene::load(f.to_str().unwrap(), &[])
+            .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         if let scene::SceneSetup::Sph(_) = &s.setup {
-            let opts = fibersph::sph::run::RunOptions { out: None, quiet: true, threads: 0 };
-            let run = fibersph::sph::run::run(&s, &opts).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            let opts = fibersph::sph::run::RunOptions {
+                out: None,
+                quiet: true,
+                threads: 0,
+            };
+            let run = fibersph::sph::run::run(&s, &opts)
+                .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
             assert!(run.summary["steps"].as_u64().unwrap() > 0);
             continue;
         }
@@ -37,7 +45,11 @@ fn good_scenes_load_and_run() {
 #[test]
 fn bad_scenes_fail_with_the_message_in_their_first_line() {
     let bad = files("bad");
-    assert!(bad.len() >= 15, "at least 15 bad files, found {}", bad.len());
+    assert!(
+        bad.len() >= 15,
+        "at least 15 bad files, found {}",
+        bad.len()
+    );
     for f in bad {
         let text = std::fs::read_to_string(&f).unwrap();
         let expected = text
@@ -70,18 +82,39 @@ fn every_builtin_scene_loads_and_names_are_unique() {
 
 #[test]
 fn overrides_change_the_scene_and_are_recorded() {
-    let s = scene::load("simple-shear", &["material.eta11=2000".into(), "fibers.directions=[[1,0,0],[0,1,0]]".into()]).unwrap();
+    let s = scene::load(
+        "simple-shear",
+        &[
+            "material.eta11=2000".into(),
+            "fibers.directions=[[1,0,0],[0,1,0]]".into(),
+        ],
+    )
+    .unwrap();
     let fibers = s.fibers.as_ref().unwrap();
     assert_eq!(fibers.population.len(), 2);
-    assert!((fibers.population.weights[0] - 0.5).abs() < 1e-15, "weights default to equal");
+    assert!(
+        (fibers.population.weights[0] - 0.5).abs() < 1e-15,
+        "weights default to equal"
+    );
     assert!(s.resolved.contains("eta11 = 2000"));
     // Overrides are validated like file values.
     let e = scene::load("simple-shear", &["material.eta22=1e9".into()]).unwrap_err();
-    assert!(e.to_string().starts_with("`material.eta22` = 1000000000 is out of range"), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with("`material.eta22` = 1000000000 is out of range"),
+        "{e}"
+    );
     let e = scene::load("simple-shear", &["material.colour=1".into()]).unwrap_err();
     assert!(matches!(e, Error::UnknownKey { .. }), "{e}");
     // A Newtonian override keeps the fibers table but warns that it is unused.
-    let s = scene::load("simple-shear", &["material.model=newtonian".into(), "material.viscosity=50".into()]).unwrap();
+    let s = scene::load(
+        "simple-shear",
+        &[
+            "material.model=newtonian".into(),
+            "material.viscosity=50".into(),
+        ],
+    )
+    .unwrap();
     assert!(s.fibers.is_none());
     assert!(s.warnings.iter().any(|w| w.contains("[fibers] is ignored")));
 }
@@ -89,7 +122,10 @@ fn overrides_change_the_scene_and_are_recorded() {
 #[test]
 fn unknown_scene_names_list_the_builtins() {
     let e = scene::load("no-such-scene", &[]).unwrap_err().to_string();
-    assert!(e.contains("no built-in scene or file named `no-such-scene`") && e.contains("simple-shear"), "{e}");
+    assert!(
+        e.contains("no built-in scene or file named `no-such-scene`") && e.contains("simple-shear"),
+        "{e}"
+    );
 }
 
 /// Corrupts built-in scenes at random (values replaced by hostile ones, lines dropped or
@@ -98,8 +134,22 @@ fn unknown_scene_names_list_the_builtins() {
 fn corrupted_scenes_never_panic() {
     use rand::{Rng, SeedableRng};
     let hostile = [
-        "-1", "0", "1e308", "-1e308", "1e-320", "nan", "inf", "\"x\"", "[]", "[1, 2]", "[[1]]", "true",
-        "9223372036854775807", "-9223372036854775808", "{ a = 1 }", "[[1,2,3],[4,5,6],[7,8]]",
+        "-1",
+        "0",
+        "1e308",
+        "-1e308",
+        "1e-320",
+        "nan",
+        "inf",
+        "\"x\"",
+        "[]",
+        "[1, 2]",
+        "[[1]]",
+        "true",
+        "9223372036854775807",
+        "-9223372036854775808",
+        "{ a = 1 }",
+        "[[1,2,3],[4,5,6],[7,8]]",
     ];
     let mut r = rand::rngs::StdRng::seed_from_u64(7);
     let mut errors = 0;
@@ -137,7 +187,8 @@ fn corrupted_scenes_never_panic() {
                     scene::SceneSetup::Sph(sph) => {
                         let size = sph.domain.size() / sph.dx;
                         if size.x * size.y * size.z <= 5000.0 {
-                            let mut solver = fibersph::sph::setup::solver(&s).map_err(|e| e.to_string())?;
+                            let mut solver =
+                                fibersph::sph::setup::solver(&s).map_err(|e| e.to_string())?;
                             for _ in 0..3 {
                                 solver.advance(sph.end);
                             }
@@ -155,5 +206,8 @@ fn corrupted_scenes_never_panic() {
             Err(_) => panic!("panic on scene:\n{text}"),
         }
     }
-    assert!(errors > 500, "the corruption must actually produce errors ({errors})");
+    assert!(
+        errors > 500,
+        "the corruption must actually produce errors ({errors})"
+    );
 }

@@ -10,7 +10,11 @@ use fibersph::Error;
 use serde_json::Value;
 
 fn opts(threads: usize) -> RunOptions {
-    RunOptions { out: None, quiet: true, threads }
+    RunOptions {
+        out: None,
+        quiet: true,
+        threads,
+    }
 }
 
 fn run_scene(name: &str, sets: &[String]) -> run::RunOutcome {
@@ -19,13 +23,18 @@ fn run_scene(name: &str, sets: &[String]) -> run::RunOutcome {
 }
 
 fn metric(o: &run::RunOutcome, key: &str) -> f64 {
-    o.summary["metrics"][key].as_f64().unwrap_or_else(|| panic!("metric {key} in {}", o.summary["metrics"]))
+    o.summary["metrics"][key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("metric {key} in {}", o.summary["metrics"]))
 }
 
 /// Overrides that put `n` particles per wavelength on the shear-wave box (6 across x and y).
 fn resolution(n: usize) -> Vec<String> {
     let dx = 0.02 / n as f64;
-    vec![format!("particles.dx={dx:e}"), format!("geometry.max=[{:e},{:e},0.02]", 6.0 * dx, 6.0 * dx)]
+    vec![
+        format!("particles.dx={dx:e}"),
+        format!("geometry.max=[{:e},{:e},0.02]", 6.0 * dx, 6.0 * dx),
+    ]
 }
 
 fn check_kernel<K: Kernel>() {
@@ -38,7 +47,11 @@ fn check_kernel<K: Kernel>() {
     for a in -n..=n {
         for b in -n..=n {
             for c in -n..=n {
-                let x = [(a as f64 + 0.5) * d + off[0], (b as f64 + 0.5) * d + off[1], (c as f64 + 0.5) * d + off[2]];
+                let x = [
+                    (a as f64 + 0.5) * d + off[0],
+                    (b as f64 + 0.5) * d + off[1],
+                    (c as f64 + 0.5) * d + off[2],
+                ];
                 let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
                 let w = K::w(r, h);
                 assert!(w >= 0.0, "{} W < 0 at r = {r}", K::NAME);
@@ -62,7 +75,11 @@ fn check_kernel<K: Kernel>() {
         let fd = (K::w(r + e, h) - K::w(r - e, h)) / (2.0 * e);
         let an = K::f(r, h) * r;
         // Central differences err by O(e²·W''') ~ 1e-12; round-off ~1e-16/e ~ 1e-10.
-        assert!((fd - an).abs() < 1e-8, "{} dW/dr at r = {r}: {fd} vs {an}", K::NAME);
+        assert!(
+            (fd - an).abs() < 1e-8,
+            "{} dW/dr at r = {r}: {fd} vs {an}",
+            K::NAME
+        );
     }
     assert_eq!(K::w(2.0 * h, h), 0.0);
     assert_eq!(K::f(2.0 * h, h), 0.0);
@@ -83,11 +100,21 @@ fn shear_wave_decay_matches_the_discrete_operator_and_converges_at_second_order(
     let mut errors = Vec::new();
     for n in [10, 20, 40] {
         let o = run_scene("shear-wave", &resolution(n));
-        let (rate, discrete, exact) = (metric(&o, "decay_rate"), metric(&o, "decay_rate_discrete"), metric(&o, "decay_rate_expected"));
-        assert!((rate / discrete - 1.0).abs() < 2e-3, "{n} per wavelength: {rate} vs discrete {discrete}");
+        let (rate, discrete, exact) = (
+            metric(&o, "decay_rate"),
+            metric(&o, "decay_rate_discrete"),
+            metric(&o, "decay_rate_expected"),
+        );
+        assert!(
+            (rate / discrete - 1.0).abs() < 2e-3,
+            "{n} per wavelength: {rate} vs discrete {discrete}"
+        );
         assert!((metric(&o, "decay_rate_error") - (rate / exact - 1.0)).abs() < 1e-12);
         errors.push((rate / exact - 1.0).abs());
-        eprintln!("{n} particles per wavelength: decay error {:.4}", rate / exact - 1.0);
+        eprintln!(
+            "{n} particles per wavelength: decay error {:.4}",
+            rate / exact - 1.0
+        );
     }
     let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
     eprintln!("observed orders {orders:?}");
@@ -125,9 +152,27 @@ fn shear_wave_with_frozen_fibers_at_45_degrees_decays_with_a() {
 fn shear_wave_accepts_any_material_and_fiber_override() {
     for sets in [
         vec!["material.viscosity=7.5"],
-        vec!["material.model=anisotropic", "material.eta11=5e4", "material.eta22=100", "material.eta12=20", "fibers.directions=[[1,0,0],[0,1,1],[1,1,1]]", "fibers.weights=[1,2,3]"],
-        vec!["material.model=anisotropic", "material.eta11=50", "material.eta22=199", "material.eta12=50", "fibers.directions=[[0,0,1]]", "particles.jitter=0.1"],
-        vec!["sph.kernel=cubic-spline", "sph.h_factor=1.2", "time.mass_scaling=10"],
+        vec![
+            "material.model=anisotropic",
+            "material.eta11=5e4",
+            "material.eta22=100",
+            "material.eta12=20",
+            "fibers.directions=[[1,0,0],[0,1,1],[1,1,1]]",
+            "fibers.weights=[1,2,3]",
+        ],
+        vec![
+            "material.model=anisotropic",
+            "material.eta11=50",
+            "material.eta22=199",
+            "material.eta12=50",
+            "fibers.directions=[[0,0,1]]",
+            "particles.jitter=0.1",
+        ],
+        vec![
+            "sph.kernel=cubic-spline",
+            "sph.h_factor=1.2",
+            "time.mass_scaling=10",
+        ],
     ] {
         let mut s: Vec<String> = sets.iter().map(|x| x.to_string()).collect();
         s.push("time.end=3e-5".into());
@@ -152,11 +197,10 @@ fn a_jittered_box_at_rest_stays_at_rest() {
     assert!(metric(&o, "max_speed_over_sound_speed") <= 1e-10);
 }
 
-#[test]
-fn linear_momentum_is_conserved_to_round_off() {
-    // A non-trivial flow: jittered particles, affine anisotropic fibers, a shear wave, δ-SPH and
-    // artificial viscosity on.
-    let sets: Vec<String> = [
+/// Overrides for a short, non-trivial shear-wave run: jittered particles, two affine
+/// anisotropic fibers, δ-SPH on, plus `extra`.
+fn jittered_anisotropic_shear_wave(extra: &[&str]) -> Vec<String> {
+    [
         "particles.jitter=0.2",
         "material.model=anisotropic",
         "material.eta11=2000",
@@ -164,33 +208,37 @@ fn linear_momentum_is_conserved_to_round_off() {
         "material.eta12=10",
         "fibers.directions=[[1,0,1],[0,1,0]]",
         "sph.density_diffusion=0.1",
-        "sph.artificial_viscosity=0.5",
         "time.end=1e-4",
     ]
-    .map(String::from)
-    .to_vec();
-    for (name, sets) in [("shear-wave", sets), ("taylor-green", vec!["time.end=1e-4".to_string()]), ("at-rest", vec![])] {
+    .iter()
+    .chain(extra)
+    .map(|s| s.to_string())
+    .collect()
+}
+
+#[test]
+fn linear_momentum_is_conserved_to_round_off() {
+    // A non-trivial flow: jittered particles, affine anisotropic fibers, a shear wave, δ-SPH and
+    // artificial viscosity on.
+    let sets = jittered_anisotropic_shear_wave(&["sph.artificial_viscosity=0.5"]);
+    for (name, sets) in [
+        ("shear-wave", sets),
+        ("taylor-green", vec!["time.end=1e-4".to_string()]),
+        ("at-rest", vec![]),
+    ] {
         let o = run_scene(name, &sets);
         let (drift, scale) = (metric(&o, "momentum_drift"), metric(&o, "momentum_scale"));
         // Antisymmetric pair forces cancel exactly but for the rounding of each sum.
-        assert!(drift <= 1e-12 * scale.max(1e-12), "{name}: drift {drift:e} of {scale:e}");
+        assert!(
+            drift <= 1e-12 * scale.max(1e-12),
+            "{name}: drift {drift:e} of {scale:e}"
+        );
     }
 }
 
 #[test]
 fn results_are_bitwise_identical_for_one_and_two_threads() {
-    let sets: Vec<String> = [
-        "particles.jitter=0.2",
-        "material.model=anisotropic",
-        "material.eta11=2000",
-        "material.eta22=40",
-        "material.eta12=10",
-        "fibers.directions=[[1,0,1],[0,1,0]]",
-        "sph.density_diffusion=0.1",
-        "time.end=1e-4",
-    ]
-    .map(String::from)
-    .to_vec();
+    let sets = jittered_anisotropic_shear_wave(&[]);
     let s = scene::load("shear-wave", &sets).unwrap();
     let a = run::run(&s, &opts(1)).unwrap();
     let b = run::run(&s, &opts(2)).unwrap();
@@ -224,12 +272,25 @@ fn mass_scaling_raises_the_viscous_step_by_s_and_the_acoustic_by_sqrt_s() {
 
 #[test]
 fn a_fixed_step_above_the_limit_is_warned_about_and_its_divergence_is_caught() {
-    let s = scene::load("shear-wave", &["time.dt=2e-5".into(), "time.end=2e-3".into()]).unwrap();
+    let s = scene::load(
+        "shear-wave",
+        &["time.dt=2e-5".into(), "time.end=2e-3".into()],
+    )
+    .unwrap();
     let (_, pf) = run::preflight(&s).unwrap();
-    assert!(pf.warnings.iter().any(|w| w.contains("exceeds the acoustic limit")), "{:?}", pf.warnings);
+    assert!(
+        pf.warnings
+            .iter()
+            .any(|w| w.contains("exceeds the acoustic limit")),
+        "{:?}",
+        pf.warnings
+    );
     match run::run(&s, &opts(0)) {
         Err(Error::Diverged { step, message, .. }) => {
-            assert!(step > 0 && message.contains("particle") && message.contains("binding limit"), "{message}");
+            assert!(
+                step > 0 && message.contains("particle") && message.contains("binding limit"),
+                "{message}"
+            );
         }
         Err(e) => panic!("expected a divergence, got {e}"),
         Ok(_) => panic!("a step 16x above the acoustic limit must diverge"),
@@ -240,7 +301,14 @@ fn a_fixed_step_above_the_limit_is_warned_about_and_its_divergence_is_caught() {
 #[test]
 fn density_diffusion_smooths_density_noise() {
     let spread = |delta: f64| -> (f64, f64) {
-        let s = scene::load("at-rest", &[format!("sph.density_diffusion={delta}"), "particles.jitter=0".into()]).unwrap();
+        let s = scene::load(
+            "at-rest",
+            &[
+                format!("sph.density_diffusion={delta}"),
+                "particles.jitter=0".into(),
+            ],
+        )
+        .unwrap();
         let mut solver = fibersph::sph::setup::solver(&s).unwrap();
         let n = solver.particles.len();
         for i in 0..n {
@@ -263,8 +331,14 @@ fn density_diffusion_smooths_density_noise() {
     let (b0, a0) = spread(0.0);
     let (b1, a1) = spread(0.1);
     assert_eq!(b0, b1);
-    assert!(a1 < 0.3 * b1, "with delta = 0.1 the noise must shrink: {b1:e} -> {a1:e}");
-    assert!(a0 > 0.5 * b0, "without diffusion the noise stays: {b0:e} -> {a0:e}");
+    assert!(
+        a1 < 0.3 * b1,
+        "with delta = 0.1 the noise must shrink: {b1:e} -> {a1:e}"
+    );
+    assert!(
+        a0 > 0.5 * b0,
+        "without diffusion the noise stays: {b0:e} -> {a0:e}"
+    );
 }
 
 /// Artificial viscosity damps an acoustic wave that the physical viscosity barely touches.
@@ -303,22 +377,53 @@ fn artificial_viscosity_damps_acoustic_waves() {
     };
     let without = energy(0.0);
     let with = energy(1.0);
-    assert!(without > 0.3, "the physical viscosity barely damps the wave: {without}");
-    assert!(with < 0.6 * without, "artificial viscosity must damp it: {with} vs {without}");
+    assert!(
+        without > 0.3,
+        "the physical viscosity barely damps the wave: {without}"
+    );
+    assert!(
+        with < 0.6 * without,
+        "artificial viscosity must damp it: {with} vs {without}"
+    );
 }
 
 #[test]
 fn run_writes_history_and_summary_with_the_documented_keys() {
     let dir = tempfile::tempdir().unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
-        .args(["run", "shear-wave", "--quiet", "--threads", "2", "--out", dir.path().to_str().unwrap(), "--set", "time.end=5e-5"])
+        .args([
+            "run",
+            "shear-wave",
+            "--quiet",
+            "--threads",
+            "2",
+            "--out",
+            dir.path().to_str().unwrap(),
+            "--set",
+            "time.end=5e-5",
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
     for key in [
-        "scene", "particles", "steps", "simulated_time", "wall_seconds", "particle_steps_per_second", "neighbors_per_particle",
-        "threads", "dt_min", "dt_max", "binding_limit", "volume_error_max", "stage_seconds", "metrics", "resolved_scene",
+        "scene",
+        "particles",
+        "steps",
+        "simulated_time",
+        "wall_seconds",
+        "particle_steps_per_second",
+        "neighbors_per_particle",
+        "threads",
+        "dt_min",
+        "dt_max",
+        "binding_limit",
+        "volume_error_max",
+        "stage_seconds",
+        "metrics",
+        "resolved_scene",
     ] {
         assert!(!summary[key].is_null(), "summary.json lacks {key}");
     }
@@ -332,15 +437,36 @@ fn run_writes_history_and_summary_with_the_documented_keys() {
     }
     let hist = std::fs::read_to_string(dir.path().join("history.csv")).unwrap();
     let header = hist.lines().next().unwrap();
-    for col in ["time", "kinetic_energy", "viscous_power", "volume_error", "dt", "binding_limit", "amplitude"] {
-        assert!(header.split(',').any(|c| c == col), "history lacks {col}: {header}");
+    for col in [
+        "time",
+        "kinetic_energy",
+        "viscous_power",
+        "volume_error",
+        "dt",
+        "binding_limit",
+        "amplitude",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == col),
+            "history lacks {col}: {header}"
+        );
     }
     assert!(hist.lines().count() > 3);
 
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph")).args(["check", "taylor-green", "--json"]).output().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(["check", "taylor-green", "--json"])
+        .output()
+        .unwrap();
     assert!(o.status.success());
     let check: Value = serde_json::from_slice(&o.stdout).unwrap();
-    for key in ["particles", "dt_limits", "dt", "binding_limit", "predicted_steps", "memory_bytes"] {
+    for key in [
+        "particles",
+        "dt_limits",
+        "dt",
+        "binding_limit",
+        "predicted_steps",
+        "memory_bytes",
+    ] {
         assert!(!check[key].is_null(), "check --json lacks {key}");
     }
     assert_eq!(check["particles"], 48 * 48 * 6);

@@ -8,16 +8,30 @@ use glam::{DQuat, DVec3};
 
 fn run_scene(name: &str, sets: &[String]) -> RunOutcome {
     let s = scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
-    run::run(&s, &RunOptions { out: None, quiet: true, threads: 0 }).unwrap_or_else(|e| panic!("{name}: {e}"))
+    run::run(
+        &s,
+        &RunOptions {
+            out: None,
+            quiet: true,
+            threads: 0,
+        },
+    )
+    .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 fn column(o: &RunOutcome, name: &str) -> Vec<(f64, f64)> {
-    let k = o.columns.iter().position(|c| *c == name).unwrap_or_else(|| panic!("no column {name}"));
+    let k = o
+        .columns
+        .iter()
+        .position(|c| *c == name)
+        .unwrap_or_else(|| panic!("no column {name}"));
     o.history.iter().map(|r| (r.time, r.extra[k])).collect()
 }
 
 fn metric(o: &RunOutcome, key: &str) -> f64 {
-    o.summary["metrics"][key].as_f64().unwrap_or_else(|| panic!("metric {key}: {}", o.summary["metrics"]))
+    o.summary["metrics"][key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("metric {key}: {}", o.summary["metrics"]))
 }
 
 fn wall(geometry: walls::Geometry, fluid_inside: bool, position: DVec3, rotation: DQuat) -> Wall {
@@ -36,54 +50,107 @@ fn wall(geometry: walls::Geometry, fluid_inside: bool, position: DVec3, rotation
 
 #[test]
 fn probes_give_signed_distance_and_fluid_normal() {
-    let plane = walls::half_space("p", DVec3::new(0.0, 1.0, 0.0), DVec3::Y, Motion::Static, ContactLaw::Slip);
+    let plane = walls::half_space(
+        "p",
+        DVec3::new(0.0, 1.0, 0.0),
+        DVec3::Y,
+        Motion::Static,
+        ContactLaw::Slip,
+    );
     let pr = plane.probe(DVec3::new(3.0, 1.25, -2.0), 0.0);
     assert!((pr.distance - 0.25).abs() < 1e-15 && (pr.normal - DVec3::Y).length() < 1e-15);
     assert!((plane.probe(DVec3::new(0.0, 0.5, 0.0), 0.0).distance + 0.5).abs() < 1e-15);
 
     // A tool (fluid outside) and a container (fluid inside) of the same cylinder, axis z.
-    let tool = wall(walls::cylinder(1.0, 2.0), false, DVec3::ZERO, DQuat::IDENTITY);
-    let cont = wall(walls::cylinder(1.0, 2.0), true, DVec3::ZERO, DQuat::IDENTITY);
+    let tool = wall(
+        walls::cylinder(1.0, 2.0),
+        false,
+        DVec3::ZERO,
+        DQuat::IDENTITY,
+    );
+    let cont = wall(
+        walls::cylinder(1.0, 2.0),
+        true,
+        DVec3::ZERO,
+        DQuat::IDENTITY,
+    );
     let x = DVec3::new(0.5, 0.0, 1.0);
     let (a, b) = (tool.probe(x, 0.0), cont.probe(x, 0.0));
-    assert!((a.distance + 0.5).abs() < 1e-12 && (b.distance - 0.5).abs() < 1e-12, "{a:?} {b:?}");
-    assert!((b.normal + DVec3::X).length() < 1e-12, "container normal points inward: {b:?}");
+    assert!(
+        (a.distance + 0.5).abs() < 1e-12 && (b.distance - 0.5).abs() < 1e-12,
+        "{a:?} {b:?}"
+    );
+    assert!(
+        (b.normal + DVec3::X).length() < 1e-12,
+        "container normal points inward: {b:?}"
+    );
     // The axis is z: a point above the top cap is outside.
     assert!(tool.probe(DVec3::new(0.0, 0.0, 2.5), 0.0).distance > 0.49);
 
     // A rotated cuboid: 90° about z swaps the x and y extents.
-    let cub = wall(walls::cuboid(DVec3::new(2.0, 1.0, 1.0)), false, DVec3::ZERO, DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2));
+    let cub = wall(
+        walls::cuboid(DVec3::new(2.0, 1.0, 1.0)),
+        false,
+        DVec3::ZERO,
+        DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2),
+    );
     assert!((cub.probe(DVec3::new(1.5, 0.0, 0.0), 0.0).distance - 0.5).abs() < 1e-12);
     assert!(cub.probe(DVec3::new(0.0, 1.5, 0.0), 0.0).distance < 0.0);
 }
 
 #[test]
 fn motion_tables_interpolate_linearly_and_hold_at_the_ends() {
-    let m = Motion::Table(vec![(0.0, DVec3::ZERO), (1.0, DVec3::new(0.0, 0.0, -2.0)), (3.0, DVec3::new(0.0, 0.0, -3.0))]);
+    let m = Motion::Table(vec![
+        (0.0, DVec3::ZERO),
+        (1.0, DVec3::new(0.0, 0.0, -2.0)),
+        (3.0, DVec3::new(0.0, 0.0, -3.0)),
+    ]);
     assert_eq!(m.displacement(0.5), DVec3::new(0.0, 0.0, -1.0));
     assert_eq!(m.displacement(2.0), DVec3::new(0.0, 0.0, -2.5));
     assert_eq!(m.displacement(9.0), DVec3::new(0.0, 0.0, -3.0));
     assert_eq!(m.velocity(0.5), DVec3::new(0.0, 0.0, -2.0));
     assert_eq!(m.velocity(2.0), DVec3::new(0.0, 0.0, -0.5));
     assert_eq!(m.velocity(5.0), DVec3::ZERO);
-    assert_eq!(Motion::Velocity(DVec3::X).displacement(2.0), DVec3::new(2.0, 0.0, 0.0));
+    assert_eq!(
+        Motion::Velocity(DVec3::X).displacement(2.0),
+        DVec3::new(2.0, 0.0, 0.0)
+    );
 }
 
 fn write_cube_stl(path: &std::path::Path, open: bool) {
     let v = |x: f32, y: f32, z: f32| stl_io::Vector::new([x, y, z]);
     let c = [
-        v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(1.0, 1.0, 0.0), v(0.0, 1.0, 0.0),
-        v(0.0, 0.0, 1.0), v(1.0, 0.0, 1.0), v(1.0, 1.0, 1.0), v(0.0, 1.0, 1.0),
+        v(0.0, 0.0, 0.0),
+        v(1.0, 0.0, 0.0),
+        v(1.0, 1.0, 0.0),
+        v(0.0, 1.0, 0.0),
+        v(0.0, 0.0, 1.0),
+        v(1.0, 0.0, 1.0),
+        v(1.0, 1.0, 1.0),
+        v(0.0, 1.0, 1.0),
     ];
     // Outward-oriented faces (counter-clockwise seen from outside).
     let faces = [
-        [0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-        [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7],
+        [0, 2, 1],
+        [0, 3, 2],
+        [4, 5, 6],
+        [4, 6, 7],
+        [0, 1, 5],
+        [0, 5, 4],
+        [1, 2, 6],
+        [1, 6, 5],
+        [2, 3, 7],
+        [2, 7, 6],
+        [3, 0, 4],
+        [3, 4, 7],
     ];
     let n = if open { faces.len() - 1 } else { faces.len() };
     let tris: Vec<stl_io::Triangle> = faces[..n]
         .iter()
-        .map(|f| stl_io::Triangle { normal: v(0.0, 0.0, 0.0), vertices: [c[f[0]], c[f[1]], c[f[2]]] })
+        .map(|f| stl_io::Triangle {
+            normal: v(0.0, 0.0, 0.0),
+            vertices: [c[f[0]], c[f[1]], c[f[2]]],
+        })
         .collect();
     let mut file = std::fs::File::create(path).unwrap();
     stl_io::write_stl(&mut file, tris.iter()).unwrap();
@@ -97,16 +164,26 @@ fn closed_stl_meshes_load_and_open_ones_are_named_errors() {
     let g = walls::mesh_from_stl(&good, "walls[0].file", "cube.stl").unwrap();
     let container = wall(g, true, DVec3::ZERO, DQuat::IDENTITY);
     let pr = container.probe(DVec3::new(0.5, 0.5, 0.25), 0.0);
-    assert!((pr.distance - 0.25).abs() < 1e-6 && (pr.normal - DVec3::Z).length() < 1e-6, "{pr:?}");
+    assert!(
+        (pr.distance - 0.25).abs() < 1e-6 && (pr.normal - DVec3::Z).length() < 1e-6,
+        "{pr:?}"
+    );
     assert!(container.probe(DVec3::new(0.5, 0.5, 1.5), 0.0).distance < 0.0);
 
     let open = dir.path().join("open.stl");
     write_cube_stl(&open, true);
-    let e = walls::mesh_from_stl(&open, "walls[0].file", "open.stl").unwrap_err().to_string();
-    assert!(e.contains("`walls[0].file`") && e.contains("not closed"), "{e}");
+    let e = walls::mesh_from_stl(&open, "walls[0].file", "open.stl")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`walls[0].file`") && e.contains("not closed"),
+        "{e}"
+    );
     let junk = dir.path().join("junk.stl");
     std::fs::write(&junk, b"solid x\nfacet nonsense\n").unwrap();
-    let e = walls::mesh_from_stl(&junk, "walls[0].file", "junk.stl").unwrap_err().to_string();
+    let e = walls::mesh_from_stl(&junk, "walls[0].file", "junk.stl")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("`walls[0].file`"), "{e}");
 }
 
@@ -136,15 +213,28 @@ fn couette_start_up_follows_the_series_solution() {
     let err = column(&o, "profile_error");
     let t_diff = 0.02f64.powi(2) / (100.0 / 1500.0);
     for frac in [0.05, 0.1, 0.2, 0.5, 1.0] {
-        let (t, e) = err.iter().min_by(|a, b| (a.0 - frac * t_diff).abs().total_cmp(&(b.0 - frac * t_diff).abs())).unwrap();
-        assert!((t / t_diff - frac).abs() < 0.02, "a history row near {frac} H^2/nu");
+        let (t, e) = err
+            .iter()
+            .min_by(|a, b| {
+                (a.0 - frac * t_diff)
+                    .abs()
+                    .total_cmp(&(b.0 - frac * t_diff).abs())
+            })
+            .unwrap();
+        assert!(
+            (t / t_diff - frac).abs() < 0.02,
+            "a history row near {frac} H^2/nu"
+        );
         assert!(*e < 0.02, "profile error {e} at t = {t}");
     }
     assert_eq!(o.summary["leaks"], 0);
     // The wall shear stress at steady state: μU/H on each plate.
     let forces = o.solver.wall_forces();
     let expected = 100.0 * 0.001 / 0.02 * 0.006 * 0.006;
-    assert!((forces[0].x / expected - 1.0).abs() < 0.01 && (forces[1].x / expected + 1.0).abs() < 0.01, "{forces:?}");
+    assert!(
+        (forces[0].x / expected - 1.0).abs() < 0.01 && (forces[1].x / expected + 1.0).abs() < 0.01,
+        "{forces:?}"
+    );
 }
 
 /// Without hourglass control the corrected gradient cannot see the odd–even velocity mode that
@@ -174,19 +264,35 @@ fn hydrostatic_column_carries_its_weight_and_stays_at_rest() {
 }
 
 fn squeeze(sets: &[&str]) -> RunOutcome {
-    run_scene("squeeze-flow", &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+    run_scene(
+        "squeeze-flow",
+        &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+    )
 }
 
 /// Lubricated squeeze to h0/h = 2 with planar fibers within ±30°: D1/D2 within 3% of the
 /// exact homogeneous solution for η11/η12 = 10 and 100 (measured 0.7% and 1.7%).
 #[test]
 fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
-    for sets in [vec![], vec!["material.eta11=1000", "time.mass_scaling=100", "material.bulk_modulus=1e5"]] {
+    for sets in [
+        vec![],
+        vec![
+            "material.eta11=1000",
+            "time.mass_scaling=100",
+            "material.bulk_modulus=1e5",
+        ],
+    ] {
         let o = squeeze(&sets);
         assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);
         let (got, exact) = (metric(&o, "d1_over_d2"), metric(&o, "d1_over_d2_exact"));
-        assert!(exact < 0.6, "the fibers must make the shape eccentric: {exact}");
-        assert!((got / exact - 1.0).abs() < 0.03, "{sets:?}: D1/D2 {got} vs {exact}");
+        assert!(
+            exact < 0.6,
+            "the fibers must make the shape eccentric: {exact}"
+        );
+        assert!(
+            (got / exact - 1.0).abs() < 0.03,
+            "{sets:?}: D1/D2 {got} vs {exact}"
+        );
         assert_eq!(o.summary["leaks"], 0);
     }
 }
@@ -199,32 +305,62 @@ fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
 fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
     let o = squeeze(&["material.model=newtonian", "material.viscosity=10"]);
     assert!((metric(&o, "d1_over_d2") - 1.0).abs() < 0.01);
-    let (f, fe) = (column(&o, "press_force_expected"), o.history.iter().map(|r| r.press_force).collect::<Vec<_>>());
+    let (f, fe) = (
+        column(&o, "press_force_expected"),
+        o.history.iter().map(|r| r.press_force).collect::<Vec<_>>(),
+    );
     let gap = column(&o, "gap");
-    let dev: Vec<f64> = f.iter().zip(&fe).zip(&gap).filter(|(_, (_, h))| 0.004 / h >= 1.1).map(|(((_, e), g), _)| g / e - 1.0).collect();
+    let dev: Vec<f64> = f
+        .iter()
+        .zip(&fe)
+        .zip(&gap)
+        .filter(|(_, (_, h))| 0.004 / h >= 1.1)
+        .map(|(((_, e), g), _)| g / e - 1.0)
+        .collect();
     assert!(dev.len() > 100);
     let mean = dev.iter().sum::<f64>() / dev.len() as f64;
     assert!(mean.abs() < 0.05, "mean press-force deviation {mean}");
-    assert!(metric(&o, "press_force_error").abs() < 0.05, "final press force error {}", metric(&o, "press_force_error"));
+    assert!(
+        metric(&o, "press_force_error").abs() < 0.05,
+        "final press force error {}",
+        metric(&o, "press_force_error")
+    );
 }
 
 #[test]
 fn the_disk_cavity_builder_bounds_cavity_and_reservoir() {
     // Cavity radius 10, gap 1, reservoir radius 2 and height 5 (any length unit).
-    let mold = wall(walls::disk_cavity(10.0, 1.0, 2.0, 5.0), true, DVec3::ZERO, DQuat::IDENTITY);
+    let mold = wall(
+        walls::disk_cavity(10.0, 1.0, 2.0, 5.0),
+        true,
+        DVec3::ZERO,
+        DQuat::IDENTITY,
+    );
     let p = |x: f64, y: f64, z: f64| mold.probe(DVec3::new(x, y, z), 0.0);
     // Inside the cavity, nearest the floor.
     let a = p(5.0, 0.0, 0.25);
-    assert!((a.distance - 0.25).abs() < 1e-12 && (a.normal - DVec3::Z).length() < 1e-12, "{a:?}");
+    assert!(
+        (a.distance - 0.25).abs() < 1e-12 && (a.normal - DVec3::Z).length() < 1e-12,
+        "{a:?}"
+    );
     // Inside the cavity under the solid lid: the lid is at z = 1.
     let b = p(0.0, 6.0, 0.8);
-    assert!((b.distance - 0.2).abs() < 1e-12 && (b.normal + DVec3::Z).length() < 1e-12, "{b:?}");
+    assert!(
+        (b.distance - 0.2).abs() < 1e-12 && (b.normal + DVec3::Z).length() < 1e-12,
+        "{b:?}"
+    );
     // Near the rim the normal points inward (−e_r).
     let c = p(0.0, -9.7, 0.5);
-    assert!((c.distance - 0.3).abs() < 1e-12 && (c.normal - DVec3::Y).length() < 1e-12, "{c:?}");
+    assert!(
+        (c.distance - 0.3).abs() < 1e-12 && (c.normal - DVec3::Y).length() < 1e-12,
+        "{c:?}"
+    );
     // In the reservoir near its wall, and above the lid (solid).
     let d = p(1.5, 0.0, 3.0);
-    assert!((d.distance - 0.5).abs() < 1e-12 && (d.normal + DVec3::X).length() < 1e-12, "{d:?}");
+    assert!(
+        (d.distance - 0.5).abs() < 1e-12 && (d.normal + DVec3::X).length() < 1e-12,
+        "{d:?}"
+    );
     assert!(p(5.0, 0.0, 1.5).distance < 0.0);
     assert!(p(11.0, 0.0, 0.5).distance < 0.0);
     // The axis is not a surface: a point on it is as far as the nearest real wall.
@@ -235,7 +371,11 @@ fn the_disk_cavity_builder_bounds_cavity_and_reservoir() {
 /// its speed then follows the lubrication law V = F h/(3μπR²), R² = R0²h0/h.
 #[test]
 fn a_force_controlled_plunger_holds_its_target_force() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/sph/squeeze-flow.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/sph/squeeze-flow.toml"
+    ))
+    .unwrap();
     // The same disk, with the plunger in force control and a fixed end time.
     let mut t: toml::Table = toml::from_str(&text).unwrap();
     t.remove("squeeze");
@@ -248,23 +388,56 @@ fn a_force_controlled_plunger_holds_its_target_force() {
         mat.remove(k);
     }
     t.insert("material".into(), toml::Value::Table(mat));
-    t["time"].as_table_mut().unwrap().insert("end".into(), 1.0.into());
+    t["time"]
+        .as_table_mut()
+        .unwrap()
+        .insert("end".into(), 1.0.into());
     let walls = t["walls"].as_array_mut().unwrap();
     let plunger = walls[1].as_table_mut().unwrap();
     plunger.remove("velocity");
     let target = 3e-3;
-    plunger.insert("force".into(), toml::Value::Table(toml::from_str(&format!("axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.005")).unwrap()));
-    let s = scene::from_str(&toml::to_string(&t).unwrap(), "force", scene::SceneSource::Builtin("force"), &[]).unwrap();
-    let o = run::run(&s, &RunOptions { out: None, quiet: true, threads: 0 }).unwrap();
+    plunger.insert(
+        "force".into(),
+        toml::Value::Table(
+            toml::from_str(&format!(
+                "axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.005"
+            ))
+            .unwrap(),
+        ),
+    );
+    let s = scene::from_str(
+        &toml::to_string(&t).unwrap(),
+        "force",
+        scene::SceneSource::Builtin("force"),
+        &[],
+    )
+    .unwrap();
+    let o = run::run(
+        &s,
+        &RunOptions {
+            out: None,
+            quiet: true,
+            threads: 0,
+        },
+    )
+    .unwrap();
     let last = o.history.last().unwrap();
-    assert!((last.press_force / target - 1.0).abs() < 0.05, "press force {} vs target {target}", last.press_force);
+    assert!(
+        (last.press_force / target - 1.0).abs() < 0.05,
+        "press force {} vs target {target}",
+        last.press_force
+    );
     let w = &o.solver.walls[1];
     let h = 0.004 - w.force_state.travel;
     let r2 = 0.008f64.powi(2) * 0.004 / h;
     let v_expected = target * h / (3.0 * 10.0 * std::f64::consts::PI * r2);
     // The lubrication force itself is reproduced to about 4% at this resolution (see the
     // Newtonian squeeze test), so the speed that holds the target is off by as much.
-    assert!((w.force_state.speed / v_expected - 1.0).abs() < 0.08, "speed {} vs {v_expected}", w.force_state.speed);
+    assert!(
+        (w.force_state.speed / v_expected - 1.0).abs() < 0.08,
+        "speed {} vs {v_expected}",
+        w.force_state.speed
+    );
     assert!(w.force_state.travel > 0.0 && o.summary["leaks"] == 0);
 }
 
@@ -277,15 +450,28 @@ fn coulomb_friction_limits_the_wall_shear() {
     let ratio = |mu: f64| -> (f64, f64) {
         let o = run_scene(
             "couette",
-            &["walls[0].contact=coulomb".into(), format!("walls[0].friction={mu}"), "sph.gravity=[0,-9.81,0]".into()],
+            &[
+                "walls[0].contact=coulomb".into(),
+                format!("walls[0].friction={mu}"),
+                "sph.gravity=[0,-9.81,0]".into(),
+            ],
         );
         let f = o.solver.wall_forces()[0];
-        (f.x / f.y.abs(), column(&o, "profile_error").last().unwrap().1)
+        (
+            f.x / f.y.abs(),
+            column(&o, "profile_error").last().unwrap().1,
+        )
     };
     let (r0, _) = ratio(0.0);
     assert!(r0.abs() < 1e-6, "no friction, no shear: {r0}");
     let (r_stick, err) = ratio(0.1);
-    assert!(r_stick < 0.1 && err < 0.02, "friction 0.1 sticks: ratio {r_stick}, profile error {err}");
+    assert!(
+        r_stick < 0.1 && err < 0.02,
+        "friction 0.1 sticks: ratio {r_stick}, profile error {err}"
+    );
     let (r, _) = ratio(0.02);
-    assert!(r <= 0.02 * 1.0001 && r >= 0.85 * 0.02, "friction 0.02 slides at the limit: {r}");
+    assert!(
+        (0.85 * 0.02..=0.02 * 1.0001).contains(&r),
+        "friction 0.02 slides at the limit: {r}"
+    );
 }

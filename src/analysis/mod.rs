@@ -19,8 +19,15 @@ pub fn columns(setup: &SphSetup) -> Vec<&'static str> {
         Some(ReferenceName::Couette) => c.push("profile_error"),
         Some(ReferenceName::Poiseuille) => c.extend(["centerline_velocity", "profile_error"]),
         Some(ReferenceName::Hydrostatic) => c.push("bottom_pressure"),
-        Some(ReferenceName::Squeeze | ReferenceName::Stefan) => c.extend(["gap", "d1", "d2", "press_force_expected"]),
-        Some(ReferenceName::DiskFill) => c.extend(["fill_fraction", "front_r1", "front_r2", "front_radius_expected"]),
+        Some(ReferenceName::Squeeze | ReferenceName::Stefan) => {
+            c.extend(["gap", "d1", "d2", "press_force_expected"])
+        }
+        Some(ReferenceName::DiskFill) => c.extend([
+            "fill_fraction",
+            "front_r1",
+            "front_r2",
+            "front_radius_expected",
+        ]),
         None => {}
     }
     c
@@ -49,7 +56,12 @@ pub fn sample(setup: &SphSetup, solver: &Solver) -> Vec<f64> {
             ReferenceName::Squeeze | ReferenceName::Stefan => {
                 let sq = Squeeze::of(setup, solver);
                 let (d1, d2) = sq.shape(solver);
-                v.extend([sq.gap(solver.time), d1, d2, sq.force_expected(r, solver.time).unwrap_or(f64::NAN)]);
+                v.extend([
+                    sq.gap(solver.time),
+                    d1,
+                    d2,
+                    sq.force_expected(r, solver.time).unwrap_or(f64::NAN),
+                ]);
             }
         }
     }
@@ -67,8 +79,18 @@ pub struct DiskFill {
 
 impl DiskFill {
     pub fn of(solver: &Solver) -> DiskFill {
-        let (radius, gap, gate, floor) = solver.walls.iter().find_map(|w| w.disk_cavity()).unwrap_or((1.0, 1.0, 0.5, DVec3::ZERO));
-        DiskFill { radius, gap, gate, floor, dx: solver.config.h / 1.3 }
+        let (radius, gap, gate, floor) = solver
+            .walls
+            .iter()
+            .find_map(|w| w.disk_cavity())
+            .unwrap_or((1.0, 1.0, 0.5, DVec3::ZERO));
+        DiskFill {
+            radius,
+            gap,
+            gate,
+            floor,
+            dx: solver.config.dx,
+        }
     }
 
     /// (fill fraction, front radius along x1, along x2, volume-conservation radius) now.
@@ -143,13 +165,23 @@ impl Squeeze {
             crate::scene::Fill::Cylinder { radius, height, .. } => (height, radius),
             crate::scene::Fill::Box { min, max } => (max.z - min.z, 0.5 * (max.x - min.x)),
         };
-        let speed = solver.walls.iter().map(|w| w.velocity(0.0).z.abs()).fold(0.0, f64::max);
+        let speed = solver
+            .walls
+            .iter()
+            .map(|w| w.velocity(0.0).z.abs())
+            .fold(0.0, f64::max);
         let lattice = crate::sph::setup::lattice(&setup.fill, &setup.domain, setup.dx);
         let mu = match solver.material.viscosity {
             crate::material::Viscosity::Newtonian(n) => Some(n.viscosity),
             crate::material::Viscosity::Anisotropic(_) => None,
         };
-        Squeeze { h0, r0, speed, spread0: spreads(&lattice, None), mu }
+        Squeeze {
+            h0,
+            r0,
+            speed,
+            spread0: spreads(&lattice, None),
+            mu,
+        }
     }
 
     pub fn gap(&self, t: f64) -> f64 {
@@ -179,7 +211,11 @@ impl Squeeze {
 /// The exact homogeneous lubricated squeeze (DESIGN §4): D = diag(r1, r2, −(r1 + r2)) with
 /// τ11 = τ22 at every instant, fibers moved affinely, integrated in s = ln(h0/h) with the
 /// midpoint rule. Returns (D1/D1₀, D2/D2₀) at h0/h. The stress is the material module's.
-pub fn squeeze_shape(law: &crate::material::Viscosity, population: &crate::material::FiberPopulation, h0_over_h: f64) -> (f64, f64) {
+pub fn squeeze_shape(
+    law: &crate::material::Viscosity,
+    population: &crate::material::FiberPopulation,
+    h0_over_h: f64,
+) -> (f64, f64) {
     let steps = 4000;
     let ds = h0_over_h.ln() / steps as f64;
     let mut pop = population.clone();
@@ -201,11 +237,19 @@ pub fn squeeze_shape(law: &crate::material::Viscosity, population: &crate::mater
     for _ in 0..steps {
         let (r1, r2) = rates(&pop);
         let mut mid = pop.clone();
-        mid.apply_affine(&glam::DMat3::from_diagonal(DVec3::new((r1 * ds / 2.0).exp(), (r2 * ds / 2.0).exp(), (-ds / 2.0).exp())));
+        mid.apply_affine(&glam::DMat3::from_diagonal(DVec3::new(
+            (r1 * ds / 2.0).exp(),
+            (r2 * ds / 2.0).exp(),
+            (-ds / 2.0).exp(),
+        )));
         let (m1, m2) = rates(&mid);
         l1 += m1 * ds;
         l2 += m2 * ds;
-        pop.apply_affine(&glam::DMat3::from_diagonal(DVec3::new((m1 * ds).exp(), (m2 * ds).exp(), (-ds).exp())));
+        pop.apply_affine(&glam::DMat3::from_diagonal(DVec3::new(
+            (m1 * ds).exp(),
+            (m2 * ds).exp(),
+            (-ds).exp(),
+        )));
     }
     (l1.exp(), l2.exp())
 }
@@ -237,7 +281,11 @@ impl Channel {
             crate::material::Viscosity::Anisotropic(a) => a.eta12,
         };
         let rho = solver.material.density;
-        let u_wall = solver.walls.iter().map(|w| w.velocity(0.0).x).fold(0.0, |a: f64, b| if b.abs() > a.abs() { b } else { a });
+        let u_wall = solver
+            .walls
+            .iter()
+            .map(|w| w.velocity(0.0).x)
+            .fold(0.0, |a: f64, b| if b.abs() > a.abs() { b } else { a });
         Channel {
             y0: min.y,
             height: max.y - min.y,
@@ -293,11 +341,16 @@ impl Channel {
     pub fn profile_error(&self, solver: &Solver, exact: impl Fn(f64, f64) -> f64) -> f64 {
         let t = solver.time;
         let p = &solver.particles;
-        let scale = (0..=64).map(|k| exact(self.y0 + self.height * k as f64 / 64.0, t).abs()).fold(0.0, f64::max);
+        let scale = (0..=64)
+            .map(|k| exact(self.y0 + self.height * k as f64 / 64.0, t).abs())
+            .fold(0.0, f64::max);
         if scale == 0.0 {
             return 0.0;
         }
-        (0..p.len()).map(|i| (p.v[i].x - exact(p.x[i].y, t)).abs()).fold(0.0, f64::max) / scale
+        (0..p.len())
+            .map(|i| (p.v[i].x - exact(p.x[i].y, t)).abs())
+            .fold(0.0, f64::max)
+            / scale
     }
 
     /// The centre-line velocity, m/s: the mean u_x of the particles within one spacing of the
@@ -307,7 +360,7 @@ impl Channel {
         let p = &solver.particles;
         let t = solver.time;
         let yc = self.y0 + 0.5 * self.height;
-        let band = solver.config.h / 1.3;
+        let band = solver.config.dx;
         let (mut s, mut e, mut n) = (0.0, 0.0, 0usize);
         for i in 0..p.len() {
             if (p.x[i].y - yc).abs() < band {
@@ -350,7 +403,10 @@ pub fn shear_wave_amplitude(solver: &Solver) -> f64 {
 /// Newtonian fluid; for fibers, the stress of the scene's population under L13 = 1.
 pub fn effective_shear_viscosity(scene: &Scene) -> f64 {
     let d = Sym3::new(0.0, 0.0, 0.0, 0.0, 0.5, 0.0);
-    let empty = crate::material::Fibers { directions: &[], weights: &[] };
+    let empty = crate::material::Fibers {
+        directions: &[],
+        weights: &[],
+    };
     let f = scene.fibers.as_ref().map_or(empty, |f| f.population.view());
     scene.material.viscosity.stress(f, d).xz
 }
@@ -369,7 +425,12 @@ pub fn gradient_symbol(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, 
 
 /// Calls `g(offset, f(|offset|))` for every non-zero offset of a cubic lattice of spacing dx
 /// inside the kernel support 2h (f = (dW/dr)/r).
-fn for_lattice_offsets(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64, mut g: impl FnMut(DVec3, f64)) {
+fn for_lattice_offsets(
+    kernel: crate::sph::kernel::KernelName,
+    h: f64,
+    dx: f64,
+    mut g: impl FnMut(DVec3, f64),
+) {
     use crate::sph::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
     let f = |r: f64| match kernel {
         KernelName::WendlandC2 => WendlandC2::f(r, h),
@@ -404,7 +465,12 @@ pub fn hourglass_symbol(kernel: crate::sph::kernel::KernelName, h: f64, dx: f64,
 
 /// Least-squares slope of ln y against t over the points with y > 0.
 pub fn log_slope(t: &[f64], y: &[f64]) -> Option<f64> {
-    let pts: Vec<(f64, f64)> = t.iter().zip(y).filter(|(_, y)| **y > 0.0 && y.is_finite()).map(|(t, y)| (*t, y.ln())).collect();
+    let pts: Vec<(f64, f64)> = t
+        .iter()
+        .zip(y)
+        .filter(|(_, y)| **y > 0.0 && y.is_finite())
+        .map(|(t, y)| (*t, y.ln()))
+        .collect();
     if pts.len() < 3 {
         return None;
     }
@@ -433,7 +499,12 @@ pub struct Series<'a> {
 }
 
 /// The `metrics` object of summary.json.
-pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>) -> Map<String, Value> {
+pub fn metrics(
+    scene: &Scene,
+    setup: &SphSetup,
+    solver: &Solver,
+    s: &Series<'_>,
+) -> Map<String, Value> {
     let mut m = Map::new();
     let rho_inertia = scene.material.density * setup.solver.mass_scaling;
     match setup.initial {
@@ -441,13 +512,21 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
             let k = shear_wave_k(solver);
             let eta = effective_shear_viscosity(scene);
             let expected = eta * k * k / rho_inertia;
-            let amp = &s.extra.iter().find(|(n, _)| *n == "amplitude").expect("shear-wave column").1;
+            let amp = &s
+                .extra
+                .iter()
+                .find(|(n, _)| *n == "amplitude")
+                .expect("shear-wave column")
+                .1;
             let rate = log_slope(s.time, amp).map(|r| -r);
             m.insert("wavenumber".into(), json!(k));
             m.insert("effective_viscosity".into(), json!(eta));
             m.insert("decay_rate_expected".into(), json!(expected));
             m.insert("decay_rate".into(), json!(rate));
-            m.insert("decay_rate_error".into(), json!(rate.map(|r| r / expected - 1.0)));
+            m.insert(
+                "decay_rate_error".into(),
+                json!(rate.map(|r| r / expected - 1.0)),
+            );
             // What the discretisation itself predicts on a perfect lattice: η* ĝ(k)²/(Sρ) (the
             // velocity gradient and the momentum divergence each contribute one ĝ).
             if setup.jitter == 0.0 {
@@ -456,7 +535,10 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
                 let lam = solver.particles.lambda_max.first().copied().unwrap_or(0.0);
                 let mu_hg = setup.solver.hourglass * 0.5 * lam;
                 let hg = mu_hg * hourglass_symbol(setup.solver.kernel, setup.solver.h, setup.dx, k);
-                m.insert("decay_rate_discrete".into(), json!((eta * g * g + hg) / rho_inertia));
+                m.insert(
+                    "decay_rate_discrete".into(),
+                    json!((eta * g * g + hg) / rho_inertia),
+                );
             }
         }
         Initial::TaylorGreen { .. } => {
@@ -467,14 +549,22 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
             if let crate::material::Viscosity::Newtonian(n) = scene.material.viscosity {
                 let expected = 4.0 * n.viscosity / rho_inertia * k * k;
                 m.insert("energy_decay_rate_expected".into(), json!(expected));
-                m.insert("energy_decay_rate_error".into(), json!(rate.map(|r| r / expected - 1.0)));
+                m.insert(
+                    "energy_decay_rate_error".into(),
+                    json!(rate.map(|r| r / expected - 1.0)),
+                );
             }
         }
         Initial::Rest | Initial::Uniform(_) => {}
     }
     if let Some(r) = setup.reference {
         let ch = Channel::of(setup, solver);
-        let last = |name: &str| s.extra.iter().find(|(n, _)| *n == name).and_then(|(_, v)| v.last().copied());
+        let last = |name: &str| {
+            s.extra
+                .iter()
+                .find(|(n, _)| *n == name)
+                .and_then(|(_, v)| v.last().copied())
+        };
         match r {
             ReferenceName::Couette => {
                 m.insert("profile_error".into(), json!(last("profile_error")));
@@ -484,22 +574,45 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
                 let got = last("centerline_velocity");
                 m.insert("centerline_velocity".into(), json!(got));
                 m.insert("centerline_velocity_expected".into(), json!(expected));
-                m.insert("centerline_velocity_error".into(), json!(got.map(|u| u / expected - 1.0)));
+                m.insert(
+                    "centerline_velocity_error".into(),
+                    json!(got.map(|u| u / expected - 1.0)),
+                );
                 m.insert("profile_error".into(), json!(last("profile_error")));
             }
             ReferenceName::DiskFill => {
-                let col = |name: &str| s.extra.iter().find(|(n, _)| *n == name).map(|(_, v)| v.clone()).unwrap_or_default();
-                let (fill, r1, r2, re) = (col("fill_fraction"), col("front_r1"), col("front_r2"), col("front_radius_expected"));
+                let col = |name: &str| {
+                    s.extra
+                        .iter()
+                        .find(|(n, _)| *n == name)
+                        .map(|(_, v)| v.clone())
+                        .unwrap_or_default()
+                };
+                let (fill, r1, r2, re) = (
+                    col("fill_fraction"),
+                    col("front_r1"),
+                    col("front_r2"),
+                    col("front_radius_expected"),
+                );
                 let ecc: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| b / a).collect();
                 m.insert("fill_fraction".into(), json!(fill.last()));
                 m.insert("front_r1".into(), json!(r1.last()));
                 m.insert("front_r2".into(), json!(r2.last()));
                 m.insert("front_radius_expected".into(), json!(re.last()));
-                m.insert("eccentricity_17".into(), json!(at_crossing(&fill, &ecc, 0.17)));
-                m.insert("eccentricity_63".into(), json!(at_crossing(&fill, &ecc, 0.63)));
+                m.insert(
+                    "eccentricity_17".into(),
+                    json!(at_crossing(&fill, &ecc, 0.17)),
+                );
+                m.insert(
+                    "eccentricity_63".into(),
+                    json!(at_crossing(&fill, &ecc, 0.63)),
+                );
                 let mean_r: Vec<f64> = r1.iter().zip(&r2).map(|(a, b)| 0.5 * (a + b)).collect();
                 let err: Vec<f64> = mean_r.iter().zip(&re).map(|(a, b)| a / b - 1.0).collect();
-                m.insert("front_radius_error_63".into(), json!(at_crossing(&fill, &err, 0.63)));
+                m.insert(
+                    "front_radius_error_63".into(),
+                    json!(at_crossing(&fill, &err, 0.63)),
+                );
                 let mu_min = match scene.material.viscosity {
                     crate::material::Viscosity::Newtonian(n) => n.viscosity,
                     crate::material::Viscosity::Anisotropic(a) => a.eta12.min(a.b()),
@@ -507,7 +620,10 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
                 let d = DiskFill::of(solver);
                 let vmax_run = s.max_speed.iter().copied().fold(0.0, f64::max);
                 // With the scaled inertia the run integrates.
-                m.insert("reynolds".into(), json!(rho_inertia * vmax_run * d.gap / mu_min));
+                m.insert(
+                    "reynolds".into(),
+                    json!(rho_inertia * vmax_run * d.gap / mu_min),
+                );
             }
             ReferenceName::Squeeze | ReferenceName::Stefan => {
                 let sq = Squeeze::of(setup, solver);
@@ -517,13 +633,20 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
                 m.insert("h0_over_h".into(), json!(h0h));
                 m.insert("d1_over_d2".into(), json!(ratio));
                 if r == ReferenceName::Squeeze {
-                    let pop = scene.fibers.as_ref().map(|f| f.population.clone()).unwrap_or_else(|| crate::material::FiberPopulation::single(DVec3::X));
+                    let pop = scene
+                        .fibers
+                        .as_ref()
+                        .map(|f| f.population.clone())
+                        .unwrap_or_else(|| crate::material::FiberPopulation::single(DVec3::X));
                     let (e1, e2) = squeeze_shape(&scene.material.viscosity, &pop, h0h);
                     m.insert("d1_over_d2_exact".into(), json!(e1 / e2));
-                    m.insert("d1_over_d2_error".into(), json!(ratio.map(|x| x / (e1 / e2) - 1.0)));
+                    m.insert(
+                        "d1_over_d2_error".into(),
+                        json!(ratio.map(|x| x / (e1 / e2) - 1.0)),
+                    );
                 }
                 let fe = sq.force_expected(r, solver.time);
-                let f = crate::sph::run::press_force(solver);
+                let f = solver.press_force(&solver.wall_forces());
                 m.insert("press_force".into(), json!(f));
                 m.insert("press_force_expected".into(), json!(fe));
                 m.insert("press_force_error".into(), json!(fe.map(|e| f / e - 1.0)));
@@ -534,19 +657,34 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
                 let got = last("bottom_pressure");
                 m.insert("bottom_pressure".into(), json!(got));
                 m.insert("bottom_pressure_expected".into(), json!(expected));
-                m.insert("bottom_pressure_error".into(), json!(got.map(|p| p / expected - 1.0)));
+                m.insert(
+                    "bottom_pressure_error".into(),
+                    json!(got.map(|p| p / expected - 1.0)),
+                );
                 let vmax_run = s.max_speed.iter().copied().fold(0.0, f64::max);
-                m.insert("max_speed_over_sqrt_gh".into(), json!(vmax_run / (g * ch.height).sqrt()));
+                m.insert(
+                    "max_speed_over_sqrt_gh".into(),
+                    json!(vmax_run / (g * ch.height).sqrt()),
+                );
             }
         }
     }
     m.insert("leaks".into(), json!(solver.leaks));
     let c = solver.sound_speed();
-    let vmax = solver.particles.v.iter().map(|v| v.length()).fold(0.0, f64::max);
+    let vmax = solver
+        .particles
+        .v
+        .iter()
+        .map(|v| v.length())
+        .fold(0.0, f64::max);
     m.insert("max_speed".into(), json!(vmax));
     m.insert("max_speed_over_sound_speed".into(), json!(vmax / c));
     let p0 = s.momentum.first().copied().unwrap_or(DVec3::ZERO);
-    let drift = s.momentum.iter().map(|p| (*p - p0).length()).fold(0.0, f64::max);
+    let drift = s
+        .momentum
+        .iter()
+        .map(|p| (*p - p0).length())
+        .fold(0.0, f64::max);
     m.insert("momentum_drift".into(), json!(drift));
     m.insert("momentum_scale".into(), json!(s.momentum_scale));
     m
@@ -555,7 +693,11 @@ pub fn metrics(scene: &Scene, setup: &SphSetup, solver: &Solver, s: &Series<'_>)
 /// Draws D1/D2 against h0/h for a squeeze run: the particles, the exact homogeneous solution
 /// for the scene's viscosities, and Ericsson's relation (the limit η11 → ∞, taken at
 /// η11 = 1e4·η12, where the shape has converged to the limit; DESIGN §4).
-pub fn squeeze_chart(scene: &Scene, run: &crate::sph::run::RunOutcome, path: &std::path::Path) -> crate::Result<()> {
+pub fn squeeze_chart(
+    scene: &Scene,
+    run: &crate::sph::run::RunOutcome,
+    path: &std::path::Path,
+) -> crate::Result<()> {
     use crate::output::plot::{xy_chart, Curve};
     use plotters::style::RGBColor;
     let col = |name: &str| run.columns.iter().position(|c| *c == name);
@@ -563,22 +705,46 @@ pub fn squeeze_chart(scene: &Scene, run: &crate::sph::run::RunOutcome, path: &st
         return Err(crate::Error::Usage("--plot needs a squeeze run".into()));
     };
     let h0 = run.history[0].extra[kg];
-    let sph: Vec<(f64, f64)> = run.history.iter().map(|r| (h0 / r.extra[kg], r.extra[k1] / r.extra[k2])).collect();
-    let pop = scene.fibers.as_ref().map(|f| f.population.clone()).unwrap_or_else(|| crate::material::FiberPopulation::single(DVec3::X));
+    let sph: Vec<(f64, f64)> = run
+        .history
+        .iter()
+        .map(|r| (h0 / r.extra[kg], r.extra[k1] / r.extra[k2]))
+        .collect();
+    let pop = scene
+        .fibers
+        .as_ref()
+        .map(|f| f.population.clone())
+        .unwrap_or_else(|| crate::material::FiberPopulation::single(DVec3::X));
     let end = sph.last().map_or(2.0, |p| p.0);
-    let grid: Vec<f64> = (0..=40).map(|k| 1.0 + (end - 1.0) * k as f64 / 40.0).collect();
+    let grid: Vec<f64> = (0..=40)
+        .map(|k| 1.0 + (end - 1.0) * k as f64 / 40.0)
+        .collect();
     let curve = |law: &crate::material::Viscosity| -> Vec<(f64, f64)> {
-        grid.iter().map(|&r| {
-            let (a, b) = squeeze_shape(law, &pop, r);
-            (r, a / b)
-        }).collect()
+        grid.iter()
+            .map(|&r| {
+                let (a, b) = squeeze_shape(law, &pop, r);
+                (r, a / b)
+            })
+            .collect()
     };
     let mut curves = vec![
-        Curve { label: "fibersph (SPH)".into(), color: RGBColor(0, 0, 200), points: sph, markers: true },
-        Curve { label: "exact homogeneous solution".into(), color: RGBColor(200, 0, 0), points: curve(&scene.material.viscosity), markers: false },
+        Curve {
+            label: "fibersph (SPH)".into(),
+            color: RGBColor(0, 0, 200),
+            points: sph,
+            markers: true,
+        },
+        Curve {
+            label: "exact homogeneous solution".into(),
+            color: RGBColor(200, 0, 0),
+            points: curve(&scene.material.viscosity),
+            markers: false,
+        },
     ];
     if let crate::material::Viscosity::Anisotropic(a) = scene.material.viscosity {
-        if let Ok(stiff) = crate::material::Anisotropic::new(1e4 * a.eta12, a.eta22.min(3.9e4 * a.eta12), a.eta12) {
+        if let Ok(stiff) =
+            crate::material::Anisotropic::new(1e4 * a.eta12, a.eta22.min(3.9e4 * a.eta12), a.eta12)
+        {
             curves.push(Curve {
                 label: "Ericsson (η11 → ∞)".into(),
                 color: RGBColor(0, 140, 0),

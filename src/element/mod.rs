@@ -11,7 +11,9 @@
 mod uniaxial;
 
 use crate::error::{Error, Result};
-use crate::material::{penalty_pressure, FiberPopulation, FiberUpdate, Fibers, Material, StressUpdate, Sym3};
+use crate::material::{
+    penalty_pressure, FiberPopulation, FiberUpdate, Fibers, Material, StressUpdate, Sym3,
+};
 use crate::scene::{ElementSetup, Loading, Scene, SceneSetup};
 use glam::{DMat3, DVec3};
 
@@ -78,7 +80,13 @@ impl Measure {
                 if off > diag {
                     return Measure::Shear { i: bi, j: bj };
                 }
-                let n = (0..3).fold(0, |b, k| if d.get(k, k).abs() > d.get(b, b).abs() { k } else { b });
+                let n = (0..3).fold(0, |b, k| {
+                    if d.get(k, k).abs() > d.get(b, b).abs() {
+                        k
+                    } else {
+                        b
+                    }
+                });
                 let s = d.get(n, n).signum();
                 let m = (0..3)
                     .filter(|&k| k != n)
@@ -96,7 +104,9 @@ impl Measure {
     pub fn label(&self) -> String {
         const X: [&str; 3] = ["1", "2", "3"];
         match *self {
-            Measure::Uniaxial { axis } => format!("σnn/Dnn, n = ({:.2}, {:.2}, {:.2})", axis.x, axis.y, axis.z),
+            Measure::Uniaxial { axis } => {
+                format!("σnn/Dnn, n = ({:.2}, {:.2}, {:.2})", axis.x, axis.y, axis.z)
+            }
             Measure::Shear { i, j } => format!("τ{}{}/(2 D{}{})", X[i], X[j], X[i], X[j]),
             Measure::Normal { n, m } => format!("(τ{0}{0} − τ{1}{1})/D{0}{0}", X[n], X[m]),
             Measure::Volumetric => "pressure".into(),
@@ -135,11 +145,20 @@ pub struct ElementRun {
 /// Runs an element scene.
 pub fn run(scene: &Scene) -> Result<ElementRun> {
     let SceneSetup::Element(setup) = &scene.setup else {
-        return Err(Error::Usage(format!("`{}` is not an element scene (kind = \"element\")", scene.name)));
+        return Err(Error::Usage(format!(
+            "`{}` is not an element scene (kind = \"element\")",
+            scene.name
+        )));
     };
     let (population, fiber_update) = match &scene.fibers {
         Some(f) => (f.population.clone(), f.update),
-        None => (FiberPopulation { directions: vec![], weights: vec![] }, FiberUpdate::Frozen),
+        None => (
+            FiberPopulation {
+                directions: vec![],
+                weights: vec![],
+            },
+            FiberUpdate::Frozen,
+        ),
     };
     run_element(&scene.material, population, fiber_update, setup)
 }
@@ -179,20 +198,43 @@ pub fn run_element(
                 }
                 (None, Loading::UniaxialStress { axis, rate }) => {
                     let sol = uniaxial::solve(
-                        material, setup.update, first, tau, &fibers, &mut end, fiber_update, axis, rate, dt,
+                        material,
+                        setup.update,
+                        first,
+                        tau,
+                        &fibers,
+                        &mut end,
+                        fiber_update,
+                        axis,
+                        rate,
+                        dt,
                     )
-                    .map_err(|m| Error::Diverged { step, time: t + dt, message: m })?;
+                    .map_err(|m| Error::Diverged {
+                        step,
+                        time: t + dt,
+                        message: m,
+                    })?;
                     (sol.f_inc, sol.d, rate, Some(sol.pressure))
                 }
-                (None, Loading::VelocityGradient(_)) => unreachable!("velocity gradients are precomputed"),
+                (None, Loading::VelocityGradient(_)) => {
+                    unreachable!("velocity gradients are precomputed")
+                }
             };
-            tau = setup.update.stress(&material.viscosity, first, tau, fibers.view(), end.view(), d);
+            tau = setup.update.stress(
+                &material.viscosity,
+                first,
+                tau,
+                fibers.view(),
+                end.view(),
+                d,
+            );
             f = f_inc * f;
             std::mem::swap(&mut fibers, &mut end);
             // Exact time of the increment end without accumulating round-off over segments.
             t = setup.segments[..si].iter().map(|s| s.duration).sum::<f64>() + (k + 1) as f64 * dt;
             let j = f.determinant();
-            let pressure = pressure_override.unwrap_or_else(|| penalty_pressure(material.bulk_modulus, j));
+            let pressure =
+                pressure_override.unwrap_or_else(|| penalty_pressure(material.bulk_modulus, j));
             strain += measure.strain_rate(d, rate) * dt;
             let row = Row {
                 step,
@@ -212,11 +254,20 @@ pub fn run_element(
             rows.push(row);
         }
     }
-    Ok(ElementRun { rows, measures, fiber_count: fibers.len() })
+    Ok(ElementRun {
+        rows,
+        measures,
+        fiber_count: fibers.len(),
+    })
 }
 
 /// The fiber state at the end of an increment, written into `end`.
-pub(crate) fn advance(start: &FiberPopulation, end: &mut FiberPopulation, f_inc: &DMat3, update: FiberUpdate) {
+pub(crate) fn advance(
+    start: &FiberPopulation,
+    end: &mut FiberPopulation,
+    f_inc: &DMat3,
+    update: FiberUpdate,
+) {
     end.directions.clear();
     end.directions.extend_from_slice(&start.directions);
     end.weights.clear();
@@ -227,7 +278,11 @@ pub(crate) fn advance(start: &FiberPopulation, end: &mut FiberPopulation, f_inc:
 }
 
 fn check_finite(r: &Row) -> Result<()> {
-    let bad = |what: &str| Error::Diverged { step: r.step, time: r.t, message: format!("{what} is not finite") };
+    let bad = |what: &str| Error::Diverged {
+        step: r.step,
+        time: r.t,
+        message: format!("{what} is not finite"),
+    };
     if !r.tau.is_finite() {
         return Err(bad("the deviatoric stress"));
     }
@@ -244,20 +299,18 @@ fn check_finite(r: &Row) -> Result<()> {
 pub fn exp3(m: &DMat3) -> DMat3 {
     let n = nalgebra::Matrix3::from_fn(|i, j| m.col(j)[i]);
     let e = n.exp();
-    DMat3::from_cols_fn(|j| DVec3::new(e[(0, j)], e[(1, j)], e[(2, j)]))
+    let col = |j: usize| DVec3::new(e[(0, j)], e[(1, j)], e[(2, j)]);
+    DMat3::from_cols(col(0), col(1), col(2))
 }
 
 /// The stress of the explicit update for a row: η(previous fibers) : D. Exposed for checks.
 pub fn explicit_stress(material: &Material, previous: Fibers<'_>, d: Sym3) -> Sym3 {
-    StressUpdate::Explicit.stress(&material.viscosity, false, Sym3::ZERO, previous, previous, d)
-}
-
-trait FromColsFn {
-    fn from_cols_fn(f: impl Fn(usize) -> DVec3) -> Self;
-}
-
-impl FromColsFn for DMat3 {
-    fn from_cols_fn(f: impl Fn(usize) -> DVec3) -> Self {
-        DMat3::from_cols(f(0), f(1), f(2))
-    }
+    StressUpdate::Explicit.stress(
+        &material.viscosity,
+        false,
+        Sym3::ZERO,
+        previous,
+        previous,
+        d,
+    )
 }

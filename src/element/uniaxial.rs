@@ -60,17 +60,29 @@ pub(super) fn solve(
     // Initial guess for the end state: the start state.
     advance(start, end, &DMat3::IDENTITY, FiberUpdate::Frozen);
     let mut d = e[0] * d1;
-    let max_iter = if update.needs_end_state() && fiber_update == FiberUpdate::Affine { 100 } else { 1 };
+    let max_iter = if update.needs_end_state() && fiber_update == FiberUpdate::Affine {
+        100
+    } else {
+        1
+    };
     for _ in 0..max_iter {
-        let g = |x: Sym3| update.stress(&material.viscosity, first, tau0, start.view(), end.view(), x);
+        let g = |x: Sym3| {
+            update.stress(
+                &material.viscosity,
+                first,
+                tau0,
+                start.view(),
+                end.view(),
+                x,
+            )
+        };
         let b = g(Sym3::ZERO);
         let cols: Vec<Sym3> = e.iter().map(|&ek| g(ek) - b).collect();
         let m = nalgebra::Matrix4::from_fn(|j, k| cols[k + 1].ddot(e[j + 1]));
         let rhs = nalgebra::Vector4::from_fn(|j, _| -(b + cols[0] * d1).ddot(e[j + 1]));
-        let x = m
-            .lu()
-            .solve(&rhs)
-            .ok_or_else(|| "the uniaxial-stress system is singular for this orientation state".to_string())?;
+        let x = m.lu().solve(&rhs).ok_or_else(|| {
+            "the uniaxial-stress system is singular for this orientation state".to_string()
+        })?;
         let mut next = e[0] * d1;
         for k in 0..4 {
             next += e[k + 1] * x[k];
@@ -85,7 +97,18 @@ pub(super) fn solve(
     }
     let f_inc = exp3(&(d.to_mat3() * dt));
     advance(start, end, &f_inc, fiber_update);
-    let tau = update.stress(&material.viscosity, first, tau0, start.view(), end.view(), d);
+    let tau = update.stress(
+        &material.viscosity,
+        first,
+        tau0,
+        start.view(),
+        end.view(),
+        d,
+    );
     let t1 = axis.any_orthonormal_vector();
-    Ok(Solution { d, f_inc, pressure: tau.quad(t1) })
+    Ok(Solution {
+        d,
+        f_inc,
+        pressure: tau.quad(t1),
+    })
 }

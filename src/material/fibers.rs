@@ -34,7 +34,10 @@ impl FiberPopulation {
     /// Builds a population, normalising directions to unit length and weights to sum one.
     /// The caller has validated that directions are non-zero and weights positive.
     pub fn new(directions: Vec<DVec3>, weights: Vec<f64>) -> Self {
-        let mut p = FiberPopulation { directions, weights };
+        let mut p = FiberPopulation {
+            directions,
+            weights,
+        };
         normalize_directions(&mut p.directions);
         normalize_weights(&mut p.weights);
         p
@@ -54,7 +57,10 @@ impl FiberPopulation {
     }
 
     pub fn view(&self) -> Fibers<'_> {
-        Fibers { directions: &self.directions, weights: &self.weights }
+        Fibers {
+            directions: &self.directions,
+            weights: &self.weights,
+        }
     }
 
     /// The affine update in place (see [`affine_update`]).

@@ -18,11 +18,32 @@ pub struct Sym3 {
 }
 
 impl Sym3 {
-    pub const ZERO: Sym3 = Sym3 { xx: 0.0, yy: 0.0, zz: 0.0, yz: 0.0, xz: 0.0, xy: 0.0 };
-    pub const IDENTITY: Sym3 = Sym3 { xx: 1.0, yy: 1.0, zz: 1.0, yz: 0.0, xz: 0.0, xy: 0.0 };
+    pub const ZERO: Sym3 = Sym3 {
+        xx: 0.0,
+        yy: 0.0,
+        zz: 0.0,
+        yz: 0.0,
+        xz: 0.0,
+        xy: 0.0,
+    };
+    pub const IDENTITY: Sym3 = Sym3 {
+        xx: 1.0,
+        yy: 1.0,
+        zz: 1.0,
+        yz: 0.0,
+        xz: 0.0,
+        xy: 0.0,
+    };
 
     pub fn new(xx: f64, yy: f64, zz: f64, yz: f64, xz: f64, xy: f64) -> Self {
-        Sym3 { xx, yy, zz, yz, xz, xy }
+        Sym3 {
+            xx,
+            yy,
+            zz,
+            yz,
+            xz,
+            xy,
+        }
     }
 
     /// Components in the order `xx, yy, zz, yz, xz, xy`.
@@ -51,7 +72,14 @@ impl Sym3 {
     /// The dyad p ⊗ p.
     #[inline]
     pub fn dyad(p: DVec3) -> Self {
-        Sym3::new(p.x * p.x, p.y * p.y, p.z * p.z, p.y * p.z, p.x * p.z, p.x * p.y)
+        Sym3::new(
+            p.x * p.x,
+            p.y * p.y,
+            p.z * p.z,
+            p.y * p.z,
+            p.x * p.z,
+            p.x * p.y,
+        )
     }
 
     pub fn to_mat3(self) -> DMat3 {
@@ -80,7 +108,12 @@ impl Sym3 {
     #[inline]
     pub fn dev(self) -> Self {
         let m = self.trace() / 3.0;
-        Sym3 { xx: self.xx - m, yy: self.yy - m, zz: self.zz - m, ..self }
+        Sym3 {
+            xx: self.xx - m,
+            yy: self.yy - m,
+            zz: self.zz - m,
+            ..self
+        }
     }
 
     /// The quadratic form p · A · p.
@@ -145,7 +178,14 @@ impl Sym3 {
     /// Euclidean dot product, so a fourth-order map is a symmetric 6×6 matrix.
     pub fn to_mandel(self) -> [f64; 6] {
         let r = std::f64::consts::SQRT_2;
-        [self.xx, self.yy, self.zz, r * self.yz, r * self.xz, r * self.xy]
+        [
+            self.xx,
+            self.yy,
+            self.zz,
+            r * self.yz,
+            r * self.xz,
+            r * self.xy,
+        ]
     }
 
     pub fn from_mandel(m: [f64; 6]) -> Self {
@@ -165,7 +205,14 @@ impl Add for Sym3 {
     type Output = Sym3;
     #[inline]
     fn add(self, o: Sym3) -> Sym3 {
-        Sym3::new(self.xx + o.xx, self.yy + o.yy, self.zz + o.zz, self.yz + o.yz, self.xz + o.xz, self.xy + o.xy)
+        Sym3::new(
+            self.xx + o.xx,
+            self.yy + o.yy,
+            self.zz + o.zz,
+            self.yz + o.yz,
+            self.xz + o.xz,
+            self.xy + o.xy,
+        )
     }
 }
 
@@ -188,7 +235,14 @@ impl Mul<f64> for Sym3 {
     type Output = Sym3;
     #[inline]
     fn mul(self, s: f64) -> Sym3 {
-        Sym3::new(self.xx * s, self.yy * s, self.zz * s, self.yz * s, self.xz * s, self.xy * s)
+        Sym3::new(
+            self.xx * s,
+            self.yy * s,
+            self.zz * s,
+            self.yz * s,
+            self.xz * s,
+            self.xy * s,
+        )
     }
 }
 

@@ -63,7 +63,14 @@ impl Anisotropic {
             4.0 * (5.0 * eta11 / 18.0 - a),
             b,
         ];
-        Ok(Anisotropic { eta11, eta22, eta12, c, a, b })
+        Ok(Anisotropic {
+            eta11,
+            eta22,
+            eta12,
+            c,
+            a,
+            b,
+        })
     }
 
     /// A = η11²/(4η11 − η22), Pa·s (peak effective viscosity in simple shear, DESIGN §3).

@@ -13,7 +13,10 @@ use std::path::Path;
 
 /// The header line (without newline).
 pub fn header(fiber_count: usize) -> String {
-    let mut h: Vec<String> = ["step", "segment", "t"].iter().map(|s| s.to_string()).collect();
+    let mut h: Vec<String> = ["step", "segment", "t"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     for i in 1..=3 {
         for j in 1..=3 {
             h.push(format!("F{i}{j}"));

@@ -28,7 +28,11 @@ fn range_of(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let pad = if hi > lo { 0.05 * (hi - lo) } else { 0.05 * hi.abs().max(1.0) };
+    let pad = if hi > lo {
+        0.05 * (hi - lo)
+    } else {
+        0.05 * hi.abs().max(1.0)
+    };
     (lo - pad, hi + pad)
 }
 
@@ -36,19 +40,34 @@ fn range_of(values: impl Iterator<Item = f64>) -> (f64, f64) {
 /// volumetric loading) and the orientation components, both against the measured strain.
 pub fn element(path: &Path, run: &ElementRun, title: &str) -> Result<()> {
     register_font();
-    let err = |e: String| Error::Plot { path: path.to_path_buf(), message: e };
+    let err = |e: String| Error::Plot {
+        path: path.to_path_buf(),
+        message: e,
+    };
     let tmp = super::temp_path(path).with_extension("png");
     {
         let root = BitMapBackend::new(&tmp, (1400, 620)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-        let root = root.titled(title, (FONT, 24)).map_err(|e| err(e.to_string()))?;
+        let root = root
+            .titled(title, (FONT, 24))
+            .map_err(|e| err(e.to_string()))?;
         let (left, right) = root.split_horizontally(700);
         let volumetric = run.measures.iter().all(|m| *m == Measure::Volumetric);
-        let xs: Vec<f64> = run.rows.iter().map(|r| if volumetric { 1.0 - r.j } else { r.strain }).collect();
+        let xs: Vec<f64> = run
+            .rows
+            .iter()
+            .map(|r| if volumetric { 1.0 - r.j } else { r.strain })
+            .collect();
         let ys: Vec<f64> = run
             .rows
             .iter()
-            .map(|r| if volumetric { r.pressure } else { r.apparent_viscosity })
+            .map(|r| {
+                if volumetric {
+                    r.pressure
+                } else {
+                    r.apparent_viscosity
+                }
+            })
             .collect();
         let (x0, x1) = range_of(xs.iter().copied().chain([0.0]));
         let (y0, y1) = range_of(ys.iter().copied().chain([0.0]));
@@ -57,20 +76,39 @@ pub fn element(path: &Path, run: &ElementRun, title: &str) -> Result<()> {
             .x_label_area_size(50)
             .y_label_area_size(90)
             .caption(
-                if volumetric { "pressure against volumetric strain" } else { "stress / strain rate" },
+                if volumetric {
+                    "pressure against volumetric strain"
+                } else {
+                    "stress / strain rate"
+                },
                 (FONT, 20),
             )
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(|e| err(e.to_string()))?;
         chart
             .configure_mesh()
-            .x_desc(if volumetric { "1 − J" } else { "strain of the measured component" })
-            .y_desc(if volumetric { "pressure P (Pa)" } else { "apparent viscosity (Pa·s)" })
+            .x_desc(if volumetric {
+                "1 − J"
+            } else {
+                "strain of the measured component"
+            })
+            .y_desc(if volumetric {
+                "pressure P (Pa)"
+            } else {
+                "apparent viscosity (Pa·s)"
+            })
             .label_style((FONT, 15))
             .axis_desc_style((FONT, 17))
             .draw()
             .map_err(|e| err(e.to_string()))?;
-        let palette = [BLUE, RED, RGBColor(0, 140, 0), MAGENTA, RGBColor(0, 150, 150), BLACK];
+        let palette = [
+            BLUE,
+            RED,
+            RGBColor(0, 140, 0),
+            MAGENTA,
+            RGBColor(0, 150, 150),
+            BLACK,
+        ];
         for (si, m) in run.measures.iter().enumerate() {
             let pts: Vec<(f64, f64)> = run
                 .rows
@@ -84,7 +122,9 @@ pub fn element(path: &Path, run: &ElementRun, title: &str) -> Result<()> {
                 .draw_series(LineSeries::new(pts, color.stroke_width(2)))
                 .map_err(|e| err(e.to_string()))?
                 .label(format!("segment {si}: {}", m.label()))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -103,15 +143,23 @@ pub fn element(path: &Path, run: &ElementRun, title: &str) -> Result<()> {
             .map_err(|e| err(e.to_string()))?;
         chart
             .configure_mesh()
-            .x_desc(if volumetric { "1 − J" } else { "strain of the measured component" })
+            .x_desc(if volumetric {
+                "1 − J"
+            } else {
+                "strain of the measured component"
+            })
             .y_desc("component")
             .label_style((FONT, 15))
             .axis_desc_style((FONT, 17))
             .draw()
             .map_err(|e| err(e.to_string()))?;
         if run.rows.first().and_then(|r| r.a2).is_some() {
-            let comps: [(&str, Component); 4] =
-                [("a11", |a| a.xx), ("a22", |a| a.yy), ("a33", |a| a.zz), ("a12", |a| a.xy)];
+            let comps: [(&str, Component); 4] = [
+                ("a11", |a| a.xx),
+                ("a22", |a| a.yy),
+                ("a33", |a| a.zz),
+                ("a12", |a| a.xy),
+            ];
             for (ci, (name, get)) in comps.iter().enumerate() {
                 let pts: Vec<(f64, f64)> = run
                     .rows
@@ -124,7 +172,9 @@ pub fn element(path: &Path, run: &ElementRun, title: &str) -> Result<()> {
                     .draw_series(LineSeries::new(pts, color.stroke_width(2)))
                     .map_err(|e| err(e.to_string()))?
                     .label(*name)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                    });
             }
             chart
                 .configure_series_labels()
@@ -156,9 +206,18 @@ pub struct Curve {
 }
 
 /// A single x–y chart with a legend (PNG).
-pub fn xy_chart(path: &Path, title: &str, x_desc: &str, y_desc: &str, curves: &[Curve]) -> Result<()> {
+pub fn xy_chart(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    curves: &[Curve],
+) -> Result<()> {
     register_font();
-    let err = |e: String| Error::Plot { path: path.to_path_buf(), message: e };
+    let err = |e: String| Error::Plot {
+        path: path.to_path_buf(),
+        message: e,
+    };
     let tmp = super::temp_path(path).with_extension("png");
     {
         let root = BitMapBackend::new(&tmp, (900, 640)).into_drawing_area();
@@ -193,7 +252,9 @@ pub fn xy_chart(path: &Path, title: &str, x_desc: &str, y_desc: &str, curves: &[
                     .draw_series(LineSeries::new(c.points.clone(), color.stroke_width(2)))
                     .map_err(|e| err(e.to_string()))?
                     .label(c.label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                    });
             }
         }
         chart

@@ -9,7 +9,10 @@ pub struct Builtin {
 
 macro_rules! scene {
     ($name:literal, $path:literal) => {
-        Builtin { name: $name, text: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/", $path)) }
+        Builtin {
+            name: $name,
+            text: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/", $path)),
+        }
     };
 }
 
@@ -17,10 +20,22 @@ macro_rules! scene {
 pub const SCENES: &[Builtin] = &[
     scene!("simple-shear", "element/simple-shear.toml"),
     scene!("fiber-elongation", "element/fiber-elongation.toml"),
-    scene!("transverse-uniaxial-stress", "element/transverse-uniaxial-stress.toml"),
-    scene!("plane-strain-elongation", "element/plane-strain-elongation.toml"),
-    scene!("regularization-midpoint", "element/regularization-midpoint.toml"),
-    scene!("regularization-damped", "element/regularization-damped.toml"),
+    scene!(
+        "transverse-uniaxial-stress",
+        "element/transverse-uniaxial-stress.toml"
+    ),
+    scene!(
+        "plane-strain-elongation",
+        "element/plane-strain-elongation.toml"
+    ),
+    scene!(
+        "regularization-midpoint",
+        "element/regularization-midpoint.toml"
+    ),
+    scene!(
+        "regularization-damped",
+        "element/regularization-damped.toml"
+    ),
     scene!("bulk-modulus", "element/bulk-modulus.toml"),
     scene!("shear-wave", "sph/shear-wave.toml"),
     scene!("taylor-green", "sph/taylor-green.toml"),
@@ -43,7 +58,11 @@ pub fn names() -> Vec<&'static str> {
 pub fn description(b: &Builtin) -> String {
     toml::from_str::<toml::Table>(b.text)
         .ok()
-        .and_then(|t| t.get("description").and_then(|d| d.as_str()).map(str::to_string))
+        .and_then(|t| {
+            t.get("description")
+                .and_then(|d| d.as_str())
+                .map(str::to_string)
+        })
         .unwrap_or_default()
 }
 

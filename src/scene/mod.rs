@@ -9,7 +9,10 @@ mod validate;
 use crate::error::{Error, Result};
 use std::path::Path;
 
-pub use validate::{planar_midpoints, RandomPlanar, DEFAULT_HOURGLASS, ElementSetup, FiberSetup, Fill, Initial, Loading, Scene, SceneSetup, Segment, SphSetup};
+pub use validate::{
+    planar_midpoints, ElementSetup, FiberSetup, Fill, Initial, Loading, RandomPlanar, Scene,
+    SceneSetup, Segment, SphSetup, DEFAULT_HOURGLASS,
+};
 
 /// Where a scene came from.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,7 +24,11 @@ pub enum SceneSource {
 /// Loads a scene by built-in name or path and applies `--set` overrides.
 pub fn load(name_or_path: &str, overrides: &[String]) -> Result<Scene> {
     let (text, source, display) = if let Some(b) = builtin::find(name_or_path) {
-        (b.text.to_string(), SceneSource::Builtin(b.name), b.name.to_string())
+        (
+            b.text.to_string(),
+            SceneSource::Builtin(b.name),
+            b.name.to_string(),
+        )
     } else {
         let path = Path::new(name_or_path);
         if !path.exists() {
@@ -31,13 +38,22 @@ pub fn load(name_or_path: &str, overrides: &[String]) -> Result<Scene> {
             });
         }
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        (text, SceneSource::File(path.to_path_buf()), path.display().to_string())
+        (
+            text,
+            SceneSource::File(path.to_path_buf()),
+            path.display().to_string(),
+        )
     };
     from_str(&text, &display, source, overrides)
 }
 
 /// Parses and validates scene text (`display` names it in messages).
-pub fn from_str(text: &str, display: &str, source: SceneSource, overrides: &[String]) -> Result<Scene> {
+pub fn from_str(
+    text: &str,
+    display: &str,
+    source: SceneSource,
+    overrides: &[String],
+) -> Result<Scene> {
     let mut table: toml::Table = toml::from_str(text).map_err(|e| Error::Syntax {
         source_name: display.to_string(),
         message: syntax_message(&e, text),
@@ -73,13 +89,21 @@ fn join(path: &str, key: &str) -> String {
 fn translate_serde_error(path: &str, msg: &str) -> Error {
     let msg = overrides::first_line(msg);
     let ticked = |s: &str| -> Vec<String> {
-        s.split('`').skip(1).step_by(2).map(|x| x.to_string()).collect()
+        s.split('`')
+            .skip(1)
+            .step_by(2)
+            .map(|x| x.to_string())
+            .collect()
     };
     if let Some(rest) = msg.strip_prefix("unknown field ") {
         let names = ticked(rest);
         let key = names.first().cloned().unwrap_or_default();
         // serde_path_to_error stops the path at the table that holds the unknown key.
-        let full = if path.ends_with(&key) { path.to_string() } else { join(path, &key) };
+        let full = if path.ends_with(&key) {
+            path.to_string()
+        } else {
+            join(path, &key)
+        };
         let hint = if names.len() > 1 {
             format!("; allowed keys here: {}", names[1..].join(", "))
         } else {
@@ -89,13 +113,22 @@ fn translate_serde_error(path: &str, msg: &str) -> Error {
     }
     if let Some(rest) = msg.strip_prefix("missing field ") {
         let names = ticked(rest);
-        return Error::MissingKey { path: join(path, names.first().map(String::as_str).unwrap_or("")), why: String::new() };
+        return Error::MissingKey {
+            path: join(path, names.first().map(String::as_str).unwrap_or("")),
+            why: String::new(),
+        };
     }
     if let Some(rest) = msg.strip_prefix("unknown variant ") {
         let names = ticked(rest);
         let got = names.first().cloned().unwrap_or_default();
-        let allowed: Vec<String> = names[1.min(names.len())..].iter().map(|n| format!("\"{n}\"")).collect();
-        return Error::invalid(path, format!("unknown name \"{got}\"; allowed: {}", allowed.join(", ")));
+        let allowed: Vec<String> = names[1.min(names.len())..]
+            .iter()
+            .map(|n| format!("\"{n}\""))
+            .collect();
+        return Error::invalid(
+            path,
+            format!("unknown name \"{got}\"; allowed: {}", allowed.join(", ")),
+        );
     }
     // serde names Rust types; say what a scene author writes instead.
     let msg = msg
@@ -123,9 +156,11 @@ fn syntax_message(e: &toml::de::Error, text: &str) -> String {
 fn check_finite(v: &toml::Value, path: &mut Vec<overrides::KeyPart>) -> Result<()> {
     use overrides::KeyPart;
     match v {
-        toml::Value::Float(f) if !f.is_finite() => {
-            Err(Error::range(overrides::render(path), *f, "finite numbers only"))
-        }
+        toml::Value::Float(f) if !f.is_finite() => Err(Error::range(
+            overrides::render(path),
+            *f,
+            "finite numbers only",
+        )),
         toml::Value::Table(t) => {
             for (k, x) in t {
                 path.push(KeyPart::Key(k.clone()));

@@ -22,12 +22,18 @@ pub fn parse_key_path(path: &str) -> std::result::Result<Vec<KeyPart>, String> {
             Some(i) => (&piece[..i], &piece[i..]),
             None => (piece, ""),
         };
-        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
             return Err(format!("`{path}` is not a key path (expected names separated by dots, e.g. material.eta11)"));
         }
         parts.push(KeyPart::Key(name.to_string()));
         while !rest.is_empty() {
-            let close = rest.find(']').ok_or_else(|| format!("`{path}`: unclosed `[`"))?;
+            let close = rest
+                .find(']')
+                .ok_or_else(|| format!("`{path}`: unclosed `[`"))?;
             let idx: usize = rest[1..close]
                 .parse()
                 .map_err(|_| format!("`{path}`: `{}` is not an array index", &rest[1..close]))?;
@@ -48,11 +54,16 @@ pub fn parse_value(text: &str) -> std::result::Result<Value, String> {
         Ok(mut t) => Ok(t.remove("v").expect("key v was just parsed")),
         Err(e) => {
             let bare = !text.is_empty()
-                && text.chars().all(|c| c.is_ascii_alphanumeric() || "_-.+".contains(c));
+                && text
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || "_-.+".contains(c));
             if bare {
                 Ok(Value::String(text.to_string()))
             } else {
-                Err(format!("`{text}` is not a TOML value: {}", first_line(&e.to_string())))
+                Err(format!(
+                    "`{text}` is not a TOML value: {}",
+                    first_line(&e.to_string())
+                ))
             }
         }
     }
@@ -60,7 +71,10 @@ pub fn parse_value(text: &str) -> std::result::Result<Value, String> {
 
 /// Applies one `KEY=VALUE` override to the tree, creating missing tables on the way.
 pub fn apply(root: &mut toml::Table, arg: &str) -> Result<()> {
-    let err = |message: String| Error::Override { arg: arg.to_string(), message };
+    let err = |message: String| Error::Override {
+        arg: arg.to_string(),
+        message,
+    };
     let (key, value) = arg
         .split_once('=')
         .ok_or_else(|| err("expected KEY=VALUE, e.g. material.eta11=2000".into()))?;
@@ -68,12 +82,15 @@ pub fn apply(root: &mut toml::Table, arg: &str) -> Result<()> {
     let value = parse_value(value.trim()).map_err(err)?;
     let mut node: &mut Value = {
         // Treat the root as a table value for uniform navigation.
-        let KeyPart::Key(first) = &parts[0] else { unreachable!("a path starts with a name") };
+        let KeyPart::Key(first) = &parts[0] else {
+            unreachable!("a path starts with a name")
+        };
         if parts.len() == 1 {
             root.insert(first.clone(), value);
             return Ok(());
         }
-        root.entry(first.clone()).or_insert_with(|| Value::Table(toml::Table::new()))
+        root.entry(first.clone())
+            .or_insert_with(|| Value::Table(toml::Table::new()))
     };
     for (i, part) in parts.iter().enumerate().skip(1) {
         let last = i == parts.len() - 1;
@@ -86,7 +103,9 @@ pub fn apply(root: &mut toml::Table, arg: &str) -> Result<()> {
                     t.insert(name.clone(), value);
                     return Ok(());
                 }
-                node = t.entry(name.clone()).or_insert_with(|| Value::Table(toml::Table::new()));
+                node = t
+                    .entry(name.clone())
+                    .or_insert_with(|| Value::Table(toml::Table::new()));
             }
             KeyPart::Index(idx) => {
                 let Value::Array(a) = node else {
@@ -94,7 +113,10 @@ pub fn apply(root: &mut toml::Table, arg: &str) -> Result<()> {
                 };
                 let len = a.len();
                 let slot = a.get_mut(*idx).ok_or_else(|| {
-                    err(format!("index {idx} is out of range: `{}` has {len} entries", render(&parts[..i])))
+                    err(format!(
+                        "index {idx} is out of range: `{}` has {len} entries",
+                        render(&parts[..i])
+                    ))
                 })?;
                 if last {
                     *slot = value;
@@ -149,7 +171,9 @@ mod tests {
 
     #[test]
     fn values_and_application() {
-        let mut t: toml::Table = toml::from_str("[material]\neta11 = 1.0\n[[element.segment]]\nduration = 1.0\n").unwrap();
+        let mut t: toml::Table =
+            toml::from_str("[material]\neta11 = 1.0\n[[element.segment]]\nduration = 1.0\n")
+                .unwrap();
         apply(&mut t, "material.eta11=2000").unwrap();
         apply(&mut t, "material.model=newtonian").unwrap();
         apply(&mut t, "fibers.directions=[[1,0,0],[0,1,0]]").unwrap();

@@ -84,7 +84,11 @@ pub enum Fill {
     /// Axis-aligned box, m.
     Box { min: DVec3, max: DVec3 },
     /// Cylinder along z from its base centre, m.
-    Cylinder { center: DVec3, radius: f64, height: f64 },
+    Cylinder {
+        center: DVec3,
+        radius: f64,
+        height: f64,
+    },
 }
 
 /// The initial velocity field.
@@ -92,9 +96,13 @@ pub enum Fill {
 pub enum Initial {
     Rest,
     /// v1 = U sin(2π (z − z_min)/L_z).
-    ShearWave { amplitude: f64 },
+    ShearWave {
+        amplitude: f64,
+    },
     /// v = U (sin kx cos ky, −cos kx sin ky, 0), k = 2π/L_x.
-    TaylorGreen { amplitude: f64 },
+    TaylorGreen {
+        amplitude: f64,
+    },
     Uniform(DVec3),
 }
 
@@ -169,7 +177,10 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
         }
         schema::SceneKind::Sph => {
             if file.element.is_some() {
-                return Err(Error::invalid("element", "is only for kind = \"element\" scenes"));
+                return Err(Error::invalid(
+                    "element",
+                    "is only for kind = \"element\" scenes",
+                ));
             }
             let fiber_update = fibers.as_ref().map_or(FiberUpdate::Frozen, |f| f.update);
             let base = match &source {
@@ -225,18 +236,31 @@ fn material(m: &schema::MaterialFile, warnings: &mut Vec<String>) -> Result<Mate
         ModelName::Newtonian => {
             for (k, v) in [("eta11", m.eta11), ("eta22", m.eta22), ("eta12", m.eta12)] {
                 if v.is_some() {
-                    warnings.push(format!("material.{k} is ignored by model = \"newtonian\" (it uses viscosity)"));
+                    warnings.push(format!(
+                        "material.{k} is ignored by model = \"newtonian\" (it uses viscosity)"
+                    ));
                 }
             }
-            Viscosity::Newtonian(Newtonian::new(need(m.viscosity, "viscosity", "newtonian")?)?)
+            Viscosity::Newtonian(Newtonian::new(need(
+                m.viscosity,
+                "viscosity",
+                "newtonian",
+            )?)?)
         }
     };
-    Ok(Material { viscosity, density, bulk_modulus })
+    Ok(Material {
+        viscosity,
+        density,
+        bulk_modulus,
+    })
 }
 
 fn vec3(path: &str, v: &[f64]) -> Result<DVec3> {
     if v.len() != 3 {
-        return Err(Error::invalid(path, format!("must be a vector of 3 numbers, got {}", v.len())));
+        return Err(Error::invalid(
+            path,
+            format!("must be a vector of 3 numbers, got {}", v.len()),
+        ));
     }
     Ok(DVec3::new(v[0], v[1], v[2]))
 }
@@ -263,7 +287,8 @@ fn fibers(
         if law.uses_fibers() {
             return Err(Error::MissingKey {
                 path: "fibers".into(),
-                why: " (a [fibers] table with directions, required by model = \"anisotropic\")".into(),
+                why: " (a [fibers] table with directions, required by model = \"anisotropic\")"
+                    .into(),
             });
         }
         return Ok(None);
@@ -271,7 +296,10 @@ fn fibers(
     let mut random = None;
     let (dirs, weights) = match (&f.directions, f.distribution) {
         (Some(_), Some(_)) => {
-            return Err(Error::invalid("fibers", "give either directions or distribution, not both"));
+            return Err(Error::invalid(
+                "fibers",
+                "give either directions or distribution, not both",
+            ));
         }
         (None, None) => {
             return Err(Error::MissingKey {
@@ -281,25 +309,44 @@ fn fibers(
         }
         (None, Some(schema::DistributionName::PlanarUniform)) => {
             if f.weights.is_some() {
-                return Err(Error::invalid("fibers.weights", "is not used by a generated distribution (weights are equal)"));
+                return Err(Error::invalid(
+                    "fibers.weights",
+                    "is not used by a generated distribution (weights are equal)",
+                ));
             }
             let theta = *f.half_angle_deg.as_ref().ok_or_else(|| Error::MissingKey {
                 path: "fibers.half_angle_deg".into(),
                 why: " (degrees, required by distribution = \"planar-uniform\")".into(),
             })?;
             if !(theta > 0.0 && theta <= 90.0) {
-                return Err(Error::range("fibers.half_angle_deg", theta, "0 < half_angle_deg <= 90"));
+                return Err(Error::range(
+                    "fibers.half_angle_deg",
+                    theta,
+                    "0 < half_angle_deg <= 90",
+                ));
             }
             let count = f.count.unwrap_or(8);
             if !(1..=256).contains(&count) {
-                return Err(Error::range("fibers.count", count as f64, "1 <= count <= 256"));
+                return Err(Error::range(
+                    "fibers.count",
+                    count as f64,
+                    "1 <= count <= 256",
+                ));
             }
             let seed = f.seed.unwrap_or(1);
             if seed < 0 {
-                return Err(Error::range("fibers.seed", seed as f64, "a whole number >= 0"));
+                return Err(Error::range(
+                    "fibers.seed",
+                    seed as f64,
+                    "a whole number >= 0",
+                ));
             }
             if f.random.unwrap_or(false) {
-                random = Some(RandomPlanar { half_angle: theta.to_radians(), count: count as usize, seed: seed as u64 });
+                random = Some(RandomPlanar {
+                    half_angle: theta.to_radians(),
+                    count: count as usize,
+                    seed: seed as u64,
+                });
             }
             let p = planar_midpoints(theta.to_radians(), count as usize);
             (p.directions, p.weights)
@@ -313,11 +360,17 @@ fn fibers(
                     _ => f.seed.is_some(),
                 };
                 if present {
-                    return Err(Error::invalid(format!("fibers.{key}"), "needs distribution = \"planar-uniform\""));
+                    return Err(Error::invalid(
+                        format!("fibers.{key}"),
+                        "needs distribution = \"planar-uniform\"",
+                    ));
                 }
             }
             if directions.is_empty() {
-                return Err(Error::invalid("fibers.directions", "needs at least one direction"));
+                return Err(Error::invalid(
+                    "fibers.directions",
+                    "needs at least one direction",
+                ));
             }
             let dirs = directions
                 .iter()
@@ -334,7 +387,11 @@ fn fibers(
                         ));
                     }
                     for (i, &x) in w.iter().enumerate() {
-                        positive(&format!("fibers.weights[{i}]"), x, "(weights are normalised to sum 1)")?;
+                        positive(
+                            &format!("fibers.weights[{i}]"),
+                            x,
+                            "(weights are normalised to sum 1)",
+                        )?;
                     }
                     w.clone()
                 }
@@ -359,7 +416,9 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
             if let Some(xi) = e.xi {
                 return Err(Error::invalid(
                     "element.xi",
-                    format!("xi = {xi} needs update = \"regularized\" (the explicit update has no xi)"),
+                    format!(
+                        "xi = {xi} needs update = \"regularized\" (the explicit update has no xi)"
+                    ),
                 ));
             }
             StressUpdate::Explicit
@@ -367,7 +426,11 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
         UpdateName::Regularized => {
             let xi = e.xi.unwrap_or(0.4);
             if !(0.0..=0.5).contains(&xi) {
-                return Err(Error::range("element.xi", xi, "0 <= xi <= 0.5 (0.3 to 0.45 damps rate jumps)"));
+                return Err(Error::range(
+                    "element.xi",
+                    xi,
+                    "0 <= xi <= 0.5 (0.3 to 0.45 damps rate jumps)",
+                ));
             }
             StressUpdate::Regularized { xi }
         }
@@ -384,7 +447,11 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
         let p = format!("element.segment[{i}]");
         let duration = positive(&format!("{p}.duration"), s.duration, "s")?;
         if s.steps <= 0 {
-            return Err(Error::range(format!("{p}.steps"), s.steps as f64, "a whole number of increments >= 1"));
+            return Err(Error::range(
+                format!("{p}.steps"),
+                s.steps as f64,
+                "a whole number of increments >= 1",
+            ));
         }
         total = total.saturating_add(s.steps);
         if total > MAX_ELEMENT_STEPS {
@@ -399,7 +466,10 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
             (Some(l), None) => {
                 let path = format!("{p}.velocity_gradient");
                 let l = mat3(&path, l)?;
-                let norm = (0..3).map(|j| l.col(j).length_squared()).sum::<f64>().sqrt();
+                let norm = (0..3)
+                    .map(|j| l.col(j).length_squared())
+                    .sum::<f64>()
+                    .sqrt();
                 if norm * dt > MAX_INCREMENT {
                     return Err(Error::invalid(
                         path,
@@ -435,7 +505,11 @@ fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
                 ))
             }
         };
-        segments.push(Segment { loading, duration, steps: s.steps as u64 });
+        segments.push(Segment {
+            loading,
+            duration,
+            steps: s.steps as u64,
+        });
     }
     Ok(ElementSetup { update, segments })
 }
@@ -463,11 +537,10 @@ fn mat3(path: &str, rows: &[Vec<f64>]) -> Result<DMat3> {
 }
 
 fn required<'a, T>(v: &'a Option<T>, path: &str, why: &str) -> Result<&'a T> {
-    v.as_ref().ok_or_else(|| Error::MissingKey { path: path.into(), why: why.into() })
-}
-
-fn finite_positive(path: &str, v: f64, unit: &str) -> Result<f64> {
-    positive(path, v, unit)
+    v.as_ref().ok_or_else(|| Error::MissingKey {
+        path: path.into(),
+        why: why.into(),
+    })
 }
 
 fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate::walls::Wall>> {
@@ -483,13 +556,20 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
         let rotation = match &f.rotation {
             Some(v) => {
                 let a = vec3(&format!("{p}.rotation"), v)?;
-                if a.length() > 0.0 { glam::DQuat::from_scaled_axis(a) } else { glam::DQuat::IDENTITY }
+                if a.length() > 0.0 {
+                    glam::DQuat::from_scaled_axis(a)
+                } else {
+                    glam::DQuat::IDENTITY
+                }
             }
             None => glam::DQuat::IDENTITY,
         };
         let only = |key: &str, present: bool, shape: &str| -> Result<()> {
             if present {
-                Err(Error::invalid(format!("{p}.{key}"), format!("is not used by shape = \"{shape}\"")))
+                Err(Error::invalid(
+                    format!("{p}.{key}"),
+                    format!("is not used by shape = \"{shape}\""),
+                ))
             } else {
                 Ok(())
             }
@@ -502,35 +582,97 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
             S::Mesh => "mesh",
             S::DiskCavity => "disk-cavity",
         };
-        only("normal", f.normal.is_some() && f.shape != S::HalfSpace, shape_name)?;
-        only("half_extents", f.half_extents.is_some() && f.shape != S::Cuboid, shape_name)?;
-        only("radius", f.radius.is_some() && !matches!(f.shape, S::Cylinder | S::DiskCavity), shape_name)?;
-        only("gap", f.gap.is_some() && f.shape != S::DiskCavity, shape_name)?;
-        only("gate_radius", f.gate_radius.is_some() && f.shape != S::DiskCavity, shape_name)?;
-        only("reservoir_height", f.reservoir_height.is_some() && f.shape != S::DiskCavity, shape_name)?;
-        only("half_height", f.half_height.is_some() && f.shape != S::Cylinder, shape_name)?;
+        only(
+            "normal",
+            f.normal.is_some() && f.shape != S::HalfSpace,
+            shape_name,
+        )?;
+        only(
+            "half_extents",
+            f.half_extents.is_some() && f.shape != S::Cuboid,
+            shape_name,
+        )?;
+        only(
+            "radius",
+            f.radius.is_some() && !matches!(f.shape, S::Cylinder | S::DiskCavity),
+            shape_name,
+        )?;
+        only(
+            "gap",
+            f.gap.is_some() && f.shape != S::DiskCavity,
+            shape_name,
+        )?;
+        only(
+            "gate_radius",
+            f.gate_radius.is_some() && f.shape != S::DiskCavity,
+            shape_name,
+        )?;
+        only(
+            "reservoir_height",
+            f.reservoir_height.is_some() && f.shape != S::DiskCavity,
+            shape_name,
+        )?;
+        only(
+            "half_height",
+            f.half_height.is_some() && f.shape != S::Cylinder,
+            shape_name,
+        )?;
         only("file", f.file.is_some() && f.shape != S::Mesh, shape_name)?;
-        only("fluid", f.fluid.is_some() && f.shape == S::HalfSpace, shape_name)?;
+        only(
+            "fluid",
+            f.fluid.is_some() && f.shape == S::HalfSpace,
+            shape_name,
+        )?;
         let geometry = match f.shape {
             S::HalfSpace => {
-                let n = unit(&format!("{p}.normal"), required(&f.normal, &format!("{p}.normal"), " (required by shape = \"half-space\")")?)?;
+                let n = unit(
+                    &format!("{p}.normal"),
+                    required(
+                        &f.normal,
+                        &format!("{p}.normal"),
+                        " (required by shape = \"half-space\")",
+                    )?,
+                )?;
                 w::plane(n)
             }
             S::Cuboid => {
-                let he = vec3(&format!("{p}.half_extents"), required(&f.half_extents, &format!("{p}.half_extents"), " (m, required by shape = \"cuboid\")")?)?;
+                let he = vec3(
+                    &format!("{p}.half_extents"),
+                    required(
+                        &f.half_extents,
+                        &format!("{p}.half_extents"),
+                        " (m, required by shape = \"cuboid\")",
+                    )?,
+                )?;
                 if he.min_element() <= 0.0 {
-                    return Err(Error::Range { path: format!("{p}.half_extents"), value: format!("{:?}", he.to_array()), allowed: "> 0 m on every axis".into() });
+                    return Err(Error::Range {
+                        path: format!("{p}.half_extents"),
+                        value: format!("{:?}", he.to_array()),
+                        allowed: "> 0 m on every axis".into(),
+                    });
                 }
                 w::cuboid(he)
             }
             S::Cylinder => {
-                let r = positive(&format!("{p}.radius"), *required(&f.radius, &format!("{p}.radius"), " (m)")?, "m")?;
-                let hh = positive(&format!("{p}.half_height"), *required(&f.half_height, &format!("{p}.half_height"), " (m)")?, "m")?;
+                let r = positive(
+                    &format!("{p}.radius"),
+                    *required(&f.radius, &format!("{p}.radius"), " (m)")?,
+                    "m",
+                )?;
+                let hh = positive(
+                    &format!("{p}.half_height"),
+                    *required(&f.half_height, &format!("{p}.half_height"), " (m)")?,
+                    "m",
+                )?;
                 w::cylinder(r, hh)
             }
             S::DiskCavity => {
                 let num = |v: &Option<f64>, key: &str| -> Result<f64> {
-                    let x = *required(v, &format!("{p}.{key}"), " (m, required by shape = \"disk-cavity\")")?;
+                    let x = *required(
+                        v,
+                        &format!("{p}.{key}"),
+                        " (m, required by shape = \"disk-cavity\")",
+                    )?;
                     positive(&format!("{p}.{key}"), x, "m")
                 };
                 let radius = num(&f.radius, "radius")?;
@@ -538,18 +680,32 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
                 let gate = num(&f.gate_radius, "gate_radius")?;
                 let reservoir = num(&f.reservoir_height, "reservoir_height")?;
                 if gate >= radius {
-                    return Err(Error::range(format!("{p}.gate_radius"), gate, format!("< radius = {radius} m")));
+                    return Err(Error::range(
+                        format!("{p}.gate_radius"),
+                        gate,
+                        format!("< radius = {radius} m"),
+                    ));
                 }
                 w::disk_cavity(radius, gap, gate, reservoir)
             }
             S::Mesh => {
-                let file = required(&f.file, &format!("{p}.file"), " (an STL file, required by shape = \"mesh\")")?;
+                let file = required(
+                    &f.file,
+                    &format!("{p}.file"),
+                    " (an STL file, required by shape = \"mesh\")",
+                )?;
                 w::mesh_from_stl(&base.join(file), &format!("{p}.file"), file)?
             }
         };
-        let given = [f.velocity.is_some(), f.motion.is_some(), f.force.is_some()].iter().filter(|x| **x).count();
+        let given = [f.velocity.is_some(), f.motion.is_some(), f.force.is_some()]
+            .iter()
+            .filter(|x| **x)
+            .count();
         if given > 1 {
-            return Err(Error::invalid(p, "give at most one of velocity, motion and force"));
+            return Err(Error::invalid(
+                p,
+                "give at most one of velocity, motion and force",
+            ));
         }
         let motion = match (&f.velocity, &f.motion) {
             (Some(_), Some(_)) => unreachable!("checked above"),
@@ -558,22 +714,36 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
                 let axis = unit(&format!("{p}.force.axis"), &fc.axis)?;
                 let target = positive(&format!("{p}.force.target"), fc.target, "N")?;
                 let max_speed = positive(&format!("{p}.force.max_speed"), fc.max_speed, "m/s")?;
-                Motion::Force { axis, target, max_speed }
+                Motion::Force {
+                    axis,
+                    target,
+                    max_speed,
+                }
             }
             (Some(v), None) => Motion::Velocity(vec3(&format!("{p}.velocity"), v)?),
             (None, Some(rows)) => {
                 let mut table = Vec::with_capacity(rows.len());
                 for (r, row) in rows.iter().enumerate() {
                     if row.len() != 4 {
-                        return Err(Error::invalid(format!("{p}.motion[{r}]"), format!("must be [t, dx, dy, dz] (s, m), got {} numbers", row.len())));
+                        return Err(Error::invalid(
+                            format!("{p}.motion[{r}]"),
+                            format!("must be [t, dx, dy, dz] (s, m), got {} numbers", row.len()),
+                        ));
                     }
                     if r > 0 && row[0] <= table.last().map_or(f64::MIN, |x: &(f64, DVec3)| x.0) {
-                        return Err(Error::range(format!("{p}.motion[{r}]"), row[0], "times increasing from row to row"));
+                        return Err(Error::range(
+                            format!("{p}.motion[{r}]"),
+                            row[0],
+                            "times increasing from row to row",
+                        ));
                     }
                     table.push((row[0], DVec3::new(row[1], row[2], row[3])));
                 }
                 if table.len() < 2 {
-                    return Err(Error::invalid(format!("{p}.motion"), "needs at least two rows"));
+                    return Err(Error::invalid(
+                        format!("{p}.motion"),
+                        "needs at least two rows",
+                    ));
                 }
                 Motion::Table(table)
             }
@@ -582,14 +752,26 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
         let friction = match (f.contact, f.friction) {
             (crate::walls::ContactLaw::Coulomb, Some(mu)) => {
                 if !(0.0..=100.0).contains(&mu) {
-                    return Err(Error::range(format!("{p}.friction"), mu, "0 <= friction <= 100"));
+                    return Err(Error::range(
+                        format!("{p}.friction"),
+                        mu,
+                        "0 <= friction <= 100",
+                    ));
                 }
                 mu
             }
             (crate::walls::ContactLaw::Coulomb, None) => {
-                return Err(Error::MissingKey { path: format!("{p}.friction"), why: " (required by contact = \"coulomb\")".into() })
+                return Err(Error::MissingKey {
+                    path: format!("{p}.friction"),
+                    why: " (required by contact = \"coulomb\")".into(),
+                })
             }
-            (_, Some(_)) => return Err(Error::invalid(format!("{p}.friction"), "needs contact = \"coulomb\"")),
+            (_, Some(_)) => {
+                return Err(Error::invalid(
+                    format!("{p}.friction"),
+                    "needs contact = \"coulomb\"",
+                ))
+            }
             (_, None) => 0.0,
         };
         let mut force_state = w::ForceState::default();
@@ -616,20 +798,31 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
     let g = required(&file.geometry, "geometry", need)?;
     let pf = required(&file.particles, "particles", need)?;
     let tf = required(&file.time, "time", need)?;
-    let dx = finite_positive("particles.dx", pf.dx, "m")?;
+    let dx = positive("particles.dx", pf.dx, "m")?;
     let jitter = pf.jitter.unwrap_or(0.0);
     if !(0.0..0.5).contains(&jitter) {
-        return Err(Error::range("particles.jitter", jitter, "0 <= jitter < 0.5 (a fraction of dx)"));
+        return Err(Error::range(
+            "particles.jitter",
+            jitter,
+            "0 <= jitter < 0.5 (a fraction of dx)",
+        ));
     }
     let seed = pf.seed.unwrap_or(1);
     if seed < 0 {
-        return Err(Error::range("particles.seed", seed as f64, "a whole number >= 0"));
+        return Err(Error::range(
+            "particles.seed",
+            seed as f64,
+            "a whole number >= 0",
+        ));
     }
     let periodic = match &g.periodic {
         None => [false; 3],
         Some(p) if p.len() == 3 => [p[0], p[1], p[2]],
         Some(p) => {
-            return Err(Error::invalid("geometry.periodic", format!("must list 3 booleans (x, y, z), got {}", p.len())))
+            return Err(Error::invalid(
+                "geometry.periodic",
+                format!("must list 3 booleans (x, y, z), got {}", p.len()),
+            ))
         }
     };
     let shape = g.shape.unwrap_or(schema::ShapeName::Box);
@@ -642,17 +835,29 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
                     _ => g.height.is_some(),
                 };
                 if present {
-                    return Err(Error::invalid(format!("geometry.{k}"), "is only for shape = \"cylinder\""));
+                    return Err(Error::invalid(
+                        format!("geometry.{k}"),
+                        "is only for shape = \"cylinder\"",
+                    ));
                 }
             }
-            let min = vec3("geometry.min", required(&g.min, "geometry.min", " (m, required by shape = \"box\")")?)?;
-            let max = vec3("geometry.max", required(&g.max, "geometry.max", " (m, required by shape = \"box\")")?)?;
+            let min = vec3(
+                "geometry.min",
+                required(&g.min, "geometry.min", " (m, required by shape = \"box\")")?,
+            )?;
+            let max = vec3(
+                "geometry.max",
+                required(&g.max, "geometry.max", " (m, required by shape = \"box\")")?,
+            )?;
             for a in 0..3 {
                 if max[a] <= min[a] {
                     return Err(Error::Range {
                         path: "geometry.max".into(),
                         value: format!("{:?}", max.to_array()),
-                        allowed: format!("greater than geometry.min = {:?} along every axis", min.to_array()),
+                        allowed: format!(
+                            "greater than geometry.min = {:?} along every axis",
+                            min.to_array()
+                        ),
                     });
                 }
             }
@@ -660,21 +865,52 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         }
         schema::ShapeName::Cylinder => {
             if periodic.iter().any(|&p| p) {
-                return Err(Error::invalid("geometry.periodic", "periodic axes need shape = \"box\""));
+                return Err(Error::invalid(
+                    "geometry.periodic",
+                    "periodic axes need shape = \"box\"",
+                ));
             }
-            let center = vec3("geometry.center", required(&g.center, "geometry.center", " (m, required by shape = \"cylinder\")")?)?;
-            let radius = finite_positive("geometry.radius", *required(&g.radius, "geometry.radius", " (m)")?, "m")?;
-            let height = finite_positive("geometry.height", *required(&g.height, "geometry.height", " (m)")?, "m")?;
-            Fill::Cylinder { center, radius, height }
+            let center = vec3(
+                "geometry.center",
+                required(
+                    &g.center,
+                    "geometry.center",
+                    " (m, required by shape = \"cylinder\")",
+                )?,
+            )?;
+            let radius = positive(
+                "geometry.radius",
+                *required(&g.radius, "geometry.radius", " (m)")?,
+                "m",
+            )?;
+            let height = positive(
+                "geometry.height",
+                *required(&g.height, "geometry.height", " (m)")?,
+                "m",
+            )?;
+            Fill::Cylinder {
+                center,
+                radius,
+                height,
+            }
         }
     };
     let (dmin, dmax) = match fill {
         Fill::Box { min, max } => (min, max),
-        Fill::Cylinder { center, radius, height } => {
-            (center - DVec3::new(radius, radius, 0.0), center + DVec3::new(radius, radius, height))
-        }
+        Fill::Cylinder {
+            center,
+            radius,
+            height,
+        } => (
+            center - DVec3::new(radius, radius, 0.0),
+            center + DVec3::new(radius, radius, height),
+        ),
     };
-    let domain = Domain { min: dmin, max: dmax, periodic };
+    let domain = Domain {
+        min: dmin,
+        max: dmax,
+        periodic,
+    };
 
     let sf = file.sph.clone().unwrap_or(schema::SphFile {
         kernel: None,
@@ -689,29 +925,53 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
     let kernel = sf.kernel.unwrap_or(KernelName::WendlandC2);
     let h_factor = sf.h_factor.unwrap_or(1.3);
     if !(0.8..=3.0).contains(&h_factor) {
-        return Err(Error::range("sph.h_factor", h_factor, "0.8 <= h_factor <= 3 (h = h_factor * dx)"));
+        return Err(Error::range(
+            "sph.h_factor",
+            h_factor,
+            "0.8 <= h_factor <= 3 (h = h_factor * dx)",
+        ));
     }
     let h = h_factor * dx;
     let skin_f = sf.skin.unwrap_or(0.25);
     if !(0.0..=2.0).contains(&skin_f) || skin_f == 0.0 {
-        return Err(Error::range("sph.skin", skin_f, "0 < skin <= 2 (a fraction of h)"));
+        return Err(Error::range(
+            "sph.skin",
+            skin_f,
+            "0 < skin <= 2 (a fraction of h)",
+        ));
     }
     let skin = skin_f * h;
     let reorder_every = sf.reorder_every.unwrap_or(20);
     if reorder_every < 1 {
-        return Err(Error::range("sph.reorder_every", reorder_every as f64, "a whole number >= 1"));
+        return Err(Error::range(
+            "sph.reorder_every",
+            reorder_every as f64,
+            "a whole number >= 1",
+        ));
     }
     let delta = sf.density_diffusion.unwrap_or(0.0);
     if !(0.0..=1.0).contains(&delta) {
-        return Err(Error::range("sph.density_diffusion", delta, "0 <= delta <= 1 (0.1 typical, 0 = off)"));
+        return Err(Error::range(
+            "sph.density_diffusion",
+            delta,
+            "0 <= delta <= 1 (0.1 typical, 0 = off)",
+        ));
     }
     let alpha = sf.artificial_viscosity.unwrap_or(0.0);
     if !(0.0..=10.0).contains(&alpha) {
-        return Err(Error::range("sph.artificial_viscosity", alpha, "0 <= alpha <= 10 (0 = off)"));
+        return Err(Error::range(
+            "sph.artificial_viscosity",
+            alpha,
+            "0 <= alpha <= 10 (0 = off)",
+        ));
     }
     let hourglass = sf.hourglass.unwrap_or(DEFAULT_HOURGLASS);
     if !(0.0..=1.0).contains(&hourglass) {
-        return Err(Error::range("sph.hourglass", hourglass, "0 <= hourglass <= 1 (0.1 default, 0 = off)"));
+        return Err(Error::range(
+            "sph.hourglass",
+            hourglass,
+            "0 <= hourglass <= 1 (0.1 default, 0 = off)",
+        ));
     }
     let gravity = match &sf.gravity {
         Some(gv) => vec3("sph.gravity", gv)?,
@@ -743,7 +1003,11 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
     }
     let cells = (0..3).map(|a| (size[a] / dx).max(1.0)).product::<f64>();
     if cells > 5.0e7 {
-        return Err(Error::range("particles.dx", dx, format!("a spacing giving at most 5e7 particles (this one gives about {cells:.3e})")));
+        return Err(Error::range(
+            "particles.dx",
+            dx,
+            format!("a spacing giving at most 5e7 particles (this one gives about {cells:.3e})"),
+        ));
     }
     // Verlet lists dominate memory: about (4π/3)((2h + skin)/dx)³ entries of 4 bytes each.
     let list = 4.0 / 3.0 * std::f64::consts::PI * ((2.0 * h + skin) / dx).powi(3);
@@ -762,10 +1026,18 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
     // A squeeze ends at a gap ratio: the closing speed of the moving plate gives the time.
     let end = match (&file.squeeze, tf.end) {
         (Some(_), Some(_)) => {
-            return Err(Error::invalid("time.end", "is derived from squeeze.h0_over_h in a squeeze scene; set one of them"))
+            return Err(Error::invalid(
+                "time.end",
+                "is derived from squeeze.h0_over_h in a squeeze scene; set one of them",
+            ))
         }
-        (None, None) => return Err(Error::MissingKey { path: "time.end".into(), why: " (s)".into() }),
-        (None, Some(e)) => finite_positive("time.end", e, "s")?,
+        (None, None) => {
+            return Err(Error::MissingKey {
+                path: "time.end".into(),
+                why: " (s)".into(),
+            })
+        }
+        (None, Some(e)) => positive("time.end", e, "s")?,
         (Some(sq), None) => {
             let r = sq.h0_over_h;
             if !(r > 1.0 && r <= 20.0) {
@@ -782,7 +1054,10 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
                 .map(|v| v.get(2).copied().unwrap_or(0.0).abs())
                 .fold(0.0, f64::max);
             if speed <= 0.0 {
-                return Err(Error::invalid("squeeze", "needs a wall with a constant velocity along z (the moving plate)"));
+                return Err(Error::invalid(
+                    "squeeze",
+                    "needs a wall with a constant velocity along z (the moving plate)",
+                ));
             }
             h0 * (1.0 - 1.0 / r) / speed
         }
@@ -790,10 +1065,13 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
     let fixed_dt = match &tf.dt {
         None => None,
         Some(toml::Value::String(s)) if s == "auto" => None,
-        Some(toml::Value::Float(v)) => Some(finite_positive("time.dt", *v, "s, or \"auto\"")?),
-        Some(toml::Value::Integer(v)) => Some(finite_positive("time.dt", *v as f64, "s, or \"auto\"")?),
+        Some(toml::Value::Float(v)) => Some(positive("time.dt", *v, "s, or \"auto\"")?),
+        Some(toml::Value::Integer(v)) => Some(positive("time.dt", *v as f64, "s, or \"auto\"")?),
         Some(other) => {
-            return Err(Error::invalid("time.dt", format!("must be \"auto\" or a step in seconds, got {other}")))
+            return Err(Error::invalid(
+                "time.dt",
+                format!("must be \"auto\" or a step in seconds, got {other}"),
+            ))
         }
     };
     let safety = tf.safety.unwrap_or(1.0);
@@ -802,7 +1080,11 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
     }
     let mass_scaling = tf.mass_scaling.unwrap_or(1.0);
     if !(1.0..=1e12).contains(&mass_scaling) {
-        return Err(Error::range("time.mass_scaling", mass_scaling, "1 <= mass_scaling <= 1e12"));
+        return Err(Error::range(
+            "time.mass_scaling",
+            mass_scaling,
+            "1 <= mass_scaling <= 1e12",
+        ));
     }
 
     let initial = match &file.initial {
@@ -810,16 +1092,25 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         Some(i) => {
             let kind = i.velocity.unwrap_or(schema::InitialName::Rest);
             let amp = |name: &str| -> Result<f64> {
-                let a = *required(&i.amplitude, "initial.amplitude", &format!(" (m/s, required by velocity = \"{name}\")"))?;
+                let a = *required(
+                    &i.amplitude,
+                    "initial.amplitude",
+                    &format!(" (m/s, required by velocity = \"{name}\")"),
+                )?;
                 Ok(a)
             };
             match kind {
                 schema::InitialName::Rest => Initial::Rest,
                 schema::InitialName::ShearWave => {
                     if !periodic[2] {
-                        return Err(Error::invalid("initial.velocity", "\"shear-wave\" needs a box periodic along z"));
+                        return Err(Error::invalid(
+                            "initial.velocity",
+                            "\"shear-wave\" needs a box periodic along z",
+                        ));
                     }
-                    Initial::ShearWave { amplitude: amp("shear-wave")? }
+                    Initial::ShearWave {
+                        amplitude: amp("shear-wave")?,
+                    }
                 }
                 schema::InitialName::TaylorGreen => {
                     if !(periodic[0] && periodic[1]) || (size.x - size.y).abs() > 1e-9 * size.x {
@@ -828,41 +1119,67 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
                             "\"taylor-green\" needs a box periodic along x and y with equal x and y lengths",
                         ));
                     }
-                    Initial::TaylorGreen { amplitude: amp("taylor-green")? }
+                    Initial::TaylorGreen {
+                        amplitude: amp("taylor-green")?,
+                    }
                 }
                 schema::InitialName::Uniform => {
-                    let v = vec3("initial.value", required(&i.value, "initial.value", " (m/s, required by velocity = \"uniform\")")?)?;
+                    let v = vec3(
+                        "initial.value",
+                        required(
+                            &i.value,
+                            "initial.value",
+                            " (m/s, required by velocity = \"uniform\")",
+                        )?,
+                    )?;
                     Initial::Uniform(v)
                 }
             }
         }
     };
-    let history_rows = file.output.as_ref().and_then(|o| o.history_rows).unwrap_or(200);
+    let history_rows = file
+        .output
+        .as_ref()
+        .and_then(|o| o.history_rows)
+        .unwrap_or(200);
     if !(1..=1_000_000).contains(&history_rows) {
-        return Err(Error::range("output.history_rows", history_rows as f64, "1 <= history_rows <= 1e6"));
+        return Err(Error::range(
+            "output.history_rows",
+            history_rows as f64,
+            "1 <= history_rows <= 1e6",
+        ));
     }
     let walls = walls(&file.walls, base)?;
     // No particle may start inside a wall.
     let fill_points = crate::sph::setup::lattice(&fill, &domain, dx);
     for (k, wall) in walls.iter().enumerate() {
-        let inside = fill_points.iter().filter(|x| wall.probe(**x, 0.0).distance <= 0.0).count();
+        let inside = fill_points
+            .iter()
+            .filter(|x| wall.probe(**x, 0.0).distance <= 0.0)
+            .count();
         if inside > 0 {
             return Err(Error::invalid(
                 format!("walls[{k}]"),
-                format!("`{}` overlaps the initial fill: {inside} particles start inside it", wall.name),
+                format!(
+                    "`{}` overlaps the initial fill: {inside} particles start inside it",
+                    wall.name
+                ),
             ));
         }
     }
     let reference = file.reference.as_ref().map(|r| r.kind);
     use schema::ReferenceName as R;
     let problem = match reference {
-        Some(R::Squeeze | R::Stefan) => (!matches!(fill, Fill::Cylinder { .. }) || file.squeeze.is_none())
-            .then_some("the squeeze references need shape = \"cylinder\" and a [squeeze] table"),
-        Some(R::DiskFill) => (!file.walls.iter().any(|w| w.shape == schema::WallShapeName::DiskCavity))
-            .then_some("\"disk-fill\" needs a wall with shape = \"disk-cavity\""),
-        Some(R::Couette | R::Poiseuille | R::Hydrostatic) => {
-            (!matches!(fill, Fill::Box { .. })).then_some("the channel references need shape = \"box\"")
-        }
+        Some(R::Squeeze | R::Stefan) => (!matches!(fill, Fill::Cylinder { .. })
+            || file.squeeze.is_none())
+        .then_some("the squeeze references need shape = \"cylinder\" and a [squeeze] table"),
+        Some(R::DiskFill) => (!file
+            .walls
+            .iter()
+            .any(|w| w.shape == schema::WallShapeName::DiskCavity))
+        .then_some("\"disk-fill\" needs a wall with shape = \"disk-cavity\""),
+        Some(R::Couette | R::Poiseuille | R::Hydrostatic) => (!matches!(fill, Fill::Box { .. }))
+            .then_some("the channel references need shape = \"box\""),
         None => None,
     };
     if let Some(message) = problem {
@@ -878,6 +1195,7 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         seed: seed as u64,
         solver: SolverConfig {
             kernel,
+            dx,
             h,
             skin,
             reorder_every: reorder_every.min(u32::MAX as i64) as u32,

@@ -8,7 +8,7 @@ use crate::scene::{Fill, Initial};
 use crate::sph::domain::Domain;
 use crate::sph::kernel::KernelName;
 use crate::sph::particles::Particles;
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
@@ -26,7 +26,15 @@ pub struct BenchOptions {
 
 impl Default for BenchOptions {
     fn default() -> Self {
-        BenchOptions { particles: 50_000, steps: 20, anisotropic: true, fibers: 8, kernel: KernelName::WendlandC2, h_factor: 1.3, threads: 0 }
+        BenchOptions {
+            particles: 50_000,
+            steps: 20,
+            anisotropic: true,
+            fibers: 8,
+            kernel: KernelName::WendlandC2,
+            h_factor: 1.3,
+            threads: 0,
+        }
     }
 }
 
@@ -65,15 +73,30 @@ pub fn solver(opts: &BenchOptions) -> Solver {
     let side = (opts.particles as f64).cbrt().round().max(8.0) as usize;
     let dx = 1e-3;
     let l = side as f64 * dx;
-    let domain = Domain { min: DVec3::ZERO, max: DVec3::splat(l), periodic: [true; 3] };
-    let fill = Fill::Box { min: domain.min, max: domain.max };
+    let domain = Domain {
+        min: DVec3::ZERO,
+        max: DVec3::splat(l),
+        periodic: [true; 3],
+    };
+    let fill = Fill::Box {
+        min: domain.min,
+        max: domain.max,
+    };
     let x = super::setup::lattice(&fill, &domain, dx);
     let n = x.len();
     let rho0 = 1500.0;
     let (viscosity, np) = if opts.anisotropic {
-        (Viscosity::Anisotropic(Anisotropic::new(1000.0, 30.0, 10.0).expect("valid viscosities")), opts.fibers.max(1))
+        (
+            Viscosity::Anisotropic(
+                Anisotropic::new(1000.0, 30.0, 10.0).expect("valid viscosities"),
+            ),
+            opts.fibers.max(1),
+        )
     } else {
-        (Viscosity::Newtonian(Newtonian::new(100.0).expect("valid viscosity")), 0)
+        (
+            Viscosity::Newtonian(Newtonian::new(100.0).expect("valid viscosity")),
+            0,
+        )
     };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
     let mut dirs = Vec::with_capacity(n * np);
@@ -82,35 +105,30 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         let mut d = Vec::with_capacity(np);
         for _ in 0..np {
             let t: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-            d.push(DVec3::new(t.cos(), t.sin(), 0.1 * rng.random_range(-1.0..1.0)));
+            d.push(DVec3::new(
+                t.cos(),
+                t.sin(),
+                0.1 * rng.random_range(-1.0..1.0),
+            ));
         }
         let pop = FiberPopulation::new(d, vec![1.0; np]);
         dirs.extend_from_slice(&pop.directions);
         w.extend_from_slice(&pop.weights);
     }
     let init = Initial::ShearWave { amplitude: 1e-3 };
-    let v = x.iter().map(|p| super::setup::initial_velocity(&init, &domain, *p)).collect();
-    let particles = Particles {
-        v,
-        m: vec![rho0 * dx * dx * dx; n],
-        rho: vec![rho0; n],
-        rho0: vec![rho0; n],
-        tau: vec![Default::default(); n],
-        p: vec![0.0; n],
-        fiber_dir: dirs,
-        fiber_w: w,
-        np,
-        id: (0..n as u64).collect(),
-        lambda_max: vec![0.0; n],
-        a: vec![DVec3::ZERO; n],
-        l: vec![DMat3::ZERO; n],
-        wall_beta: Vec::new(),
-        walls: 0,
-        x,
+    let v = x
+        .iter()
+        .map(|p| super::setup::initial_velocity(&init, &domain, *p))
+        .collect();
+    let particles = Particles::new(x, v, rho0 * dx * dx * dx, rho0, vec![rho0; n], np, dirs, w);
+    let material = Material {
+        viscosity,
+        density: rho0,
+        bulk_modulus: 1e6,
     };
-    let material = Material { viscosity, density: rho0, bulk_modulus: 1e6 };
     let config = SolverConfig {
         kernel: opts.kernel,
+        dx,
         h: opts.h_factor * dx,
         skin: 0.25 * opts.h_factor * dx,
         reorder_every: 20,
@@ -152,7 +170,11 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
         Ok(BenchReport {
             particles: n,
             steps: opts.steps,
-            model: if opts.anisotropic { "anisotropic" } else { "newtonian" },
+            model: if opts.anisotropic {
+                "anisotropic"
+            } else {
+                "newtonian"
+            },
             fibers_per_particle: s.particles.np,
             kernel: opts.kernel.as_str(),
             h_factor: opts.h_factor,

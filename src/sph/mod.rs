@@ -6,6 +6,6 @@ pub mod domain;
 pub mod kernel;
 pub mod neighbors;
 pub mod particles;
-pub mod setup;
 pub mod run;
+pub mod setup;
 pub mod solver;

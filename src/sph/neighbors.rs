@@ -14,7 +14,7 @@ pub struct NeighborList {
     pub idx: Vec<u32>,
     /// The radius the list was built with (support + skin), m.
     pub radius: f64,
-    /// Positions at build time.
+    /// Positions at build time (fluid lists; empty for the fluid → ghost lists).
     pub x_build: Vec<DVec3>,
 }
 
@@ -53,9 +53,10 @@ impl CellGrid {
         let mut dims = [1usize; 3];
         let mut cell = DVec3::ONE * radius;
         if !x.is_empty() {
-            let (bmin, bmax) = x.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), p| {
-                (a.min(*p), b.max(*p))
-            });
+            let (bmin, bmax) = x.iter().fold(
+                (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+                |(a, b), p| (a.min(*p), b.max(*p)),
+            );
             for a in 0..3 {
                 if !domain.periodic[a] {
                     lo[a] = bmin[a] - 1e-9 * radius;
@@ -72,7 +73,9 @@ impl CellGrid {
         // Widely scattered particles (a free jet, a diverging run) must not allocate more cells
         // than a few per particle: coarsen the open axes.
         let max_cells = (4 * x.len()).max(64);
-        while dims.iter().product::<usize>() > max_cells && (0..3).any(|a| !domain.periodic[a] && dims[a] > 1) {
+        while dims.iter().product::<usize>() > max_cells
+            && (0..3).any(|a| !domain.periodic[a] && dims[a] > 1)
+        {
             for a in 0..3 {
                 if !domain.periodic[a] && dims[a] > 1 {
                     dims[a] = dims[a].div_ceil(2);
@@ -83,7 +86,14 @@ impl CellGrid {
         let n_cells = dims[0] * dims[1] * dims[2];
         let mut counts = vec![0u32; n_cells + 1];
         let mut keys = Vec::with_capacity(x.len());
-        let grid = CellGrid { origin: lo, cell, dims, periodic: domain.periodic, cell_start: vec![], sorted: vec![] };
+        let grid = CellGrid {
+            origin: lo,
+            cell,
+            dims,
+            periodic: domain.periodic,
+            cell_start: vec![],
+            sorted: vec![],
+        };
         for p in x {
             let c = grid.cell_index(grid.cell_of(*p));
             keys.push(c as u32);
@@ -98,7 +108,11 @@ impl CellGrid {
             sorted[fill[k as usize] as usize] = i as u32;
             fill[k as usize] += 1;
         }
-        CellGrid { cell_start: counts, sorted, ..grid }
+        CellGrid {
+            cell_start: counts,
+            sorted,
+            ..grid
+        }
     }
 
     #[inline]
@@ -128,7 +142,9 @@ impl CellGrid {
             for &cy in &ys[..ny] {
                 for &cx in &xs[..nx] {
                     let c = self.cell_index([cx, cy, cz]);
-                    for &j in &self.sorted[self.cell_start[c] as usize..self.cell_start[c + 1] as usize] {
+                    for &j in
+                        &self.sorted[self.cell_start[c] as usize..self.cell_start[c + 1] as usize]
+                    {
                         f(j);
                     }
                 }
@@ -159,7 +175,7 @@ impl CellGrid {
 }
 
 /// Builds Verlet lists of every particle within `radius` (minimum image on periodic axes).
-pub fn build_lists(x: &[DVec3], domain: &Domain, radius: f64) -> (NeighborList, CellGrid) {
+pub fn build_lists(x: &[DVec3], domain: &Domain, radius: f64) -> NeighborList {
     let grid = CellGrid::build(x, domain, radius);
     let r2 = radius * radius;
     const CHUNK: usize = 2048;
@@ -173,7 +189,8 @@ pub fn build_lists(x: &[DVec3], domain: &Domain, radius: f64) -> (NeighborList, 
                 let xi = x[i];
                 let before = idx.len();
                 grid.for_each_near(xi, |j| {
-                    if j as usize != i && domain.separation(xi, x[j as usize]).length_squared() < r2 {
+                    if j as usize != i && domain.separation(xi, x[j as usize]).length_squared() < r2
+                    {
                         idx.push(j);
                     }
                 });
@@ -193,7 +210,12 @@ pub fn build_lists(x: &[DVec3], domain: &Domain, radius: f64) -> (NeighborList, 
         }
         idx.extend_from_slice(&list);
     }
-    (NeighborList { start, idx, radius, x_build: x.to_vec() }, grid)
+    NeighborList {
+        start,
+        idx,
+        radius,
+        x_build: x.to_vec(),
+    }
 }
 
 /// The largest displacement since the lists were built (minimum image), m.
@@ -211,7 +233,12 @@ pub fn locality_order(grid: &CellGrid) -> Vec<u32> {
 
 /// Lists, for every query point, the targets within `radius` (minimum image on periodic
 /// axes); used for the fluid → ghost lists.
-pub fn build_cross_lists(query: &[DVec3], targets: &[DVec3], domain: &Domain, radius: f64) -> NeighborList {
+pub fn build_cross_lists(
+    query: &[DVec3],
+    targets: &[DVec3],
+    domain: &Domain,
+    radius: f64,
+) -> NeighborList {
     let grid = CellGrid::build(targets, domain, radius);
     let r2 = radius * radius;
     let mut start = Vec::with_capacity(query.len() + 1);
@@ -219,7 +246,12 @@ pub fn build_cross_lists(query: &[DVec3], targets: &[DVec3], domain: &Domain, ra
     let mut idx = Vec::new();
     if targets.is_empty() {
         start.resize(query.len() + 1, 0);
-        return NeighborList { start, idx, radius, x_build: targets.to_vec() };
+        return NeighborList {
+            start,
+            idx,
+            radius,
+            x_build: targets.to_vec(),
+        };
     }
     const CHUNK: usize = 2048;
     let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..query.len().div_ceil(CHUNK))
@@ -250,5 +282,10 @@ pub fn build_cross_lists(query: &[DVec3], targets: &[DVec3], domain: &Domain, ra
         }
         idx.extend_from_slice(&list);
     }
-    NeighborList { start, idx, radius, x_build: targets.to_vec() }
+    NeighborList {
+        start,
+        idx,
+        radius,
+        x_build: targets.to_vec(),
+    }
 }

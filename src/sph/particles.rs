@@ -44,6 +44,44 @@ pub struct Particles {
 }
 
 impl Particles {
+    /// Particles at rest stress-free at positions `x` with velocities `v`, each of mass `mass`
+    /// (kg) and reference density `rho0` (kg/m³), starting at density `rho`, with `np` fibers each
+    /// (`fiber_dir`, `fiber_w`: `np` per particle, contiguous). Ids follow the input order.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        x: Vec<DVec3>,
+        v: Vec<DVec3>,
+        mass: f64,
+        rho0: f64,
+        rho: Vec<f64>,
+        np: usize,
+        fiber_dir: Vec<DVec3>,
+        fiber_w: Vec<f64>,
+    ) -> Particles {
+        let n = x.len();
+        debug_assert!(
+            v.len() == n && rho.len() == n && fiber_dir.len() == n * np && fiber_w.len() == n * np
+        );
+        Particles {
+            x,
+            v,
+            m: vec![mass; n],
+            rho,
+            rho0: vec![rho0; n],
+            tau: vec![Sym3::ZERO; n],
+            p: vec![0.0; n],
+            fiber_dir,
+            fiber_w,
+            np,
+            id: (0..n as u64).collect(),
+            lambda_max: vec![0.0; n],
+            a: vec![DVec3::ZERO; n],
+            l: vec![DMat3::ZERO; n],
+            wall_beta: Vec::new(),
+            walls: 0,
+        }
+    }
+
     pub fn len(&self) -> usize {
         self.x.len()
     }
@@ -56,7 +94,10 @@ impl Particles {
     #[inline]
     pub fn fibers(&self, i: usize) -> Fibers<'_> {
         let r = i * self.np..(i + 1) * self.np;
-        Fibers { directions: &self.fiber_dir[r.clone()], weights: &self.fiber_w[r] }
+        Fibers {
+            directions: &self.fiber_dir[r.clone()],
+            weights: &self.fiber_w[r],
+        }
     }
 
     /// J = ρ0/ρ of particle i.
@@ -85,7 +126,11 @@ impl Particles {
             }
             *v = out;
         }
-        assert_eq!(perm.len(), self.len(), "a permutation covers every particle");
+        assert_eq!(
+            perm.len(),
+            self.len(),
+            "a permutation covers every particle"
+        );
         apply(&mut self.x, perm);
         apply(&mut self.v, perm);
         apply(&mut self.m, perm);

@@ -74,12 +74,21 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
 
 /// Prints the pre-flight report.
 pub fn print_preflight(p: &Preflight) {
-    println!("particles: {} ({} fibers each), neighbours per particle: {:.1}, h = {:e} m", p.particles, p.fibers_per_particle, p.neighbors_per_particle, p.h);
+    println!(
+        "particles: {} ({} fibers each), neighbours per particle: {:.1}, h = {:e} m",
+        p.particles, p.fibers_per_particle, p.neighbors_per_particle, p.h
+    );
     println!(
         "dt limits: acoustic {:e} s (c = {:.4e} m/s), viscous {:e} s, force {:e} s",
         p.dt_limits.acoustic, p.sound_speed, p.dt_limits.viscous, p.dt_limits.force
     );
-    println!("dt = {:e} s, binding: {}, predicted steps: {}, memory: {:.1} MB", p.dt, p.binding_limit, p.predicted_steps, p.memory_bytes as f64 / 1e6);
+    println!(
+        "dt = {:e} s, binding: {}, predicted steps: {}, memory: {:.1} MB",
+        p.dt,
+        p.binding_limit,
+        p.predicted_steps,
+        p.memory_bytes as f64 / 1e6
+    );
 }
 
 /// One history row.
@@ -112,7 +121,13 @@ pub struct RunOutcome {
     pub summary: Value,
 }
 
-fn row(solver: &Solver, setup: &crate::scene::SphSetup, dt: f64, binding: &'static str) -> HistoryRow {
+fn row(
+    solver: &Solver,
+    setup: &crate::scene::SphSetup,
+    dt: f64,
+    binding: &'static str,
+) -> HistoryRow {
+    let wall_forces = solver.wall_forces();
     HistoryRow {
         step: solver.step,
         time: solver.time,
@@ -122,31 +137,18 @@ fn row(solver: &Solver, setup: &crate::scene::SphSetup, dt: f64, binding: &'stat
         viscous_power: solver.viscous_power(),
         volume_error: solver.volume_error(),
         max_volume_strain: solver.max_volume_strain(),
-        max_speed: solver.particles.v.iter().map(|v| v.length()).fold(0.0, f64::max),
+        max_speed: solver
+            .particles
+            .v
+            .iter()
+            .map(|v| v.length())
+            .fold(0.0, f64::max),
         momentum: solver.momentum(),
-        wall_forces: solver.wall_forces(),
-        press_force: press_force(solver),
+        press_force: solver.press_force(&wall_forces),
+        wall_forces,
         leaks: solver.leaks,
         extra: analysis::sample(setup, solver),
     }
-}
-
-/// The force the fluid exerts against the motion of the moving walls, N.
-pub fn press_force(solver: &Solver) -> f64 {
-    let forces = solver.wall_forces();
-    solver
-        .walls
-        .iter()
-        .zip(&forces)
-        .map(|(w, f)| {
-            let v = w.velocity(solver.time);
-            if v.length() > 0.0 {
-                -f.dot(v.normalize())
-            } else {
-                0.0
-            }
-        })
-        .sum()
 }
 
 /// Runs a particle scene to its end time.
@@ -172,7 +174,9 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     }
     let every = (pf.predicted_steps / setup.history_rows as u64).max(1);
     let columns = analysis::columns(&setup);
-    let momentum_scale = crate::sph::solver::det_sum(solver.particles.len(), |i| solver.particles.m[i] * solver.particles.v[i].length());
+    let momentum_scale = crate::sph::solver::det_sum(solver.particles.len(), |i| {
+        solver.particles.m[i] * solver.particles.v[i].length()
+    });
     let mut history = vec![row(&solver, &setup, 0.0, pf.binding_limit)];
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     let mut binding_counts: Vec<(&'static str, u64)> = Vec::new();
@@ -222,9 +226,20 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     let time: Vec<f64> = history.iter().map(|r| r.time).collect();
     let ke: Vec<f64> = history.iter().map(|r| r.kinetic_energy).collect();
     let mom: Vec<DVec3> = history.iter().map(|r| r.momentum).collect();
-    let extra = columns.iter().enumerate().map(|(k, n)| (*n, history.iter().map(|r| r.extra[k]).collect())).collect();
+    let extra = columns
+        .iter()
+        .enumerate()
+        .map(|(k, n)| (*n, history.iter().map(|r| r.extra[k]).collect()))
+        .collect();
     let vmax: Vec<f64> = history.iter().map(|r| r.max_speed).collect();
-    let series = analysis::Series { time: &time, kinetic_energy: &ke, max_speed: &vmax, momentum: &mom, momentum_scale, extra };
+    let series = analysis::Series {
+        time: &time,
+        kinetic_energy: &ke,
+        max_speed: &vmax,
+        momentum: &mom,
+        momentum_scale,
+        extra,
+    };
     let mut metrics = analysis::metrics(scene, &setup, &solver, &series);
     // The inertia monitor: kinetic energy against the viscous work done so far (trapezoid over
     // the history rows), the largest value after the first tenth of the run (before that the
@@ -239,9 +254,16 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     }
     metrics.insert("viscous_work".into(), json!(work));
     metrics.insert("kinetic_to_viscous".into(), json!(ratio));
-    let binding = binding_counts.iter().max_by_key(|(_, c)| *c).map_or(pf.binding_limit, |(n, _)| *n);
-    let volume_error_max = history.iter().map(|r| r.volume_error.abs()).fold(0.0, f64::max);
-    let resolved: toml::Table = toml::from_str(&scene.resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?;
+    let binding = binding_counts
+        .iter()
+        .max_by_key(|(_, c)| *c)
+        .map_or(pf.binding_limit, |(n, _)| *n);
+    let volume_error_max = history
+        .iter()
+        .map(|r| r.volume_error.abs())
+        .fold(0.0, f64::max);
+    let resolved: toml::Table =
+        toml::from_str(&scene.resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?;
     let steps = solver.step;
     let summary = json!({
         "scene": scene.name,
@@ -284,7 +306,12 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             println!("wrote {}/history.csv and summary.json", dir.display());
         }
     }
-    Ok(RunOutcome { solver, history, columns, summary })
+    Ok(RunOutcome {
+        solver,
+        history,
+        columns,
+        summary,
+    })
 }
 
 fn stage_json(s: &StageSeconds) -> Value {
@@ -301,7 +328,12 @@ fn stage_json(s: &StageSeconds) -> Value {
 /// history.csv: `step, time, dt, binding_limit, kinetic_energy, viscous_power, volume_error,
 /// max_volume_strain, max_speed, momentum_x, momentum_y, momentum_z`, then the scene's
 /// columns. Units: s, J, W, m/s, kg·m/s.
-pub fn write_history(path: &Path, columns: &[&str], walls: &[String], rows: &[HistoryRow]) -> Result<()> {
+pub fn write_history(
+    path: &Path,
+    columns: &[&str],
+    walls: &[String],
+    rows: &[HistoryRow],
+) -> Result<()> {
     write_atomic(path, |w| {
         write!(w, "step,time,dt,binding_limit,kinetic_energy,viscous_power,volume_error,max_volume_strain,max_speed,momentum_x,momentum_y,momentum_z")?;
         if !walls.is_empty() {
@@ -316,7 +348,16 @@ pub fn write_history(path: &Path, columns: &[&str], walls: &[String], rows: &[Hi
         writeln!(w)?;
         for r in rows {
             write!(w, "{},{},{},{}", r.step, num(r.time), num(r.dt), r.binding)?;
-            for v in [r.kinetic_energy, r.viscous_power, r.volume_error, r.max_volume_strain, r.max_speed, r.momentum.x, r.momentum.y, r.momentum.z] {
+            for v in [
+                r.kinetic_energy,
+                r.viscous_power,
+                r.volume_error,
+                r.max_volume_strain,
+                r.max_speed,
+                r.momentum.x,
+                r.momentum.y,
+                r.momentum.z,
+            ] {
                 write!(w, ",{}", num(v))?;
             }
             if !walls.is_empty() {

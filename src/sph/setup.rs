@@ -4,10 +4,9 @@
 use super::domain::Domain;
 use super::particles::Particles;
 use super::solver::Solver;
-use crate::material::{Material, Sym3};
-use crate::scene::{Fill, Initial, Scene, SceneSetup, SphSetup};
 use crate::error::{Error, Result};
-use glam::{DMat3, DVec3};
+use crate::scene::{Fill, Initial, Scene, SceneSetup, SphSetup};
+use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use std::f64::consts::PI;
 
@@ -15,21 +14,36 @@ use std::f64::consts::PI;
 pub fn lattice(fill: &Fill, domain: &Domain, dx: f64) -> Vec<DVec3> {
     let (lo, hi) = match *fill {
         Fill::Box { min, max } => (min, max),
-        Fill::Cylinder { center, radius, height } => {
-            (center - DVec3::new(radius, radius, 0.0), center + DVec3::new(radius, radius, height))
-        }
+        Fill::Cylinder {
+            center,
+            radius,
+            height,
+        } => (
+            center - DVec3::new(radius, radius, 0.0),
+            center + DVec3::new(radius, radius, height),
+        ),
     };
     let size = hi - lo;
     let mut n = [0usize; 3];
     for a in 0..3 {
         let k = size[a] / dx;
-        n[a] = if domain.periodic[a] { k.round() as usize } else { (k + 1e-9).floor() as usize }.max(1);
+        n[a] = if domain.periodic[a] {
+            k.round() as usize
+        } else {
+            (k + 1e-9).floor() as usize
+        }
+        .max(1);
     }
     let mut pts = Vec::with_capacity(n[0] * n[1] * n[2]);
     for k in 0..n[2] {
         for j in 0..n[1] {
             for i in 0..n[0] {
-                let p = lo + DVec3::new((i as f64 + 0.5) * dx, (j as f64 + 0.5) * dx, (k as f64 + 0.5) * dx);
+                let p = lo
+                    + DVec3::new(
+                        (i as f64 + 0.5) * dx,
+                        (j as f64 + 0.5) * dx,
+                        (k as f64 + 0.5) * dx,
+                    );
                 let inside = match *fill {
                     Fill::Box { .. } => true,
                     Fill::Cylinder { center, radius, .. } => {
@@ -74,7 +88,11 @@ pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(setup.seed);
         let amp = setup.jitter * setup.dx;
         for p in x.iter_mut() {
-            let d = DVec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let d = DVec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
             *p = setup.domain.wrap(*p + d * amp);
         }
     }
@@ -86,7 +104,9 @@ pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
             let np = f.population.len();
             let mut d = Vec::with_capacity(n * np);
             let mut ww = Vec::with_capacity(n * np);
-            let mut rng = f.random.map(|r| (r, rand_chacha::ChaCha8Rng::seed_from_u64(r.seed)));
+            let mut rng = f
+                .random
+                .map(|r| (r, rand_chacha::ChaCha8Rng::seed_from_u64(r.seed)));
             for _ in 0..n {
                 match rng.as_mut() {
                     Some((r, g)) => {
@@ -103,41 +123,32 @@ pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
         }
         None => (0, vec![], vec![]),
     };
-    let v = x.iter().map(|p| initial_velocity(&setup.initial, &setup.domain, *p)).collect();
+    let v = x
+        .iter()
+        .map(|p| initial_velocity(&setup.initial, &setup.domain, *p))
+        .collect();
     // A hydrostatic reference starts in the penalty law's equilibrium:
     // P = ρ0 |g| (y_top − y), J = 1 − P/K, ρ = ρ0/J.
     let rho: Vec<f64> = match (setup.reference, setup.fill) {
         (Some(crate::scene::schema::ReferenceName::Hydrostatic), Fill::Box { max, .. }) => {
             let g = setup.solver.gravity.length();
-            x.iter().map(|p| rho0 / (1.0 - rho0 * g * (max.y - p.y) / scene.material.bulk_modulus)).collect()
+            x.iter()
+                .map(|p| rho0 / (1.0 - rho0 * g * (max.y - p.y) / scene.material.bulk_modulus))
+                .collect()
         }
         _ => vec![rho0; n],
     };
-    Particles {
-        v,
-        m: vec![m; n],
-        rho,
-        rho0: vec![rho0; n],
-        tau: vec![Sym3::ZERO; n],
-        p: vec![0.0; n],
-        fiber_dir: dirs,
-        fiber_w: w,
-        np,
-        id: (0..n as u64).collect(),
-        lambda_max: vec![0.0; n],
-        a: vec![DVec3::ZERO; n],
-        l: vec![DMat3::ZERO; n],
-        wall_beta: Vec::new(),
-        walls: 0,
-        x: std::mem::take(&mut x),
-    }
+    Particles::new(x, v, m, rho0, rho, np, dirs, w)
 }
 
 /// The SPH part of a scene, or a usage error.
 pub fn sph_setup(scene: &Scene) -> Result<&SphSetup> {
     match &scene.setup {
         SceneSetup::Sph(s) => Ok(s),
-        _ => Err(Error::Usage(format!("`{}` is not a particle scene (kind = \"sph\")", scene.name))),
+        _ => Err(Error::Usage(format!(
+            "`{}` is not a particle scene (kind = \"sph\")",
+            scene.name
+        ))),
     }
 }
 
@@ -146,18 +157,22 @@ pub fn solver(scene: &Scene) -> Result<Solver> {
     let setup = sph_setup(scene)?;
     let p = particles(scene, setup);
     if p.is_empty() {
-        return Err(Error::invalid("geometry", "the fill holds no particle at this particles.dx"));
+        return Err(Error::invalid(
+            "geometry",
+            "the fill holds no particle at this particles.dx",
+        ));
     }
-    Ok(Solver::with_walls(p, setup.domain, scene.material, setup.solver.clone(), setup.walls.clone()))
+    Ok(Solver::with_walls(
+        p,
+        setup.domain,
+        scene.material,
+        setup.solver.clone(),
+        setup.walls.clone(),
+    ))
 }
 
 /// Estimated memory of a run, bytes: particle storage, scratch and Verlet lists.
 pub fn memory_estimate(particles: usize, np: usize, neighbors_with_skin: f64) -> u64 {
     let per = Particles::bytes_per_particle(np) + 72 + 48 + 8 + 24 + 4;
     (particles as f64 * (per as f64 + 4.0 * neighbors_with_skin)) as u64
-}
-
-/// The material of a scene (re-exported for the run loop).
-pub fn material(scene: &Scene) -> Material {
-    scene.material
 }

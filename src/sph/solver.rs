@@ -24,7 +24,7 @@ use super::domain::Domain;
 use super::kernel::{CubicSpline, Kernel, KernelName, WendlandC2};
 use super::neighbors::{self, NeighborList};
 use super::particles::Particles;
-use crate::material::{FiberUpdate, Material, Sym3};
+use crate::material::{FiberUpdate, Material, StressUpdate, Sym3};
 use crate::walls::Wall;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -41,6 +41,8 @@ pub const C_FORCE: f64 = 0.25;
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolverConfig {
     pub kernel: KernelName,
+    /// Initial lattice spacing dx, m.
+    pub dx: f64,
     /// Smoothing length h, m (support 2h).
     pub h: f64,
     /// Verlet skin, m.
@@ -98,12 +100,6 @@ pub struct StageSeconds {
     pub walls: f64,
 }
 
-impl StageSeconds {
-    pub fn total(&self) -> f64 {
-        self.neighbors + self.gradient + self.material + self.forces + self.integrate + self.walls
-    }
-}
-
 /// What one step did.
 #[derive(Debug, Clone, Copy)]
 pub struct StepInfo {
@@ -146,6 +142,8 @@ pub struct Solver {
     pub step: u64,
     pub time: f64,
     rebuilds_since_reorder: u32,
+    /// The smallest reference density, kg/m³ (reference densities never change).
+    rho0_min: f64,
 }
 
 /// Mirror ghost particles (see [`crate::walls`]): one per (particle, wall) pair within
@@ -158,16 +156,14 @@ pub struct Ghosts {
     pub wall: Vec<u16>,
     pub x: Vec<DVec3>,
     pub v: Vec<DVec3>,
-    /// Reflection R = I − 2nn.
-    pub r: Vec<DMat3>,
+    /// Wall normal at the source's closest point, into the fluid (R = I − 2nn reflects).
+    pub n: Vec<DVec3>,
     /// σ/ρ² of the ghost.
     pub s: Vec<Sym3>,
     /// Kernel-gradient correction of the ghost (R B_src R).
     pub b: Vec<DMat3>,
     /// Velocity gradient of the ghost's mirrored field (stick −L R, slip R L R).
     pub l: Vec<DMat3>,
-    /// Hourglass viscosity of the source, Pa·s.
-    pub mu_hg: Vec<f64>,
     /// Stick fraction β (1 stick, 0 slip; between for Coulomb friction).
     pub beta: Vec<f64>,
 }
@@ -182,7 +178,7 @@ impl Ghosts {
     }
 }
 
-/// Distance below which a particle is pushed back out of a wall, as a fraction of dx ≈ h/1.3.
+/// Distance below which a particle is pushed back out of a wall, as a fraction of dx.
 const CONTACT_GAP: f64 = 0.1;
 
 /// Chunk size of the deterministic reductions.
@@ -193,7 +189,11 @@ const REDUCE_CHUNK: usize = 4096;
 pub fn det_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
     let parts: Vec<f64> = (0..n.div_ceil(REDUCE_CHUNK))
         .into_par_iter()
-        .map(|c| (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n)).map(&f).sum::<f64>())
+        .map(|c| {
+            (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n))
+                .map(&f)
+                .sum::<f64>()
+        })
         .collect();
     parts.iter().sum()
 }
@@ -202,7 +202,11 @@ pub fn det_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
 pub fn det_sum_vec(n: usize, f: impl Fn(usize) -> DVec3 + Sync) -> DVec3 {
     let parts: Vec<DVec3> = (0..n.div_ceil(REDUCE_CHUNK))
         .into_par_iter()
-        .map(|c| (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n)).map(&f).sum::<DVec3>())
+        .map(|c| {
+            (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n))
+                .map(&f)
+                .sum::<DVec3>()
+        })
         .collect();
     parts.iter().copied().sum()
 }
@@ -211,23 +215,60 @@ fn par_max<T: Sync>(v: &[T], f: impl Fn(&T) -> f64 + Sync + Send) -> f64 {
     v.par_iter().map(f).reduce(|| 0.0, f64::max)
 }
 
+/// σ/ρ² of a particle (or ghost) from its deviatoric stress, pressure and density, with
+/// σ = τ − P I ([`Material::cauchy`]).
+#[inline(always)]
+fn stress_over_rho2(tau: Sym3, pressure: f64, rho: f64) -> Sym3 {
+    Material::cauchy(tau, pressure) * (1.0 / (rho * rho))
+}
+
+/// Hourglass control for one pair (per unit mass of i): a Morris-type viscosity μ_hg acting only
+/// on the part of the velocity difference that the pair's mean gradient does not explain,
+/// `resid` = (v_j − v_i) + ½(L_i + L_j)(x_i − x_j). Zero for linear fields, it damps the modes
+/// the corrected gradient cannot see; antisymmetric in i ↔ j. `fr` = (dW/dr)/r.
+#[inline(always)]
+fn hourglass_term(resid: DVec3, mu_hg: f64, m_j: f64, rho_i: f64, rho_j: f64, fr: f64) -> DVec3 {
+    resid * (-2.0 * mu_hg * m_j / (rho_i * rho_j) * fr)
+}
+
 #[inline(always)]
 fn outer(a: DVec3, b: DVec3) -> DMat3 {
     DMat3::from_cols(a * b.x, a * b.y, a * b.z)
 }
 
 impl Solver {
-    pub fn new(particles: Particles, domain: Domain, material: Material, config: SolverConfig) -> Solver {
+    pub fn new(
+        particles: Particles,
+        domain: Domain,
+        material: Material,
+        config: SolverConfig,
+    ) -> Solver {
         Solver::with_walls(particles, domain, material, config, Vec::new())
     }
 
     /// A solver with mold walls and tools.
-    pub fn with_walls(particles: Particles, domain: Domain, material: Material, config: SolverConfig, walls: Vec<Wall>) -> Solver {
+    pub fn with_walls(
+        particles: Particles,
+        domain: Domain,
+        material: Material,
+        config: SolverConfig,
+        walls: Vec<Wall>,
+    ) -> Solver {
         let n = particles.len();
         let nw = walls.len();
         let mut particles = particles;
         particles.walls = nw;
-        particles.wall_beta = (0..n).flat_map(|_| walls.iter().map(|w| if w.contact == crate::walls::ContactLaw::Slip { 0.0 } else { 1.0 })).collect();
+        particles.wall_beta = (0..n)
+            .flat_map(|_| {
+                walls.iter().map(|w| {
+                    if w.contact == crate::walls::ContactLaw::Slip {
+                        0.0
+                    } else {
+                        1.0
+                    }
+                })
+            })
+            .collect();
         let mut s = Solver {
             wall_disp_build: vec![DVec3::ZERO; nw],
             wall_force: vec![DVec3::ZERO; n * nw],
@@ -250,7 +291,14 @@ impl Solver {
             step: 0,
             time: 0.0,
             rebuilds_since_reorder: 0,
+            rho0_min: 0.0,
         };
+        s.rho0_min = s
+            .particles
+            .rho0
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
         s.rebuild(true);
         s.refresh_stress_state();
         s
@@ -263,8 +311,7 @@ impl Solver {
 
     /// The penalty sound speed c = √(K/(Sρ0)), m/s.
     pub fn sound_speed(&self) -> f64 {
-        let rho0 = self.particles.rho0.iter().copied().fold(f64::INFINITY, f64::min);
-        (self.material.bulk_modulus / (self.config.mass_scaling * rho0)).sqrt()
+        (self.material.bulk_modulus / (self.config.mass_scaling * self.rho0_min)).sqrt()
     }
 
     /// Rebuilds the Verlet lists (reordering particles by cell every few rebuilds) and refreshes
@@ -272,23 +319,24 @@ impl Solver {
     fn rebuild(&mut self, reorder: bool) {
         let t0 = Instant::now();
         let radius = self.list_radius();
-        let (lists, grid) = neighbors::build_lists(&self.particles.x, &self.domain, radius);
         if reorder {
-            let perm = neighbors::locality_order(&grid);
-            self.particles.permute(&perm);
+            // Sort by cell first, then build the lists once on the reordered particles.
+            let grid = neighbors::CellGrid::build(&self.particles.x, &self.domain, radius);
+            self.particles.permute(&neighbors::locality_order(&grid));
             self.rebuilds_since_reorder = 0;
-            let (lists, _) = neighbors::build_lists(&self.particles.x, &self.domain, radius);
-            self.lists = lists;
         } else {
-            self.lists = lists;
             self.rebuilds_since_reorder += 1;
         }
+        self.lists = neighbors::build_lists(&self.particles.x, &self.domain, radius);
         self.rebuilds += 1;
         self.build_ghosts();
         let law = self.material.viscosity;
         let p = &self.particles;
         let lam: Vec<f64> = if law.uses_fibers() {
-            (0..p.len()).into_par_iter().map(|i| law.lambda_max(p.fibers(i))).collect()
+            (0..p.len())
+                .into_par_iter()
+                .map(|i| law.lambda_max(p.fibers(i)))
+                .collect()
         } else {
             vec![law.lambda_max_bound(); p.len()]
         };
@@ -327,16 +375,20 @@ impl Solver {
             let n = g.src.len();
             g.x = vec![DVec3::ZERO; n];
             g.v = vec![DVec3::ZERO; n];
-            g.r = vec![DMat3::IDENTITY; n];
+            g.n = vec![DVec3::ZERO; n];
             g.s = vec![Sym3::ZERO; n];
             g.b = vec![DMat3::IDENTITY; n];
             g.l = vec![DMat3::ZERO; n];
-            g.mu_hg = vec![0.0; n];
             g.beta = vec![1.0; n];
         }
         self.ghosts = g;
         self.update_ghost_kinematics();
-        self.ghost_lists = neighbors::build_cross_lists(&self.particles.x, &self.ghosts.x, &self.domain, self.list_radius());
+        self.ghost_lists = neighbors::build_cross_lists(
+            &self.particles.x,
+            &self.ghosts.x,
+            &self.domain,
+            self.list_radius(),
+        );
         for (w, wall) in self.walls.iter().enumerate() {
             self.wall_disp_build[w] = wall.displacement(t);
         }
@@ -352,19 +404,24 @@ impl Solver {
         let g = &mut self.ghosts;
         let (src, wall) = (&g.src, &g.wall);
         let nw = walls.len();
-        g.x.par_iter_mut().zip(g.v.par_iter_mut()).zip(g.r.par_iter_mut()).zip(g.beta.par_iter_mut()).enumerate().for_each(|(k, (((x, v), r), beta))| {
-            let i = src[k] as usize;
-            let w = &walls[wall[k] as usize];
-            let pr = w.probe(p.x[i], t);
-            let n = pr.normal;
-            *x = domain.wrap(p.x[i] - n * (2.0 * pr.distance));
-            let vw = w.velocity(t);
-            let stick = vw * 2.0 - p.v[i];
-            let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
-            *beta = p.wall_beta[i * nw + wall[k] as usize];
-            *v = stick * *beta + slip * (1.0 - *beta);
-            *r = DMat3::IDENTITY - outer(n, n) * 2.0;
-        });
+        g.x.par_iter_mut()
+            .zip(g.v.par_iter_mut())
+            .zip(g.n.par_iter_mut())
+            .zip(g.beta.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (((x, v), normal), beta))| {
+                let i = src[k] as usize;
+                let w = &walls[wall[k] as usize];
+                let pr = w.probe(p.x[i], t);
+                let n = pr.normal;
+                *x = domain.wrap(p.x[i] - n * (2.0 * pr.distance));
+                let vw = w.velocity(t);
+                let stick = vw * 2.0 - p.v[i];
+                let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
+                *beta = p.wall_beta[i * nw + wall[k] as usize];
+                *v = stick * *beta + slip * (1.0 - *beta);
+                *normal = n;
+            });
     }
 
     /// Ghost stresses from their sources after the material pass.
@@ -375,24 +432,25 @@ impl Solver {
         let gvec = self.config.gravity;
         let (p, b) = (&self.particles, &self.b);
         let g = &mut self.ghosts;
-        let (src, x, r) = (&g.src, &g.x, &g.r);
-        let c_hg = self.config.hourglass;
-        g.s.par_iter_mut().zip(g.b.par_iter_mut()).zip(g.l.par_iter_mut()).zip(g.mu_hg.par_iter_mut()).enumerate().for_each(|(k, (((s, bg), lg), mg))| {
-            let i = src[k] as usize;
-            let rk = r[k];
-            let reflected = Sym3::sym(&(rk * p.tau[i].to_mat3() * rk));
-            // Stick: −RτR; slip: RτR; Coulomb blends them with the stick fraction β.
-            let beta = g.beta[k];
-            let tau = reflected * (1.0 - 2.0 * beta);
-            // Adami et al. (2012), Eq. 27, for a wall at rest or moving uniformly.
-            let dxg = x[k] - p.x[i];
-            let pg = p.p[i] + p.rho[i] * gvec.dot(dxg);
-            let rho = p.rho[i];
-            *s = (tau - Sym3::IDENTITY * pg) * (1.0 / (rho * rho));
-            *bg = rk * b[i] * rk;
-            *lg = (p.l[i] * rk) * (-beta) + (rk * p.l[i] * rk) * (1.0 - beta);
-            *mg = 0.5 * c_hg * p.lambda_max[i];
-        });
+        let (src, x, normal) = (&g.src, &g.x, &g.n);
+        g.s.par_iter_mut()
+            .zip(g.b.par_iter_mut())
+            .zip(g.l.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, ((s, bg), lg))| {
+                let i = src[k] as usize;
+                let rk = DMat3::IDENTITY - outer(normal[k], normal[k]) * 2.0;
+                let reflected = Sym3::sym(&(rk * p.tau[i].to_mat3() * rk));
+                // Stick: −RτR; slip: RτR; Coulomb blends them with the stick fraction β.
+                let beta = g.beta[k];
+                let tau = reflected * (1.0 - 2.0 * beta);
+                // Adami et al. (2012), Eq. 27, for a wall at rest or moving uniformly.
+                let dxg = x[k] - p.x[i];
+                let pg = p.p[i] + p.rho[i] * gvec.dot(dxg);
+                *s = stress_over_rho2(tau, pg, p.rho[i]);
+                *bg = rk * b[i] * rk;
+                *lg = (p.l[i] * rk) * (-beta) + (rk * p.l[i] * rk) * (1.0 - beta);
+            });
     }
 
     /// Pushes particles that came closer than the contact gap back out of the walls, removes
@@ -403,7 +461,7 @@ impl Solver {
             return;
         }
         let t = self.time;
-        let gap = CONTACT_GAP * self.config.h / 1.3;
+        let gap = CONTACT_GAP * self.config.dx;
         let mut leaks = 0u64;
         for k in 0..self.ghosts.len() {
             let i = self.ghosts.src[k] as usize;
@@ -433,21 +491,27 @@ impl Solver {
 
     /// Updates every particle's stick fraction at the Coulomb walls it has a ghost at.
     fn relax_friction(&mut self) {
-        if !self.walls.iter().any(|w| w.contact == crate::walls::ContactLaw::Coulomb) {
+        if !self
+            .walls
+            .iter()
+            .any(|w| w.contact == crate::walls::ContactLaw::Coulomb)
+        {
             return;
         }
         let nw = self.walls.len();
-        let t = self.time;
         for k in 0..self.ghosts.len() {
             let w = &self.walls[self.ghosts.wall[k] as usize];
             if w.contact != crate::walls::ContactLaw::Coulomb {
                 continue;
             }
             let i = self.ghosts.src[k] as usize;
-            let p = &self.particles;
-            let n = w.probe(p.x[i], t).normal;
             let slot = i * nw + self.ghosts.wall[k] as usize;
-            let next = w.relax_stick_fraction(p.wall_beta[slot], self.wall_force[slot], n);
+            // The normal of this step's ghost update (the particle has not moved since).
+            let next = w.relax_stick_fraction(
+                self.particles.wall_beta[slot],
+                self.wall_force[slot],
+                self.ghosts.n[k],
+            );
             self.particles.wall_beta[slot] = next;
         }
     }
@@ -455,7 +519,26 @@ impl Solver {
     /// Total reaction force on each wall from the last force pass, N.
     pub fn wall_forces(&self) -> Vec<DVec3> {
         let nw = self.walls.len();
-        (0..nw).map(|w| det_sum_vec(self.particles.len(), |i| self.wall_force[i * nw + w])).collect()
+        (0..nw)
+            .map(|w| det_sum_vec(self.particles.len(), |i| self.wall_force[i * nw + w]))
+            .collect()
+    }
+
+    /// The force the fluid exerts against the motion of the moving walls, N: the sum over
+    /// moving walls of −F·v̂, given the walls' reaction forces `forces` ([`Self::wall_forces`]).
+    pub fn press_force(&self, forces: &[DVec3]) -> f64 {
+        self.walls
+            .iter()
+            .zip(forces)
+            .map(|(w, f)| {
+                let v = w.velocity(self.time);
+                if v.length() > 0.0 {
+                    -f.dot(v.normalize())
+                } else {
+                    0.0
+                }
+            })
+            .sum()
     }
 
     /// σ/ρ² and the pressure from the current τ and ρ (after setup or a restart).
@@ -463,10 +546,8 @@ impl Solver {
         let k = self.material.bulk_modulus;
         let p = &mut self.particles;
         for i in 0..p.len() {
-            let j = p.rho0[i] / p.rho[i];
-            p.p[i] = crate::material::penalty_pressure(k, j);
-            let sigma = p.tau[i] - Sym3::IDENTITY * p.p[i];
-            self.s[i] = sigma * (1.0 / (p.rho[i] * p.rho[i]));
+            p.p[i] = crate::material::penalty_pressure(k, p.j(i));
+            self.s[i] = stress_over_rho2(p.tau[i], p.p[i], p.rho[i]);
         }
     }
 
@@ -483,8 +564,16 @@ impl Solver {
             .into_par_iter()
             .map(|i| 2.0 * C_VISCOUS * s * p.rho[i] * h * h / p.lambda_max[i])
             .reduce(|| f64::INFINITY, f64::min);
-        let force = if amax > 0.0 { C_FORCE * (h / amax).sqrt() } else { f64::INFINITY };
-        DtLimits { acoustic, viscous, force }
+        let force = if amax > 0.0 {
+            C_FORCE * (h / amax).sqrt()
+        } else {
+            f64::INFINITY
+        };
+        DtLimits {
+            acoustic,
+            viscous,
+            force,
+        }
     }
 
     /// The step the solver would take now: safety × the binding limit, or the fixed step.
@@ -492,7 +581,15 @@ impl Solver {
         let limits = self.limits();
         let (binding, lim) = limits.binding();
         let dt = self.config.fixed_dt.unwrap_or(self.config.safety * lim);
-        StepInfo { dt, limits, binding: if self.config.fixed_dt.is_some() { "fixed" } else { binding } }
+        StepInfo {
+            dt,
+            limits,
+            binding: if self.config.fixed_dt.is_some() {
+                "fixed"
+            } else {
+                binding
+            },
+        }
     }
 
     /// Advances one step of at most `dt_cap` seconds.
@@ -528,7 +625,11 @@ impl Solver {
         self.relax_friction();
         self.integrate(info.dt);
         let t0 = Instant::now();
-        if self.walls.iter().any(|w| matches!(w.motion, crate::walls::Motion::Force { .. })) {
+        if self
+            .walls
+            .iter()
+            .any(|w| matches!(w.motion, crate::walls::Motion::Force { .. }))
+        {
             let forces = self.wall_forces();
             for (w, f) in self.walls.iter_mut().zip(forces) {
                 if let crate::walls::Motion::Force { axis, .. } = w.motion {
@@ -585,8 +686,7 @@ impl Solver {
         let p = &mut self.particles;
         let (lists, domain, gl, gh) = (&self.lists, &self.domain, &self.ghost_lists, &self.ghosts);
         let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
-        p.l
-            .par_iter_mut()
+        p.l.par_iter_mut()
             .zip(self.b.par_iter_mut())
             .zip(self.drho.par_iter_mut())
             .enumerate()
@@ -626,7 +726,11 @@ impl Solver {
                     }
                 }
                 let det = mm.determinant();
-                let minv = if det > 1e-2 { mm.inverse() } else { DMat3::IDENTITY };
+                let minv = if det > 1e-2 {
+                    mm.inverse()
+                } else {
+                    DMat3::IDENTITY
+                };
                 *l = g * minv;
                 *b = minv.transpose();
                 *dr = dcoef * diff;
@@ -642,28 +746,47 @@ impl Solver {
         let np = self.particles.np;
         let p = &mut self.particles;
         let (l, rho0, drho) = (&p.l, &p.rho0, &self.drho);
-        let per_particle = |i: usize, tau: &mut Sym3, pr: &mut f64, rho: &mut f64, s: &mut Sym3, dirs: &mut [DVec3], w: &[f64]| {
+        let per_particle = |i: usize,
+                            tau: &mut Sym3,
+                            pr: &mut f64,
+                            rho: &mut f64,
+                            s: &mut Sym3,
+                            dirs: &mut [DVec3],
+                            w: &[f64]| {
             let li = l[i];
             let d = Sym3::sym(&li);
             let ldt = li * dt;
             let finc = DMat3::IDENTITY + ldt + ldt * ldt * 0.5;
             // Explicit (VUMAT-style) update: the stiffness of the fibers at the start of the step.
-            *tau = law.stress(crate::material::Fibers { directions: dirs, weights: w }, d);
+            let start = crate::material::Fibers {
+                directions: dirs,
+                weights: w,
+            };
+            *tau = StressUpdate::Explicit.stress(&law, false, *tau, start, start, d);
             if affine {
                 crate::material::fibers::affine_update(dirs, &finc);
             }
             *rho = *rho / finc.determinant() + dt * drho[i];
             *pr = crate::material::penalty_pressure(k, rho0[i] / *rho);
-            *s = (*tau - Sym3::IDENTITY * *pr) * (1.0 / (*rho * *rho));
+            *s = stress_over_rho2(*tau, *pr, *rho);
         };
-        let base = p.tau.par_iter_mut().zip(p.p.par_iter_mut()).zip(p.rho.par_iter_mut()).zip(self.s.par_iter_mut());
+        let base = p
+            .tau
+            .par_iter_mut()
+            .zip(p.p.par_iter_mut())
+            .zip(p.rho.par_iter_mut())
+            .zip(self.s.par_iter_mut());
         if np == 0 {
-            base.enumerate().for_each(|(i, (((tau, pr), rho), s))| per_particle(i, tau, pr, rho, s, &mut [], &[]));
+            base.enumerate().for_each(|(i, (((tau, pr), rho), s))| {
+                per_particle(i, tau, pr, rho, s, &mut [], &[])
+            });
         } else {
             base.zip(p.fiber_dir.par_chunks_mut(np))
                 .zip(p.fiber_w.par_chunks(np))
                 .enumerate()
-                .for_each(|(i, (((((tau, pr), rho), s), dirs), w))| per_particle(i, tau, pr, rho, s, dirs, w));
+                .for_each(|(i, (((((tau, pr), rho), s), dirs), w))| {
+                    per_particle(i, tau, pr, rho, s, dirs, w)
+                });
         }
         self.stage.material += t0.elapsed().as_secs_f64();
     }
@@ -683,7 +806,8 @@ impl Solver {
         let mut acc = std::mem::take(&mut self.particles.a);
         let mut wf = std::mem::take(&mut self.wall_force);
         let nw = self.walls.len();
-        let (p, lists, domain, b, s) = (&self.particles, &self.lists, &self.domain, &self.b, &self.s);
+        let (p, lists, domain, b, s) =
+            (&self.particles, &self.lists, &self.domain, &self.b, &self.s);
         let (gl, gh) = (&self.ghost_lists, &self.ghosts);
         let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
         if nw > 0 {
@@ -699,16 +823,17 @@ impl Solver {
                     }
                     let src = gh.src[k] as usize;
                     let fr = K::f(r2.sqrt(), h);
-                    let grad = r * fr;
-                    let gt = (bi + gh.b[k]) * (0.5 * grad);
-                    // Force on particle i from the ghost; the wall takes the opposite.
-                    let mut fi = (si + gh.s[k]).mul_vec(gt) * (m[src] * m[i]);
+                    let gt = (bi + gh.b[k]) * (0.5 * (r * fr));
+                    // The same pair terms as between fluid particles (the ghost carries its
+                    // source's mass, density and λ_max).
+                    let mut term = (si + gh.s[k]).mul_vec(gt) * m[src];
                     if c_hg > 0.0 {
                         let resid = (gh.v[k] - v[i]) + (lgrad[i] + gh.l[k]) * (r * 0.5);
-                        let mu = 0.25 * c_hg * lam[i] + 0.5 * gh.mu_hg[k];
-                        fi += resid * (-2.0 * mu * m[src] * m[i] / (rho[i] * rho[src]) * fr);
+                        let mu = 0.25 * c_hg * (lam[i] + lam[src]);
+                        term += hourglass_term(resid, mu, m[src], rho[i], rho[src], fr);
                     }
-                    f[gh.wall[k] as usize] -= fi;
+                    // Force on particle i from the ghost; the wall takes the opposite.
+                    f[gh.wall[k] as usize] -= term * m[i];
                 }
             });
         }
@@ -723,16 +848,13 @@ impl Solver {
                     continue;
                 }
                 let fr = K::f(r2.sqrt(), h);
-                let grad = r * fr;
-                let gt = (bi + b[j]) * (0.5 * grad);
+                // Antisymmetric corrected gradient ½(B_i + B_j)∇W.
+                let gt = (bi + b[j]) * (0.5 * (r * fr));
                 sum += (si + s[j]).mul_vec(gt) * m[j];
                 if c_hg > 0.0 {
-                    // Hourglass control: a Morris-type viscosity acting only on the part of
-                    // the velocity difference that the pair's mean gradient does not explain;
-                    // zero for linear fields, it damps the modes the gradient cannot see.
                     let resid = (v[j] - vi) + (lgrad[i] + lgrad[j]) * (r * 0.5);
                     let mu = 0.25 * c_hg * (lam[i] + lam[j]);
-                    sum += resid * (-2.0 * mu * m[j] / (rho[i] * rho[j]) * fr);
+                    sum += hourglass_term(resid, mu, m[j], rho[i], rho[j], fr);
                 }
                 if alpha > 0.0 {
                     let vr = (vi - v[j]).dot(r);
@@ -758,10 +880,13 @@ impl Solver {
         let t0 = Instant::now();
         let domain = self.domain;
         let p = &mut self.particles;
-        p.v.par_iter_mut().zip(p.x.par_iter_mut()).zip(p.a.par_iter()).for_each(|((v, x), a)| {
-            *v += *a * dt;
-            *x = domain.wrap(*x + *v * dt);
-        });
+        p.v.par_iter_mut()
+            .zip(p.x.par_iter_mut())
+            .zip(p.a.par_iter())
+            .for_each(|((v, x), a)| {
+                *v += *a * dt;
+                *x = domain.wrap(*x + *v * dt);
+            });
         self.stage.integrate += t0.elapsed().as_secs_f64();
     }
 
@@ -780,7 +905,9 @@ impl Solver {
     /// Viscous power Σ V_i τ_i : D_i, W.
     pub fn viscous_power(&self) -> f64 {
         let p = &self.particles;
-        det_sum(p.len(), |i| p.m[i] / p.rho[i] * p.tau[i].ddot(Sym3::sym(&p.l[i])))
+        det_sum(p.len(), |i| {
+            p.m[i] / p.rho[i] * p.tau[i].ddot(Sym3::sym(&p.l[i]))
+        })
     }
 
     /// Relative volume error (Σ m/ρ − Σ m/ρ0)/Σ m/ρ0.
@@ -794,7 +921,10 @@ impl Solver {
     /// Largest |J − 1| over the particles.
     pub fn max_volume_strain(&self) -> f64 {
         let p = &self.particles;
-        (0..p.len()).into_par_iter().map(|i| (p.j(i) - 1.0).abs()).reduce(|| 0.0, f64::max)
+        (0..p.len())
+            .into_par_iter()
+            .map(|i| (p.j(i) - 1.0).abs())
+            .reduce(|| 0.0, f64::max)
     }
 
     /// Mean number of neighbours inside the kernel support (excluding the particle itself).
@@ -807,7 +937,12 @@ impl Solver {
                 self.lists
                     .of(i)
                     .iter()
-                    .filter(|&&j| self.domain.separation(p.x[i], p.x[j as usize]).length_squared() < r2)
+                    .filter(|&&j| {
+                        self.domain
+                            .separation(p.x[i], p.x[j as usize])
+                            .length_squared()
+                            < r2
+                    })
                     .count()
             })
             .sum();
@@ -831,7 +966,9 @@ impl Solver {
             }
             let speed = p.v[i].length();
             if speed > vlim {
-                return Some(format!("speed {speed:e} m/s exceeds 100 x the sound speed ({vlim:e} m/s)"));
+                return Some(format!(
+                    "speed {speed:e} m/s exceeds 100 x the sound speed ({vlim:e} m/s)"
+                ));
             }
             let j = p.j(i);
             if !(0.01..=100.0).contains(&j) {
@@ -839,6 +976,8 @@ impl Solver {
             }
             None
         };
-        (0..p.len()).into_par_iter().find_map_first(|i| bad(i).map(|w| (i, w)))
+        (0..p.len())
+            .into_par_iter()
+            .find_map_first(|i| bad(i).map(|w| (i, w)))
     }
 }

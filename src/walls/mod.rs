@@ -59,7 +59,11 @@ pub fn disk_cavity(radius: f64, gap: f64, gate: f64, reservoir: f64) -> Geometry
 fn closest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let len2 = dx * dx + dy * dy;
-    let t = if len2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     [a[0] + t * dx, a[1] + t * dy]
 }
 
@@ -97,7 +101,11 @@ fn project_revolved(poly: &[[f64; 2]], p: DVec3) -> (DVec3, bool) {
             best = (d, c);
         }
     }
-    let er = if r > 0.0 { DVec3::new(p.x / r, p.y / r, 0.0) } else { DVec3::X };
+    let er = if r > 0.0 {
+        DVec3::new(p.x / r, p.y / r, 0.0)
+    } else {
+        DVec3::X
+    };
     let point = er * best.1[0] + DVec3::Z * best.1[1];
     (point, in_polygon(q, poly))
 }
@@ -112,7 +120,11 @@ pub enum Motion {
     Table(Vec<(f64, DVec3)>),
     /// Force control: the wall moves along `axis` at up to `max_speed` (m/s), slowing so that the
     /// fluid's resistance stays at `target` (N). The solver integrates its state.
-    Force { axis: DVec3, target: f64, max_speed: f64 },
+    Force {
+        axis: DVec3,
+        target: f64,
+        max_speed: f64,
+    },
 }
 
 /// The integrated state of a force-controlled wall.
@@ -210,7 +222,9 @@ impl Wall {
     /// For a disk-cavity wall: (cavity radius, gap, gate radius, the cavity floor's centre), m.
     pub fn disk_cavity(&self) -> Option<(f64, f64, f64, DVec3)> {
         match &self.geometry {
-            Geometry::Revolved(p) if p.len() == 6 => Some((p[1][0], p[2][1], p[3][0], self.position)),
+            Geometry::Revolved(p) if p.len() == 6 => {
+                Some((p[1][0], p[2][1], p[3][0], self.position))
+            }
             _ => None,
         }
     }
@@ -247,7 +261,11 @@ impl Wall {
                 let fnormal = f.dot(n);
                 let ft = (f - n * fnormal).length();
                 let limit = self.friction * (-fnormal).max(0.0);
-                let ratio = if ft > 1e-300 { (limit / ft).clamp(0.5, 2.0) } else { 2.0 };
+                let ratio = if ft > 1e-300 {
+                    (limit / ft).clamp(0.5, 2.0)
+                } else {
+                    2.0
+                };
                 (beta.max(1e-6) * ratio.powf(GAIN)).clamp(0.0, 1.0)
             }
         }
@@ -257,10 +275,17 @@ impl Wall {
     /// reaction against the axis). The speed follows v ← v·√(target/resist), capped at
     /// max_speed: a viscous resistance grows with speed, so this settles at the target.
     pub fn control(&mut self, resist: f64, dt: f64) {
-        if let Motion::Force { target, max_speed, .. } = self.motion {
+        if let Motion::Force {
+            target, max_speed, ..
+        } = self.motion
+        {
             self.force_state.travel += self.force_state.speed * dt;
             let v = self.force_state.speed;
-            let next = if resist > 0.0 { v * (target / resist).sqrt() } else { max_speed };
+            let next = if resist > 0.0 {
+                v * (target / resist).sqrt()
+            } else {
+                max_speed
+            };
             self.force_state.speed = next.clamp(0.0, max_speed);
         }
     }
@@ -343,7 +368,13 @@ impl Wall {
 
 /// A half-space wall: the solid is on the side opposite to `normal` (which points into the
 /// fluid), bounded by the plane through `point`.
-pub fn half_space(name: &str, point: DVec3, normal: DVec3, motion: Motion, contact: ContactLaw) -> Wall {
+pub fn half_space(
+    name: &str,
+    point: DVec3,
+    normal: DVec3,
+    motion: Motion,
+    contact: ContactLaw,
+) -> Wall {
     Wall {
         name: name.into(),
         geometry: Geometry::HalfSpace(HalfSpace::new(normal.normalize())),
@@ -375,16 +406,32 @@ pub fn cylinder(radius: f64, half_height: f64) -> Geometry {
 /// A closed, outward-oriented triangle mesh read from an ASCII or binary STL file. Messages
 /// name the file as `shown` (the scene's own spelling).
 pub fn mesh_from_stl(path: &std::path::Path, key: &str, shown: &str) -> Result<Geometry> {
-    let mut f = std::fs::File::open(path).map_err(|e| Error::invalid(key, format!("{shown}: {e}")))?;
+    let mut f =
+        std::fs::File::open(path).map_err(|e| Error::invalid(key, format!("{shown}: {e}")))?;
     let mesh = stl_io::read_stl(&mut f)
         .map_err(|e| Error::invalid(key, format!("{}: not a readable STL file: {e}", shown)))?;
     if mesh.faces.is_empty() {
-        return Err(Error::invalid(key, format!("{}: the mesh has no triangles", shown)));
+        return Err(Error::invalid(
+            key,
+            format!("{}: the mesh has no triangles", shown),
+        ));
     }
-    let vertices: Vec<DVec3> =
-        mesh.vertices.iter().map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)).collect();
-    let indices: Vec<[u32; 3]> =
-        mesh.faces.iter().map(|f| [f.vertices[0] as u32, f.vertices[1] as u32, f.vertices[2] as u32]).collect();
+    let vertices: Vec<DVec3> = mesh
+        .vertices
+        .iter()
+        .map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64))
+        .collect();
+    let indices: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            [
+                f.vertices[0] as u32,
+                f.vertices[1] as u32,
+                f.vertices[2] as u32,
+            ]
+        })
+        .collect();
     // A closed mesh: every edge is shared by exactly two triangles.
     let mut edges = std::collections::HashMap::new();
     for t in &indices {
@@ -397,10 +444,17 @@ pub fn mesh_from_stl(path: &std::path::Path, key: &str, shown: &str) -> Result<G
     if open > 0 {
         return Err(Error::invalid(
             key,
-            format!("{}: the mesh is not closed ({open} edges are not shared by exactly two triangles)", shown),
+            format!(
+                "{}: the mesh is not closed ({open} edges are not shared by exactly two triangles)",
+                shown
+            ),
         ));
     }
-    let tm = TriMesh::with_flags(vertices, indices, TriMeshFlags::ORIENTED | TriMeshFlags::MERGE_DUPLICATE_VERTICES)
-        .map_err(|e| Error::invalid(key, format!("{}: {e}", shown)))?;
+    let tm = TriMesh::with_flags(
+        vertices,
+        indices,
+        TriMeshFlags::ORIENTED | TriMeshFlags::MERGE_DUPLICATE_VERTICES,
+    )
+    .map_err(|e| Error::invalid(key, format!("{}: {e}", shown)))?;
     Ok(Geometry::Mesh(Box::new(tm)))
 }

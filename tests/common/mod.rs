@@ -13,7 +13,11 @@ pub fn rng(seed: u64) -> StdRng {
 /// A uniformly random unit vector.
 pub fn unit(r: &mut StdRng) -> DVec3 {
     loop {
-        let v = DVec3::new(r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-1.0..1.0));
+        let v = DVec3::new(
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+        );
         let n = v.length();
         if n > 0.1 && n <= 1.0 {
             return v / n;
