@@ -272,10 +272,8 @@ pub struct Channel {
 
 impl Channel {
     pub fn of(setup: &SphSetup, solver: &Solver) -> Channel {
-        let (min, max) = match setup.fill {
-            crate::scene::Fill::Box { min, max } => (min, max),
-            crate::scene::Fill::Cylinder { .. } => (DVec3::ZERO, DVec3::ONE),
-        };
+        // Validation allows the channel references only with a box fill.
+        let (min, max) = setup.fill.bounds();
         let mu = match solver.material.viscosity {
             crate::material::Viscosity::Newtonian(n) => n.viscosity,
             crate::material::Viscosity::Anisotropic(a) => a.eta12,

@@ -225,7 +225,7 @@ pub struct ParticlesFile {
 }
 
 /// `[sph]` numerics.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SphFile {
     /// `wendland-c2` (default) or `cubic-spline`.

@@ -91,6 +91,23 @@ pub enum Fill {
     },
 }
 
+impl Fill {
+    /// The bounding box (lower and upper corners), m.
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        match *self {
+            Fill::Box { min, max } => (min, max),
+            Fill::Cylinder {
+                center,
+                radius,
+                height,
+            } => (
+                center - DVec3::new(radius, radius, 0.0),
+                center + DVec3::new(radius, radius, height),
+            ),
+        }
+    }
+}
+
 /// The initial velocity field.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Initial {
@@ -895,33 +912,14 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             }
         }
     };
-    let (dmin, dmax) = match fill {
-        Fill::Box { min, max } => (min, max),
-        Fill::Cylinder {
-            center,
-            radius,
-            height,
-        } => (
-            center - DVec3::new(radius, radius, 0.0),
-            center + DVec3::new(radius, radius, height),
-        ),
-    };
+    let (dmin, dmax) = fill.bounds();
     let domain = Domain {
         min: dmin,
         max: dmax,
         periodic,
     };
 
-    let sf = file.sph.clone().unwrap_or(schema::SphFile {
-        kernel: None,
-        h_factor: None,
-        skin: None,
-        reorder_every: None,
-        density_diffusion: None,
-        artificial_viscosity: None,
-        hourglass: None,
-        gravity: None,
-    });
+    let sf = file.sph.clone().unwrap_or_default();
     let kernel = sf.kernel.unwrap_or(KernelName::WendlandC2);
     let h_factor = sf.h_factor.unwrap_or(1.3);
     if !(0.8..=3.0).contains(&h_factor) {

@@ -176,31 +176,56 @@ impl CellGrid {
 
 /// Builds Verlet lists of every particle within `radius` (minimum image on periodic axes).
 pub fn build_lists(x: &[DVec3], domain: &Domain, radius: f64) -> NeighborList {
-    let grid = CellGrid::build(x, domain, radius);
+    let mut list = lists_within(x, x, domain, radius, true);
+    list.x_build = x.to_vec();
+    list
+}
+
+/// For every query point, the targets within `radius` (minimum image on periodic axes), in the
+/// cell-scan order; `exclude_self` drops target i from query i (query and targets the same).
+/// A query point outside the targets' box maps to the nearest edge cell; the distance test
+/// keeps the result exact. `x_build` is left empty.
+fn lists_within(
+    query: &[DVec3],
+    targets: &[DVec3],
+    domain: &Domain,
+    radius: f64,
+    exclude_self: bool,
+) -> NeighborList {
+    let mut start = Vec::with_capacity(query.len() + 1);
+    start.push(0u32);
+    if targets.is_empty() {
+        start.resize(query.len() + 1, 0);
+        return NeighborList {
+            start,
+            idx: Vec::new(),
+            radius,
+            x_build: Vec::new(),
+        };
+    }
+    let grid = CellGrid::build(targets, domain, radius);
     let r2 = radius * radius;
     const CHUNK: usize = 2048;
-    let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..x.len().div_ceil(CHUNK))
+    let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..query.len().div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
-            let range = c * CHUNK..((c + 1) * CHUNK).min(x.len());
+            let range = c * CHUNK..((c + 1) * CHUNK).min(query.len());
             let mut counts = Vec::with_capacity(range.len());
-            let mut idx = Vec::with_capacity(range.len() * 64);
+            let mut list = Vec::with_capacity(range.len() * 64);
             for i in range {
-                let xi = x[i];
-                let before = idx.len();
+                let xi = query[i];
+                let before = list.len();
                 grid.for_each_near(xi, |j| {
-                    if j as usize != i && domain.separation(xi, x[j as usize]).length_squared() < r2
-                    {
-                        idx.push(j);
+                    let own = exclude_self && j as usize == i;
+                    if !own && domain.separation(xi, targets[j as usize]).length_squared() < r2 {
+                        list.push(j);
                     }
                 });
-                counts.push((idx.len() - before) as u32);
+                counts.push((list.len() - before) as u32);
             }
-            (counts, idx)
+            (counts, list)
         })
         .collect();
-    let mut start = Vec::with_capacity(x.len() + 1);
-    start.push(0u32);
     let total: usize = chunks.iter().map(|c| c.1.len()).sum();
     let mut idx = Vec::with_capacity(total);
     for (counts, list) in chunks {
@@ -214,7 +239,7 @@ pub fn build_lists(x: &[DVec3], domain: &Domain, radius: f64) -> NeighborList {
         start,
         idx,
         radius,
-        x_build: x.to_vec(),
+        x_build: Vec::new(),
     }
 }
 
@@ -231,61 +256,13 @@ pub fn locality_order(grid: &CellGrid) -> Vec<u32> {
     grid.sorted.clone()
 }
 
-/// Lists, for every query point, the targets within `radius` (minimum image on periodic
-/// axes); used for the fluid → ghost lists.
+/// Lists, for every query point, the targets within `radius`; used for the fluid → ghost lists
+/// (ghosts move with their sources, so the rebuild criterion reads only the fluid lists).
 pub fn build_cross_lists(
     query: &[DVec3],
     targets: &[DVec3],
     domain: &Domain,
     radius: f64,
 ) -> NeighborList {
-    let grid = CellGrid::build(targets, domain, radius);
-    let r2 = radius * radius;
-    let mut start = Vec::with_capacity(query.len() + 1);
-    start.push(0u32);
-    let mut idx = Vec::new();
-    if targets.is_empty() {
-        start.resize(query.len() + 1, 0);
-        return NeighborList {
-            start,
-            idx,
-            radius,
-            x_build: targets.to_vec(),
-        };
-    }
-    const CHUNK: usize = 2048;
-    let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..query.len().div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let range = c * CHUNK..((c + 1) * CHUNK).min(query.len());
-            let mut counts = Vec::with_capacity(range.len());
-            let mut list = Vec::new();
-            for i in range {
-                let xi = query[i];
-                let before = list.len();
-                // A query point outside the targets' box maps to the nearest edge cell; the
-                // distance test keeps the result exact.
-                grid.for_each_near(xi, |j| {
-                    if domain.separation(xi, targets[j as usize]).length_squared() < r2 {
-                        list.push(j);
-                    }
-                });
-                counts.push((list.len() - before) as u32);
-            }
-            (counts, list)
-        })
-        .collect();
-    for (counts, list) in chunks {
-        for c in counts {
-            let last = *start.last().expect("start has an entry");
-            start.push(last + c);
-        }
-        idx.extend_from_slice(&list);
-    }
-    NeighborList {
-        start,
-        idx,
-        radius,
-        x_build: targets.to_vec(),
-    }
+    lists_within(query, targets, domain, radius, false)
 }

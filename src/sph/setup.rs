@@ -12,17 +12,7 @@ use std::f64::consts::PI;
 
 /// Lattice points of the fill, spacing dx, offset by dx/2 from the lower corner.
 pub fn lattice(fill: &Fill, domain: &Domain, dx: f64) -> Vec<DVec3> {
-    let (lo, hi) = match *fill {
-        Fill::Box { min, max } => (min, max),
-        Fill::Cylinder {
-            center,
-            radius,
-            height,
-        } => (
-            center - DVec3::new(radius, radius, 0.0),
-            center + DVec3::new(radius, radius, height),
-        ),
-    };
+    let (lo, hi) = fill.bounds();
     let size = hi - lo;
     let mut n = [0usize; 3];
     for a in 0..3 {
