@@ -57,6 +57,10 @@ pub enum Error {
         message: String,
     },
 
+    /// A snapshot file that is truncated, foreign or does not fit the scene.
+    #[error("snapshot {}: {message}", path.display())]
+    Snapshot { path: PathBuf, message: String },
+
     /// A failure while drawing a chart.
     #[error("plot {}: {message}", path.display())]
     Plot { path: PathBuf, message: String },

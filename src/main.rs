@@ -60,6 +60,14 @@ enum Command {
         /// Ericsson's relation (PNG).
         #[arg(long, value_name = "FILE.png")]
         plot: Option<PathBuf>,
+        /// Continue a run from one of its snapshots (DIR/snapshots/NNNNNN.h5).
+        #[arg(long, value_name = "FILE.h5")]
+        restart: Option<PathBuf>,
+    },
+    /// Convert a run's snapshots for other tools.
+    Export {
+        #[command(subcommand)]
+        format: ExportFormat,
     },
     /// Particle-throughput benchmark on a periodic box.
     Bench {
@@ -101,6 +109,19 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum ExportFormat {
+    /// One VTK XML unstructured grid (.vtu) per snapshot with every field as point data, and a
+    /// ParaView series file fibersph.pvd.
+    Vtk {
+        /// The run folder (holding snapshots/).
+        dir: PathBuf,
+        /// Output folder [default: DIR/vtk].
+        #[arg(long, value_name = "DIR2")]
+        out: Option<PathBuf>,
     },
 }
 
@@ -238,6 +259,7 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             quiet,
             plot,
+            restart,
         } => {
             let s = load(&scene, quiet)?;
             let setup = fibersph::sph::setup::sph_setup(&s)?;
@@ -253,6 +275,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: Some(out),
                 quiet,
                 threads: threads.unwrap_or(0),
+                restart,
             };
             let o = fibersph::sph::run::run(&s, &opts)?;
             if let Some(path) = plot {
@@ -261,6 +284,14 @@ fn run(cli: Cli) -> Result<()> {
                     println!("wrote {}", path.display());
                 }
             }
+            Ok(())
+        }
+        Command::Export {
+            format: ExportFormat::Vtk { dir, out },
+        } => {
+            let out = out.unwrap_or_else(|| dir.join("vtk"));
+            let files = output::vtk::export(&dir, &out)?;
+            println!("wrote {} files to {}", files.len(), out.display());
             Ok(())
         }
         Command::Bench {

@@ -130,3 +130,221 @@ fn check_validates_without_running() {
         "{out}"
     );
 }
+
+/// The squeeze scene, short, with a snapshot every 0.01 s (about 60 in all).
+const SQUEEZE_SHORT: [&str; 5] = [
+    "squeeze-flow",
+    "--set",
+    "squeeze.h0_over_h=1.2",
+    "--set",
+    "output.snapshot_interval=0.01",
+];
+
+fn last_snapshot(dir: &std::path::Path) -> (u64, std::path::PathBuf) {
+    fibersph::output::snapshot::list_snapshots(dir)
+        .pop()
+        .expect("at least one snapshot")
+}
+
+#[test]
+fn a_run_killed_at_an_arbitrary_moment_restarts_to_the_same_final_state_bitwise() {
+    use fibersph::output::snapshot::Snapshot;
+    let base = tempfile::tempdir().unwrap();
+    let (full, cut) = (base.path().join("full"), base.path().join("cut"));
+    let args = |out: &std::path::Path| -> Vec<String> {
+        let mut a: Vec<String> = vec!["run".into()];
+        a.extend(SQUEEZE_SHORT.iter().map(|s| s.to_string()));
+        a.extend(["--quiet", "--threads", "2", "--out"].map(String::from));
+        a.push(out.to_str().unwrap().into());
+        a
+    };
+    let o = Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args(&full))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // Kill a second run with SIGKILL once a third of its snapshots exist, at a moment the test
+    // does not choose (the snapshot writer may be mid-file).
+    let total = last_snapshot(&full).0;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args(&cut))
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    while fibersph::output::snapshot::list_snapshots(&cut).len() < (total / 3) as usize {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the run made no progress"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before the kill"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL on unix
+    child.wait().unwrap();
+    // Every snapshot written before the kill is complete and readable.
+    let before = fibersph::output::snapshot::list_snapshots(&cut);
+    assert!((before.len() as u64) < total, "killed before the end");
+    for (_, p) in &before {
+        Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let (_, last) = last_snapshot(&cut);
+    let mut a = args(&cut);
+    a.extend(["--restart".to_string(), last.to_str().unwrap().to_string()]);
+    let o = Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(&a)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let (ka, pa) = last_snapshot(&full);
+    let (kb, pb) = last_snapshot(&cut);
+    assert_eq!(ka, kb);
+    let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
+    assert_eq!((x.step, x.time.to_bits()), (y.step, y.time.to_bits()));
+    let bits3 = |v: &[glam::DVec3]| -> Vec<[u64; 3]> {
+        v.iter().map(|a| a.to_array().map(f64::to_bits)).collect()
+    };
+    let bits = |v: &[f64]| -> Vec<u64> { v.iter().map(|a| a.to_bits()).collect() };
+    let (p, q) = (&x.particles, &y.particles);
+    assert_eq!(p.id, q.id);
+    assert_eq!(bits3(&p.x), bits3(&q.x), "positions");
+    assert_eq!(bits3(&p.v), bits3(&q.v), "velocities");
+    assert_eq!(bits(&p.rho), bits(&q.rho), "densities");
+    assert_eq!(bits3(&p.fiber_dir), bits3(&q.fiber_dir), "fibers");
+    let tau = |p: &fibersph::sph::particles::Particles| -> Vec<u64> {
+        p.tau
+            .iter()
+            .flat_map(|t| t.to_array().map(f64::to_bits))
+            .collect()
+    };
+    assert_eq!(tau(p), tau(q), "stresses");
+    // The restarted run's history continues the interrupted one's.
+    assert_eq!(
+        std::fs::read_to_string(full.join("history.csv")).unwrap(),
+        std::fs::read_to_string(cut.join("history.csv")).unwrap()
+    );
+}
+
+#[test]
+fn snapshots_have_the_documented_layout_and_export_to_vtu() {
+    use fibersph::output::snapshot::Snapshot;
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let o = fibersph(&[
+        "run",
+        "squeeze-flow",
+        "--set",
+        "squeeze.h0_over_h=1.02",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let list = fibersph::output::snapshot::list_snapshots(&run);
+    // Index 0 at t = 0, one per tenth of the run, one at the end.
+    assert!((11..=12).contains(&list.len()), "{list:?}");
+    let first = Snapshot::read(&list[0].1).unwrap();
+    let last = Snapshot::read(&list.last().unwrap().1).unwrap();
+    assert_eq!(first.time, 0.0);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(last.time, summary["simulated_time"].as_f64().unwrap());
+    assert_eq!(last.step, summary["steps"].as_u64().unwrap());
+    assert_eq!(last.wall_names, ["bottom", "plunger"]);
+    assert_eq!(last.particles.np, 8);
+    // The scene attribute is the resolved scene, loadable as it is.
+    let again = fibersph::scene::from_str(
+        &last.scene,
+        "(snapshot)",
+        fibersph::scene::SceneSource::Builtin("squeeze-flow"),
+        &[],
+    );
+    assert!(again.is_ok(), "{:?}", again.err());
+    let xdmf = std::fs::read_to_string(run.join("fibersph.xdmf")).unwrap();
+    assert_eq!(xdmf.matches("<Grid Name=\"step").count(), list.len());
+    assert!(xdmf.contains("snapshots/000000.h5:/particles/position"));
+
+    let o = fibersph(&["export", "vtk", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let vtu = run
+        .join("vtk")
+        .join(format!("{:06}.vtu", list.last().unwrap().0));
+    let text = std::fs::read_to_string(&vtu).unwrap();
+    for field in [
+        "velocity",
+        "pressure",
+        "density",
+        "stress",
+        "a2",
+        "id",
+        "fiber_direction",
+    ] {
+        assert!(
+            text.contains(&format!("Name=\"{field}\"")),
+            "{field} missing"
+        );
+    }
+    let pvd = std::fs::read_to_string(run.join("vtk").join("fibersph.pvd")).unwrap();
+    assert_eq!(pvd.matches("<DataSet ").count(), list.len());
+}
+
+#[test]
+fn truncated_or_foreign_snapshots_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let o = fibersph(&["run", "at-rest", "--quiet", "--out", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, good) = last_snapshot(&run);
+    let bytes = std::fs::read(&good).unwrap();
+    let truncated = dir.path().join("truncated.h5");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let foreign = dir.path().join("foreign.h5");
+    let mut b = hdf5_pure::FileBuilder::new();
+    b.create_dataset("data").with_f64_data(&[1.0, 2.0]);
+    b.write(&foreign).unwrap();
+    let text = dir.path().join("text.h5");
+    std::fs::write(&text, "not hdf5").unwrap();
+    for (file, expect) in [
+        (&truncated, "snapshot"),
+        (&foreign, "not a fibersph snapshot"),
+        (&text, "not a readable HDF5 file"),
+    ] {
+        let o = fibersph(&[
+            "run",
+            "at-rest",
+            "--quiet",
+            "--out",
+            dir.path().join("again").to_str().unwrap(),
+            "--restart",
+            file.to_str().unwrap(),
+        ]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{e}");
+        assert!(e.contains(expect) && !e.contains("panicked"), "{e}");
+    }
+    // A snapshot of another scene does not fit.
+    let o = fibersph(&[
+        "run",
+        "squeeze-flow",
+        "--quiet",
+        "--out",
+        dir.path().join("other").to_str().unwrap(),
+        "--restart",
+        good.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("restart with the scene the run used"), "{e}");
+    // Export of a folder with a broken snapshot names the file.
+    let broken = dir.path().join("broken");
+    std::fs::create_dir_all(broken.join("snapshots")).unwrap();
+    std::fs::copy(&truncated, broken.join("snapshots").join("000000.h5")).unwrap();
+    let o = fibersph(&["export", "vtk", broken.to_str().unwrap()]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("000000.h5") && !e.contains("panicked"), "{e}");
+}

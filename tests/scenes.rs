@@ -31,6 +31,7 @@ fn good_scenes_load_and_run() {
                 out: None,
                 quiet: true,
                 threads: 0,
+                restart: None,
             };
             let run = fibersph::sph::run::run(&s, &opts)
                 .unwrap_or_else(|e| panic!("{}: {e}", f.display()));

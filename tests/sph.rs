@@ -14,6 +14,7 @@ fn opts(threads: usize) -> RunOptions {
         out: None,
         quiet: true,
         threads,
+        restart: None,
     }
 }
 

@@ -14,6 +14,7 @@ fn run_scene(name: &str, sets: &[String]) -> RunOutcome {
             out: None,
             quiet: true,
             threads: 0,
+            restart: None,
         },
     )
     .unwrap_or_else(|e| panic!("{name}: {e}"))
@@ -418,6 +419,7 @@ fn a_force_controlled_plunger_holds_its_target_force() {
             out: None,
             quiet: true,
             threads: 0,
+            restart: None,
         },
     )
     .unwrap();

@@ -4,6 +4,8 @@
 
 pub mod element_csv;
 pub mod plot;
+pub mod snapshot;
+pub mod vtk;
 
 use crate::error::{Error, Result};
 use std::io::Write;

@@ -305,6 +305,9 @@ pub struct OutputFile {
     /// Rows of history.csv over the run (default 200).
     #[serde(default)]
     pub history_rows: Option<i64>,
+    /// Simulated time between HDF5 snapshots, s (default end/10; 0 writes only the last).
+    #[serde(default)]
+    pub snapshot_interval: Option<f64>,
 }
 
 /// Wall shape names.

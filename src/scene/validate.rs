@@ -138,6 +138,8 @@ pub struct SphSetup {
     pub end: f64,
     pub initial: Initial,
     pub history_rows: usize,
+    /// Simulated time between snapshots, s (0: only the last).
+    pub snapshot_interval: f64,
     pub walls: Vec<crate::walls::Wall>,
     pub reference: Option<schema::ReferenceName>,
 }
@@ -1147,6 +1149,18 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             "1 <= history_rows <= 1e6",
         ));
     }
+    let snapshot_interval = file
+        .output
+        .as_ref()
+        .and_then(|o| o.snapshot_interval)
+        .unwrap_or(end / 10.0);
+    if !(snapshot_interval >= 0.0 && snapshot_interval.is_finite()) {
+        return Err(Error::range(
+            "output.snapshot_interval",
+            snapshot_interval,
+            "a finite time >= 0 s (0 writes only the last snapshot)",
+        ));
+    }
     let walls = walls(&file.walls, base)?;
     // No particle may start inside a wall.
     let fill_points = crate::sph::setup::lattice(&fill, &domain, dx);
@@ -1209,5 +1223,6 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         end,
         initial,
         history_rows: history_rows as usize,
+        snapshot_interval,
     })
 }

@@ -5,6 +5,7 @@ use super::setup;
 use super::solver::{DtLimits, Solver, StageSeconds};
 use crate::analysis;
 use crate::error::{Error, Result};
+use crate::output::snapshot::{list_snapshots, snapshot_path, write_xdmf, Snapshot};
 use crate::output::{num, write_atomic};
 use crate::scene::Scene;
 use glam::DVec3;
@@ -13,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// How to run.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct RunOptions {
     /// Output folder (history.csv, summary.json); `None` writes nothing.
     pub out: Option<PathBuf>,
@@ -21,6 +22,92 @@ pub struct RunOptions {
     pub quiet: bool,
     /// Worker threads (0 = all cores).
     pub threads: usize,
+    /// Continue from this snapshot instead of starting at t = 0.
+    pub restart: Option<PathBuf>,
+}
+
+/// Names of the binding limits, indexed by their code in the snapshot history.
+const BINDINGS: [&str; 4] = ["acoustic", "viscous", "force", "fixed"];
+
+impl HistoryRow {
+    /// The row as numbers: step, time, dt, binding code, kinetic energy, viscous power, volume
+    /// error, max volume strain, max speed, momentum (3), press force, leaks, wall forces (3 per
+    /// wall), the scene's columns.
+    fn to_values(&self) -> Vec<f64> {
+        let code = BINDINGS
+            .iter()
+            .position(|b| *b == self.binding)
+            .unwrap_or(0);
+        let mut v = vec![
+            self.step as f64,
+            self.time,
+            self.dt,
+            code as f64,
+            self.kinetic_energy,
+            self.viscous_power,
+            self.volume_error,
+            self.max_volume_strain,
+            self.max_speed,
+            self.momentum.x,
+            self.momentum.y,
+            self.momentum.z,
+            self.press_force,
+            self.leaks as f64,
+        ];
+        v.extend(self.wall_forces.iter().flat_map(|f| f.to_array()));
+        v.extend(&self.extra);
+        v
+    }
+
+    fn from_values(v: &[f64], walls: usize) -> HistoryRow {
+        let f = &v[14..14 + 3 * walls];
+        HistoryRow {
+            step: v[0] as u64,
+            time: v[1],
+            dt: v[2],
+            binding: BINDINGS[(v[3] as usize).min(BINDINGS.len() - 1)],
+            kinetic_energy: v[4],
+            viscous_power: v[5],
+            volume_error: v[6],
+            max_volume_strain: v[7],
+            max_speed: v[8],
+            momentum: DVec3::new(v[9], v[10], v[11]),
+            press_force: v[12],
+            leaks: v[13] as u64,
+            wall_forces: f
+                .chunks_exact(3)
+                .map(|c| DVec3::new(c[0], c[1], c[2]))
+                .collect(),
+            extra: v[14 + 3 * walls..].to_vec(),
+        }
+    }
+}
+
+/// Writes snapshot `index` of the run now (with the history so far) and the XDMF index, then
+/// resynchronises the solver so that a restart from this snapshot repeats the run bitwise.
+fn write_snapshot(
+    dir: &Path,
+    scene: &Scene,
+    solver: &mut Solver,
+    index: u64,
+    history: &[HistoryRow],
+    written: &mut Vec<(u64, f64, usize, usize)>,
+) -> Result<()> {
+    let mut snap = solver.snapshot(index, &scene.resolved);
+    let rows: Vec<Vec<f64>> = history.iter().map(HistoryRow::to_values).collect();
+    snap.history_width = rows.first().map_or(0, Vec::len);
+    snap.history = rows.concat();
+    snap.write(&snapshot_path(dir, index))?;
+    written.retain(|w| w.0 < index);
+    written.push((
+        index,
+        solver.time,
+        solver.particles.len(),
+        solver.particles.np,
+    ));
+    write_xdmf(dir, written)?;
+    solver.resync();
+    Ok(())
 }
 
 /// What a scene will cost, before it runs.
@@ -178,6 +265,55 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         solver.particles.m[i] * solver.particles.v[i].length()
     });
     let mut history = vec![row(&solver, &setup, 0.0, pf.binding_limit)];
+    // Snapshots: index 0 at the start, index k at the first step at or after k × interval, and
+    // one more at the end.
+    let mut written: Vec<(u64, f64, usize, usize)> = Vec::new();
+    let mut next_index = 0u64;
+    if let Some(path) = &opts.restart {
+        let snap = Snapshot::read(path)?;
+        solver.restore(&snap).map_err(|e| Error::Snapshot {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let nw = solver.walls.len();
+        let width = 14 + 3 * nw + columns.len();
+        if snap.history_width != width {
+            return Err(Error::Snapshot {
+                path: path.clone(),
+                message: format!(
+                    "its history has {} columns, this scene's {width}: restart with the scene the run used",
+                    snap.history_width
+                ),
+            });
+        }
+        history = snap
+            .history
+            .chunks_exact(width)
+            .map(|r| HistoryRow::from_values(r, nw))
+            .collect();
+        next_index = snap.index + 1;
+        if let Some(dir) = &opts.out {
+            for (k, p) in list_snapshots(dir) {
+                if k <= snap.index {
+                    if let Ok(s) = Snapshot::read(&p) {
+                        written.push((k, s.time, s.particles.len(), s.particles.np));
+                    }
+                }
+            }
+        }
+        if !opts.quiet {
+            println!(
+                "restarting from {} (t = {:e} s, step {})",
+                path.display(),
+                snap.time,
+                snap.step
+            );
+        }
+    } else if let Some(dir) = &opts.out {
+        write_snapshot(dir, scene, &mut solver, 0, &history, &mut written)?;
+        next_index = 1;
+    }
+    let interval = setup.snapshot_interval;
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     let mut binding_counts: Vec<(&'static str, u64)> = Vec::new();
     let start = Instant::now();
@@ -193,6 +329,11 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         }
         if let Some((i, what)) = solver.find_unphysical() {
             let (name, lim) = info.limits.binding();
+            if let Some(dir) = &opts.out {
+                // Keep the record up to the failure; the snapshots written so far stay valid.
+                let names: Vec<String> = solver.walls.iter().map(|w| w.name.clone()).collect();
+                write_history(&dir.join("history.csv"), &columns, &names, &history)?;
+            }
             return Err(Error::Diverged {
                 step: solver.step,
                 time: solver.time,
@@ -205,6 +346,12 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         let last = solver.time >= end * (1.0 - 1e-12);
         if solver.step % every == 0 || last {
             history.push(row(&solver, &setup, info.dt, info.binding));
+        }
+        if let Some(dir) = &opts.out {
+            if last || (interval > 0.0 && solver.time >= next_index as f64 * interval) {
+                write_snapshot(dir, scene, &mut solver, next_index, &history, &mut written)?;
+                next_index += 1;
+            }
         }
         if !opts.quiet && last_report.elapsed().as_secs_f64() > 5.0 {
             last_report = Instant::now();

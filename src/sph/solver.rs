@@ -646,6 +646,78 @@ impl Solver {
         info
     }
 
+    /// Rebuilds the lists with reordering, exactly as a restart does, so that a run continued
+    /// from a snapshot written now repeats this run bitwise.
+    pub fn resync(&mut self) {
+        self.rebuild(true);
+    }
+
+    /// The state of the run now, as a snapshot (see [`crate::output::snapshot`]).
+    pub fn snapshot(&self, index: u64, scene: &str) -> crate::output::snapshot::Snapshot {
+        crate::output::snapshot::Snapshot {
+            time: self.time,
+            step: self.step,
+            index,
+            scene: scene.to_string(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            particles: self.particles.clone(),
+            wall_names: self.walls.iter().map(|w| w.name.clone()).collect(),
+            wall_displacement: self
+                .walls
+                .iter()
+                .map(|w| w.displacement(self.time))
+                .collect(),
+            wall_force_state: self.walls.iter().map(|w| w.force_state).collect(),
+            leaks: self.leaks,
+            wall_corrections: self.wall_corrections,
+            rebuilds: self.rebuilds,
+            history: Vec::new(),
+            history_width: 0,
+        }
+    }
+
+    /// Continues from a snapshot of a run of the same scene: replaces the particles, the clock,
+    /// the counters and the force-controlled walls' state, then rebuilds as [`Self::resync`].
+    pub fn restore(&mut self, snap: &crate::output::snapshot::Snapshot) -> crate::Result<()> {
+        let bad = |message: String| crate::Error::Usage(message);
+        if snap.wall_names.len() != self.walls.len() {
+            return Err(bad(format!(
+                "the snapshot has {} walls, the scene {}: restart with the scene the run used",
+                snap.wall_names.len(),
+                self.walls.len()
+            )));
+        }
+        if snap.particles.np != self.particles.np {
+            return Err(bad(format!(
+                "the snapshot has {} fibers per particle, the scene {}: restart with the scene the run used",
+                snap.particles.np, self.particles.np
+            )));
+        }
+        let n = snap.particles.len();
+        self.particles = snap.particles.clone();
+        self.b = vec![DMat3::IDENTITY; n];
+        self.s = vec![Sym3::ZERO; n];
+        self.drho = vec![0.0; n];
+        self.wall_force = vec![DVec3::ZERO; n * self.walls.len()];
+        for (w, fs) in self.walls.iter_mut().zip(&snap.wall_force_state) {
+            w.force_state = *fs;
+        }
+        self.time = snap.time;
+        self.step = snap.step;
+        self.leaks = snap.leaks;
+        self.wall_corrections = snap.wall_corrections;
+        self.rebuilds = snap.rebuilds;
+        self.rho0_min = self
+            .particles
+            .rho0
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        // The pressure and σ/ρ² are the snapshot's until the next material pass rewrites them.
+        self.rebuild(true);
+        Ok(())
+    }
+
     /// Stage: neighbour lists rebuilt unconditionally (benchmarks).
     pub fn stage_neighbors(&mut self) {
         self.rebuild(false);

@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""Checks a fibersph run folder with the tools people use on it: h5py and h5dump read every
+snapshot dataset with the documented shapes and consistent values, and meshio reads the .vtu
+export with the same values.
+
+usage: check_snapshots.py RUN_DIR   (after `fibersph run ... --out RUN_DIR` and
+                                      `fibersph export vtk RUN_DIR`)
+"""
+import json
+import pathlib
+import subprocess
+import sys
+import tempfile
+
+import h5py
+import meshio
+import numpy as np
+
+SHAPES = {  # dataset: shape as a function of (N, N_p)
+    "particles/position": lambda n, p: (n, 3),
+    "particles/velocity": lambda n, p: (n, 3),
+    "particles/pressure": lambda n, p: (n,),
+    "particles/density": lambda n, p: (n,),
+    "particles/stress": lambda n, p: (n, 6),
+    "particles/a2": lambda n, p: (n, 6),
+    "particles/fiber_direction": lambda n, p: (n, p, 3),
+    "particles/fiber_weight": lambda n, p: (n, p),
+    "particles/id": lambda n, p: (n,),
+}
+
+
+def fail(msg):
+    print(f"FAIL: {msg}")
+    sys.exit(1)
+
+
+def h5dump_values(path, dataset):
+    """The values of one dataset as h5dump prints them (17 significant digits)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        data = pathlib.Path(tmp) / "data.txt"
+        subprocess.run(
+            ["h5dump", "-d", dataset, "-m", "%.17g", "-y", "-w", "0", "-o", str(data), str(path)],
+            capture_output=True, text=True, check=True,
+        )
+        # With -o the values alone go to the file, comma separated.
+        text = data.read_text()
+    return np.array([float(v) for v in text.replace("\n", ",").split(",") if v.strip()])
+
+
+def main():
+    run = pathlib.Path(sys.argv[1])
+    snaps = sorted((run / "snapshots").glob("*.h5"))
+    if not snaps:
+        fail(f"no snapshots in {run}/snapshots")
+    summary = json.loads((run / "summary.json").read_text())
+    last_time = -1.0
+    for path in snaps:
+        with h5py.File(path, "r") as f:
+            for a in ("time", "step", "scene", "fibersph_version"):
+                if a not in f.attrs:
+                    fail(f"{path}: root attribute {a} missing")
+            t = float(f.attrs["time"])
+            if not t > last_time:
+                fail(f"{path}: time {t} does not increase")
+            last_time = t
+            n = f["particles/id"].shape[0]
+            npf = int(f.attrs["fibers_per_particle"])
+            for name, shape in SHAPES.items():
+                if npf == 0 and "fiber" in name:
+                    continue
+                if f[name].shape != shape(n, npf):
+                    fail(f"{path}: {name} has shape {f[name].shape}, expected {shape(n, npf)}")
+                if not np.all(np.isfinite(f[name][()])):
+                    fail(f"{path}: {name} is not finite")
+            if f["particles/id"].dtype != np.uint64:
+                fail(f"{path}: id dtype {f['particles/id'].dtype}")
+            ids = f["particles/id"][()]
+            if len(np.unique(ids)) != n:
+                fail(f"{path}: particle ids are not unique")
+            rho = f["particles/density"][()]
+            if not np.all(rho > 0):
+                fail(f"{path}: non-positive density")
+            if npf > 0:
+                p = f["particles/fiber_direction"][()]
+                w = f["particles/fiber_weight"][()]
+                a2 = np.einsum("nk,nki,nkj->nij", w, p, p)
+                voigt = np.stack([a2[:, 0, 0], a2[:, 1, 1], a2[:, 2, 2],
+                                  a2[:, 1, 2], a2[:, 0, 2], a2[:, 0, 1]], axis=1)
+                # a2 is stored from the same directions: equal up to summation rounding.
+                if np.abs(voigt - f["particles/a2"][()]).max() > 1e-12:
+                    fail(f"{path}: a2 differs from sum w p p")
+                # Directions are stretched by the affine update, a2 normalised: trace 1.
+                if np.abs(f["particles/a2"][()][:, :3].sum(axis=1) - 1).max() > 1e-12:
+                    fail(f"{path}: trace a2 != 1")
+            dumped = h5dump_values(path, "/particles/density")
+            if not np.array_equal(dumped, rho):
+                fail(f"{path}: h5dump and h5py disagree on /particles/density")
+            vtu = run / "vtk" / (path.stem + ".vtu")
+            if vtu.exists():
+                m = meshio.read(vtu)
+                if not np.array_equal(m.points, f["particles/position"][()]):
+                    fail(f"{vtu}: points differ from the snapshot")
+                for name in ("velocity", "stress", "a2", "density", "pressure"):
+                    got = np.asarray(m.point_data[name]).reshape(f[f"particles/{name}"].shape)
+                    if not np.array_equal(got, f[f"particles/{name}"][()]):
+                        fail(f"{vtu}: {name} differs from the snapshot")
+            else:
+                fail(f"{vtu} missing (run `fibersph export vtk {run}` first)")
+    if last_time != summary["simulated_time"]:
+        fail(f"last snapshot at t = {last_time}, run ended at {summary['simulated_time']}")
+    print(f"ok: {len(snaps)} snapshots in {run} read by h5py, h5dump and meshio")
+
+
+if __name__ == "__main__":
+    main()
