@@ -64,6 +64,12 @@ enum Command {
         #[arg(long, value_name = "FILE.h5")]
         restart: Option<PathBuf>,
     },
+    /// Draw a run's pictures into DIR/report/ (PNG): history curves, and for disk fills bottom
+    /// views coloured by speed and by |p2| at 17% and 63% fill and at the end.
+    Report {
+        /// The run folder (holding history.csv and snapshots/).
+        dir: PathBuf,
+    },
     /// Convert a run's snapshots for other tools.
     Export {
         #[command(subcommand)]
@@ -283,6 +289,13 @@ fn run(cli: Cli) -> Result<()> {
                 if !quiet {
                     println!("wrote {}", path.display());
                 }
+            }
+            Ok(())
+        }
+        Command::Report { dir } => {
+            let files = output::report::report(&dir)?;
+            for f in &files {
+                println!("wrote {}", f.display());
             }
             Ok(())
         }

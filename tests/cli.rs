@@ -348,3 +348,43 @@ fn truncated_or_foreign_snapshots_are_named_errors() {
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(e.contains("000000.h5") && !e.contains("panicked"), "{e}");
 }
+
+#[test]
+fn report_draws_the_history_and_the_disk_bottom_views() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("disk");
+    let o = fibersph(&[
+        "run",
+        "center-gated-disk",
+        "--set",
+        "material.model=\"newtonian\"",
+        "--set",
+        "time.end=0.2",
+        "--set",
+        "output.snapshot_interval=0.02",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = fibersph(&["report", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in [
+        "energy.png",
+        "inertia.png",
+        "dt.png",
+        "press_force.png",
+        "fill_fraction.png",
+        "front_radius.png",
+        "disk_speed_17.png",
+        "disk_speed_end.png",
+    ] {
+        let bytes =
+            std::fs::read(run.join("report").join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+    }
+    // A folder without a run is a named error.
+    let o = fibersph(&["report", dir.path().to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no history.csv"), "{}", stderr(&o));
+}

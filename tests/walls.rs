@@ -332,7 +332,7 @@ fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
 fn the_disk_cavity_builder_bounds_cavity_and_reservoir() {
     // Cavity radius 10, gap 1, reservoir radius 2 and height 5 (any length unit).
     let mold = wall(
-        walls::disk_cavity(10.0, 1.0, 2.0, 5.0),
+        walls::disk_cavity(10.0, 1.0, 2.0, 5.0, 0.0),
         true,
         DVec3::ZERO,
         DQuat::IDENTITY,
@@ -476,4 +476,41 @@ fn coulomb_friction_limits_the_wall_shear() {
         (0.85 * 0.02..=0.02 * 1.0001).contains(&r),
         "friction 0.02 slides at the limit: {r}"
     );
+}
+
+/// The center-gated disk to 17% fill (t = 0.18 s of the built-in scene's 0.72 s).
+fn disk_to_17_percent(extra: &[&str]) -> RunOutcome {
+    let mut sets = vec!["time.end=0.19".to_string()];
+    sets.extend(extra.iter().map(|s| s.to_string()));
+    run_scene("center-gated-disk", &sets)
+}
+
+#[test]
+fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isotropic() {
+    let newt = disk_to_17_percent(&["material.model=\"newtonian\""]);
+    assert!(metric(&newt, "fill_fraction") > 0.17);
+    assert_eq!(metric(&newt, "leaks"), 0.0);
+    // An isotropic fluid fills a round front: the x1 and x2 fronts differ by the lattice's
+    // own asymmetry only (the cubic lattice is symmetric under x1 <-> x2).
+    let e_iso = metric(&newt, "eccentricity_17");
+    assert!((e_iso - 1.0).abs() < 0.03, "isotropic eccentricity {e_iso}");
+
+    // Planar fibers within ±θ of x1 resist the flow along x1 more than across: front_r2/front_r1
+    // grows as the spread narrows (seed Figs. 7-8).
+    let ecc: Vec<f64> = ["0.5", "45", "90"]
+        .iter()
+        .map(|t| {
+            let o = disk_to_17_percent(&[&format!("fibers.half_angle_deg={t}")]);
+            assert_eq!(metric(&o, "leaks"), 0.0, "θ = {t}");
+            metric(&o, "eccentricity_17")
+        })
+        .collect();
+    assert!(
+        ecc[0] > ecc[1] && ecc[1] > ecc[2],
+        "eccentricity at 17% fill for θ = 0.5, 45, 90°: {ecc:?}"
+    );
+    // ±90° spreads the fibers evenly over the plane: planar isotropic, a round front within the
+    // isotropic tolerance; ±0.5° is strongly eccentric.
+    assert!((ecc[2] - 1.0).abs() < 0.03, "{ecc:?}");
+    assert!(ecc[0] > 1.2, "{ecc:?}");
 }

@@ -4,6 +4,7 @@
 
 pub mod element_csv;
 pub mod plot;
+pub mod report;
 pub mod snapshot;
 pub mod vtk;
 

@@ -44,6 +44,7 @@ pub const SCENES: &[Builtin] = &[
     scene!("poiseuille", "sph/poiseuille.toml"),
     scene!("hydrostatic", "sph/hydrostatic.toml"),
     scene!("squeeze-flow", "sph/squeeze-flow.toml"),
+    scene!("center-gated-disk", "center_gated_disk.toml"),
 ];
 
 pub fn find(name: &str) -> Option<&'static Builtin> {

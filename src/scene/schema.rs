@@ -48,6 +48,18 @@ pub struct SceneFile {
     /// `[squeeze]`: the end point of a squeeze between plates.
     #[serde(default)]
     pub squeeze: Option<SqueezeFile>,
+    /// `"default"` (particles.dx) or `"seed"`: the spacing that gives the fill
+    /// `particles.seed_count` particles, the seed paper's model size.
+    #[serde(default)]
+    pub resolution: Option<Resolution>,
+}
+
+/// Resolution presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Resolution {
+    Default,
+    Seed,
 }
 
 /// `[squeeze]`.
@@ -222,6 +234,9 @@ pub struct ParticlesFile {
     /// Seed of the jitter (default 1).
     #[serde(default)]
     pub seed: Option<i64>,
+    /// Particles of the seed paper's model of this scene, for `resolution = "seed"`.
+    #[serde(default)]
+    pub seed_count: Option<i64>,
 }
 
 /// `[sph]` numerics.
@@ -249,6 +264,9 @@ pub struct SphFile {
     /// Hourglass-control coefficient (default 0.1; 0 = off).
     #[serde(default)]
     pub hourglass: Option<f64>,
+    /// Particle-shifting coefficient A of δr = −A h |v| Δt ∇C (default 0 = off; 2 typical).
+    #[serde(default)]
+    pub shifting: Option<f64>,
     /// Body force per unit mass, m/s² (default [0, 0, 0]).
     #[serde(default)]
     pub gravity: Option<Vec<f64>>,
@@ -376,6 +394,10 @@ pub struct WallFile {
     /// Disk-cavity reservoir height above the cavity, m.
     #[serde(default)]
     pub reservoir_height: Option<f64>,
+    /// Disk-cavity: radius of the rounded edge between the reservoir wall and the lid, m
+    /// (default 0, sharp).
+    #[serde(default)]
+    pub gate_fillet: Option<f64>,
     /// `outside` (default) or `inside` for closed shapes.
     #[serde(default)]
     pub fluid: Option<FluidSide>,

@@ -183,6 +183,7 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                 ("walls", !file.walls.is_empty()),
                 ("reference", file.reference.is_some()),
                 ("squeeze", file.squeeze.is_some()),
+                ("resolution", file.resolution.is_some()),
             ] {
                 if present {
                     return Err(Error::invalid(key, "is only for kind = \"sph\" scenes"));
@@ -632,6 +633,11 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
             shape_name,
         )?;
         only(
+            "gate_fillet",
+            f.gate_fillet.is_some() && f.shape != S::DiskCavity,
+            shape_name,
+        )?;
+        only(
             "half_height",
             f.half_height.is_some() && f.shape != S::Cylinder,
             shape_name,
@@ -705,7 +711,16 @@ fn walls(files: &[schema::WallFile], base: &std::path::Path) -> Result<Vec<crate
                         format!("< radius = {radius} m"),
                     ));
                 }
-                w::disk_cavity(radius, gap, gate, reservoir)
+                let fillet = f.gate_fillet.unwrap_or(0.0);
+                let most = (radius - gate).min(reservoir);
+                if !(0.0..most).contains(&fillet) {
+                    return Err(Error::range(
+                        format!("{p}.gate_fillet"),
+                        fillet,
+                        format!("0 <= gate_fillet < min(radius - gate_radius, reservoir_height) = {most} m"),
+                    ));
+                }
+                w::disk_cavity(radius, gap, gate, reservoir, fillet)
             }
             S::Mesh => {
                 let file = required(
@@ -817,7 +832,34 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
     let g = required(&file.geometry, "geometry", need)?;
     let pf = required(&file.particles, "particles", need)?;
     let tf = required(&file.time, "time", need)?;
-    let dx = positive("particles.dx", pf.dx, "m")?;
+    let mut dx = positive("particles.dx", pf.dx, "m")?;
+    if file.resolution == Some(schema::Resolution::Seed) {
+        let count = *required(
+            &pf.seed_count,
+            "particles.seed_count",
+            " (the seed model's particle count, required by resolution = \"seed\")",
+        )?;
+        if count < 1 {
+            return Err(Error::range(
+                "particles.seed_count",
+                count as f64,
+                "a whole number >= 1",
+            ));
+        }
+        // The fill volume from the raw geometry (validated below).
+        let volume = match (g.shape, &g.min, &g.max, g.radius, g.height) {
+            (Some(schema::ShapeName::Cylinder), _, _, Some(r), Some(h)) => {
+                std::f64::consts::PI * r * r * h
+            }
+            (_, Some(a), Some(b), _, _) if a.len() == 3 && b.len() == 3 => {
+                (0..3).map(|k| b[k] - a[k]).product()
+            }
+            _ => 0.0,
+        };
+        if volume > 0.0 {
+            dx = (volume / count as f64).cbrt();
+        }
+    }
     let jitter = pf.jitter.unwrap_or(0.0);
     if !(0.0..0.5).contains(&jitter) {
         return Err(Error::range(
@@ -971,6 +1013,14 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             "sph.hourglass",
             hourglass,
             "0 <= hourglass <= 1 (0.1 default, 0 = off)",
+        ));
+    }
+    let shifting = sf.shifting.unwrap_or(0.0);
+    if !(0.0..=10.0).contains(&shifting) {
+        return Err(Error::range(
+            "sph.shifting",
+            shifting,
+            "0 <= shifting <= 10 (0 = off, 2 typical)",
         ));
     }
     let gravity = match &sf.gravity {
@@ -1214,6 +1264,7 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             density_diffusion: delta,
             artificial_viscosity: alpha,
             hourglass,
+            shifting,
             gravity,
             mass_scaling,
             safety,

@@ -135,6 +135,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         density_diffusion: 0.0,
         artificial_viscosity: 0.0,
         hourglass: crate::scene::DEFAULT_HOURGLASS,
+        shifting: 0.0,
         gravity: DVec3::ZERO,
         mass_scaling: 1.0,
         safety: 1.0,

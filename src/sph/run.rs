@@ -26,6 +26,13 @@ pub struct RunOptions {
     pub restart: Option<PathBuf>,
 }
 
+/// |volume error| above which a run warns (once): the penalty bulk modulus is too low.
+pub const VOLUME_ERROR_WARN: f64 = 0.05;
+
+/// Kinetic energy over viscous work above which a mass-scaled run warns: the scaled inertia
+/// is no longer negligible (DESIGN §6).
+pub const INERTIA_WARN: f64 = 0.1;
+
 /// Names of the binding limits, indexed by their code in the snapshot history.
 const BINDINGS: [&str; 4] = ["acoustic", "viscous", "force", "fixed"];
 
@@ -314,6 +321,19 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         next_index = 1;
     }
     let interval = setup.snapshot_interval;
+    let mut volume_warned = false;
+    // A progress bar on a terminal: simulated time, ETA, the current dt and its binding limit.
+    let bar = (!opts.quiet && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+        let b = indicatif::ProgressBar::new(10_000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30.cyan/blue} {percent:>3}% [{elapsed_precise}, ETA {eta_precise}] {msg}",
+            )
+            .expect("a valid template"),
+        );
+        b.set_position((solver.time / setup.end * 1e4) as u64);
+        b
+    });
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     let mut binding_counts: Vec<(&'static str, u64)> = Vec::new();
     let start = Instant::now();
@@ -345,7 +365,21 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         }
         let last = solver.time >= end * (1.0 - 1e-12);
         if solver.step % every == 0 || last {
-            history.push(row(&solver, &setup, info.dt, info.binding));
+            let r = row(&solver, &setup, info.dt, info.binding);
+            if !volume_warned && r.volume_error.abs() > VOLUME_ERROR_WARN {
+                volume_warned = true;
+                let text = format!(
+                    "warning: volume error {:.2}% at t = {:e} s exceeds {}%: the penalty bulk modulus is low for this stress level (raise material.bulk_modulus)",
+                    100.0 * r.volume_error,
+                    r.time,
+                    100.0 * VOLUME_ERROR_WARN
+                );
+                match &bar {
+                    Some(b) => b.suspend(|| eprintln!("{text}")),
+                    None => eprintln!("{text}"),
+                }
+            }
+            history.push(r);
         }
         if let Some(dir) = &opts.out {
             if last || (interval > 0.0 && solver.time >= next_index as f64 * interval) {
@@ -353,7 +387,17 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
                 next_index += 1;
             }
         }
-        if !opts.quiet && last_report.elapsed().as_secs_f64() > 5.0 {
+        if let Some(bar) = &bar {
+            if last_report.elapsed().as_secs_f64() > 0.2 {
+                last_report = Instant::now();
+                bar.set_position((solver.time / end * 1e4) as u64);
+                bar.set_message(format!(
+                    "t = {:.4e} s, step {}, dt = {:.3e} s ({})",
+                    solver.time, solver.step, info.dt, info.binding
+                ));
+            }
+        } else if !opts.quiet && last_report.elapsed().as_secs_f64() > 5.0 {
+            // Not a terminal (a log file): one line every 5 s.
             last_report = Instant::now();
             let frac = solver.time / end;
             let el = start.elapsed().as_secs_f64();
@@ -368,6 +412,9 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
                 el * (1.0 - frac) / frac.max(1e-12)
             );
         }
+    }
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
     }
     let wall = start.elapsed().as_secs_f64();
     let time: Vec<f64> = history.iter().map(|r| r.time).collect();
@@ -401,6 +448,12 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     }
     metrics.insert("viscous_work".into(), json!(work));
     metrics.insert("kinetic_to_viscous".into(), json!(ratio));
+    if ratio > INERTIA_WARN && solver.config.mass_scaling > 1.0 {
+        eprintln!(
+            "warning: kinetic energy / viscous work = {ratio:.3} exceeds {INERTIA_WARN}: inertia is not negligible with time.mass_scaling = {} (lower it)",
+            solver.config.mass_scaling
+        );
+    }
     let binding = binding_counts
         .iter()
         .max_by_key(|(_, c)| *c)

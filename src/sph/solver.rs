@@ -55,6 +55,10 @@ pub struct SolverConfig {
     pub artificial_viscosity: f64,
     /// Hourglass-control coefficient c_hg (0 = off).
     pub hourglass: f64,
+    /// Particle-shifting coefficient A (0 = off): after each step, particles with a complete
+    /// neighbourhood move by δr = −A h |v| Δt ∇C, ∇C = Σ_j V_j ∇W_ij (Skillen et al. 2013,
+    /// Eq. 23, after Lind et al. 2012), which closes the voids a stretching flow opens.
+    pub shifting: f64,
     /// Body force per unit mass, m/s².
     pub gravity: DVec3,
     /// Mass scaling S ≥ 1 (inertia × S).
@@ -121,6 +125,8 @@ pub struct Solver {
     pub s: Vec<Sym3>,
     /// δ-SPH density rate, kg/m³/s.
     pub drho: Vec<f64>,
+    /// −∇C of each particle with a complete neighbourhood (zero at free surfaces), 1/m.
+    pub shift: Vec<DVec3>,
     /// Mold walls and tools.
     pub walls: Vec<Wall>,
     /// Mirror ghosts of the particles near walls.
@@ -166,6 +172,9 @@ pub struct Ghosts {
     pub l: Vec<DMat3>,
     /// Stick fraction β (1 stick, 0 slip; between for Coulomb friction).
     pub beta: Vec<f64>,
+    /// Ghost volume (and mass) per unit source volume: the mirror map's Jacobian
+    /// ([`crate::walls::Wall::ghost_volume_ratio`]).
+    pub jac: Vec<f64>,
 }
 
 impl Ghosts {
@@ -177,6 +186,9 @@ impl Ghosts {
         self.src.is_empty()
     }
 }
+
+/// tr M above which a particle's neighbourhood counts as complete for shifting (3 when full).
+const SHIFT_TRACE: f64 = 2.7;
 
 /// Distance below which a particle is pushed back out of a wall, as a fraction of dx.
 const CONTACT_GAP: f64 = 0.1;
@@ -286,6 +298,7 @@ impl Solver {
             b: vec![DMat3::IDENTITY; n],
             s: vec![Sym3::ZERO; n],
             drho: vec![0.0; n],
+            shift: vec![DVec3::ZERO; n],
             stage: StageSeconds::default(),
             rebuilds: 0,
             step: 0,
@@ -380,6 +393,7 @@ impl Solver {
             g.b = vec![DMat3::IDENTITY; n];
             g.l = vec![DMat3::ZERO; n];
             g.beta = vec![1.0; n];
+            g.jac = vec![1.0; n];
         }
         self.ghosts = g;
         self.update_ghost_kinematics();
@@ -408,11 +422,13 @@ impl Solver {
             .zip(g.v.par_iter_mut())
             .zip(g.n.par_iter_mut())
             .zip(g.beta.par_iter_mut())
+            .zip(g.jac.par_iter_mut())
             .enumerate()
-            .for_each(|(k, (((x, v), normal), beta))| {
+            .for_each(|(k, ((((x, v), normal), beta), jac))| {
                 let i = src[k] as usize;
                 let w = &walls[wall[k] as usize];
                 let pr = w.probe(p.x[i], t);
+                *jac = w.ghost_volume_ratio(p.x[i], &pr, t);
                 let n = pr.normal;
                 *x = domain.wrap(p.x[i] - n * (2.0 * pr.distance));
                 let vw = w.velocity(t);
@@ -698,6 +714,7 @@ impl Solver {
         self.b = vec![DMat3::IDENTITY; n];
         self.s = vec![Sym3::ZERO; n];
         self.drho = vec![0.0; n];
+        self.shift = vec![DVec3::ZERO; n];
         self.wall_force = vec![DVec3::ZERO; n * self.walls.len()];
         for (w, fs) in self.walls.iter_mut().zip(&snap.wall_force_state) {
             w.force_state = *fs;
@@ -758,15 +775,18 @@ impl Solver {
         let p = &mut self.particles;
         let (lists, domain, gl, gh) = (&self.lists, &self.domain, &self.ghost_lists, &self.ghosts);
         let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
+        let shifting = self.config.shifting > 0.0;
         p.l.par_iter_mut()
             .zip(self.b.par_iter_mut())
             .zip(self.drho.par_iter_mut())
+            .zip(self.shift.par_iter_mut())
             .enumerate()
-            .for_each(|(i, ((l, b), dr))| {
+            .for_each(|(i, (((l, b), dr), sh))| {
                 let (xi, vi, ri) = (x[i], v[i], rho[i]);
                 let mut g = DMat3::ZERO;
                 let mut mm = DMat3::ZERO;
                 let mut diff = 0.0;
+                let mut grad_c = DVec3::ZERO;
                 for &j in lists.of(i) {
                     let j = j as usize;
                     let r = domain.separation(xi, x[j]);
@@ -779,6 +799,7 @@ impl Solver {
                     let vol = m[j] / rho[j];
                     g += outer((v[j] - vi) * vol, grad);
                     mm += outer(r * -vol, grad);
+                    grad_c += grad * vol;
                     // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
                     diff -= vol * (rho[j] - ri) * f;
                 }
@@ -792,9 +813,10 @@ impl Solver {
                         }
                         let src = gh.src[k] as usize;
                         let grad = r * K::f(r2.sqrt(), h);
-                        let vol = m[src] / rho[src];
+                        let vol = m[src] * gh.jac[k] / rho[src];
                         g += outer((gh.v[k] - vi) * vol, grad);
                         mm += outer(r * -vol, grad);
+                        grad_c += grad * vol;
                     }
                 }
                 let det = mm.determinant();
@@ -806,6 +828,13 @@ impl Solver {
                 *l = g * minv;
                 *b = minv.transpose();
                 *dr = dcoef * diff;
+                // tr M = 3 in a complete neighbourhood; a free surface lowers it. Shifting there
+                // would pull particles off the surface, so only full neighbourhoods shift.
+                *sh = if shifting && mm.x_axis.x + mm.y_axis.y + mm.z_axis.z > SHIFT_TRACE {
+                    -grad_c
+                } else {
+                    DVec3::ZERO
+                };
             });
         self.stage.gradient += t0.elapsed().as_secs_f64();
     }
@@ -897,12 +926,13 @@ impl Solver {
                     let fr = K::f(r2.sqrt(), h);
                     let gt = (bi + gh.b[k]) * (0.5 * (r * fr));
                     // The same pair terms as between fluid particles (the ghost carries its
-                    // source's mass, density and λ_max).
-                    let mut term = (si + gh.s[k]).mul_vec(gt) * m[src];
+                    // source's density and λ_max, and its mass times the mirror Jacobian).
+                    let mg = m[src] * gh.jac[k];
+                    let mut term = (si + gh.s[k]).mul_vec(gt) * mg;
                     if c_hg > 0.0 {
                         let resid = (gh.v[k] - v[i]) + (lgrad[i] + gh.l[k]) * (r * 0.5);
                         let mu = 0.25 * c_hg * (lam[i] + lam[src]);
-                        term += hourglass_term(resid, mu, m[src], rho[i], rho[src], fr);
+                        term += hourglass_term(resid, mu, mg, rho[i], rho[src], fr);
                     }
                     // Force on particle i from the ghost; the wall takes the opposite.
                     f[gh.wall[k] as usize] -= term * m[i];
@@ -951,13 +981,15 @@ impl Solver {
     fn integrate(&mut self, dt: f64) {
         let t0 = Instant::now();
         let domain = self.domain;
+        let ah = self.config.shifting * self.config.h;
         let p = &mut self.particles;
         p.v.par_iter_mut()
             .zip(p.x.par_iter_mut())
             .zip(p.a.par_iter())
-            .for_each(|((v, x), a)| {
+            .zip(self.shift.par_iter())
+            .for_each(|(((v, x), a), sh)| {
                 *v += *a * dt;
-                *x = domain.wrap(*x + *v * dt);
+                *x = domain.wrap(*x + *v * dt + *sh * (ah * v.length() * dt));
             });
         self.stage.integrate += t0.elapsed().as_secs_f64();
     }

@@ -38,21 +38,36 @@ pub enum Geometry {
     Mesh(Box<TriMesh>),
     /// A solid of revolution about the local z axis: a closed polygon in (r, z) with r ≥ 0, its
     /// edges on the axis excluded from the surface. The disk-cavity builder makes one.
-    Revolved(Vec<[f64; 2]>),
+    Revolved {
+        profile: Vec<[f64; 2]>,
+        /// A rounded convex edge of the solid: the arc's centre (r, z) and radius, m.
+        fillet: Option<([f64; 2], f64)>,
+    },
 }
 
 /// The profile of a center-gated disk mold (fluid inside), revolved about z: a cavity of
 /// radius `radius` and thickness `gap` on z = 0, and a reservoir of radius `gate` and height
-/// `reservoir` above its centre (m).
-pub fn disk_cavity(radius: f64, gap: f64, gate: f64, reservoir: f64) -> Geometry {
-    Geometry::Revolved(vec![
-        [0.0, 0.0],
-        [radius, 0.0],
-        [radius, gap],
-        [gate, gap],
-        [gate, gap + reservoir],
-        [0.0, gap + reservoir],
-    ])
+/// `reservoir` above its centre (m). The mold's convex edge where the reservoir wall meets the
+/// cavity lid is rounded with radius `fillet` (m; 0 keeps it sharp), as 16 straight segments.
+pub fn disk_cavity(radius: f64, gap: f64, gate: f64, reservoir: f64, fillet: f64) -> Geometry {
+    let mut p = vec![[0.0, 0.0], [radius, 0.0], [radius, gap]];
+    if fillet > 0.0 {
+        // Quarter circle about (gate + f, gap + f) from (gate + f, gap) to (gate, gap + f).
+        for k in 0..=16 {
+            let a = std::f64::consts::FRAC_PI_2 * k as f64 / 16.0;
+            p.push([
+                gate + fillet - fillet * a.sin(),
+                gap + fillet - fillet * a.cos(),
+            ]);
+        }
+    } else {
+        p.push([gate, gap]);
+    }
+    p.extend([[gate, gap + reservoir], [0.0, gap + reservoir]]);
+    Geometry::Revolved {
+        profile: p,
+        fillet: (fillet > 0.0).then_some(([gate + fillet, gap + fillet], fillet)),
+    }
 }
 
 /// Closest point on segment ab to p (2-D).
@@ -222,8 +237,8 @@ impl Wall {
     /// For a disk-cavity wall: (cavity radius, gap, gate radius, the cavity floor's centre), m.
     pub fn disk_cavity(&self) -> Option<(f64, f64, f64, DVec3)> {
         match &self.geometry {
-            Geometry::Revolved(p) if p.len() == 6 => {
-                Some((p[1][0], p[2][1], p[3][0], self.position))
+            Geometry::Revolved { profile: p, .. } if p.len() >= 6 => {
+                Some((p[1][0], p[2][1], p[p.len() - 2][0], self.position))
             }
             _ => None,
         }
@@ -296,7 +311,7 @@ impl Wall {
             Geometry::Cuboid(s) => s.project_local_point(p, false),
             Geometry::Cylinder(s) => s.project_local_point(p, false),
             Geometry::Mesh(s) => s.project_local_point(p, false),
-            Geometry::Revolved(poly) => return project_revolved(poly, p),
+            Geometry::Revolved { profile, .. } => return project_revolved(profile, p),
         };
         (proj.point, proj.is_inside)
     }
@@ -334,6 +349,42 @@ impl Wall {
         }
     }
 
+    /// Volume of the mirror ghost of the particle at `x` (probe `pr`) per unit volume of the
+    /// particle: the Jacobian of the mirror map x → x − 2dn, Π_k (1 − κ_k d)/(1 + κ_k d) over
+    /// the surface's principal curvatures κ_k (positive where the solid is convex), clipped at
+    /// 0. Without it, mirror ghosts crowd into a convex solid and thin out in a concave one.
+    /// Revolved profiles use the exact hoop ratio r_ghost/r_particle and the fillet's
+    /// curvature; other shapes return 1 (flat faces are exact).
+    pub fn ghost_volume_ratio(&self, x: DVec3, pr: &Probe, t: f64) -> f64 {
+        let Geometry::Revolved { fillet, .. } = &self.geometry else {
+            return 1.0;
+        };
+        let pose = self.pose(t);
+        let local = pose.inverse_transform_point(x);
+        let n = pose.rotation.inverse() * pr.normal;
+        let d = pr.distance;
+        let ghost = local - n * (2.0 * d);
+        let r_src = local.truncate().length();
+        let r_ghost = ghost.truncate().length();
+        let hoop = if r_src > 1e-12 * (1.0 + d.abs()) {
+            r_ghost / r_src
+        } else {
+            1.0
+        };
+        let mut profile = 1.0;
+        if let Some((c, f)) = fillet {
+            let surf = pose.inverse_transform_point(pr.point);
+            let (rs, zs) = (surf.truncate().length(), surf.z);
+            let on_arc = rs <= c[0] + 1e-12
+                && zs <= c[1] + 1e-12
+                && ((rs - c[0]).hypot(zs - c[1]) - f).abs() < 0.05 * f;
+            if on_arc {
+                profile = ((f - d) / (f + d)).max(0.0);
+            }
+        }
+        (hoop * profile).max(0.0)
+    }
+
     fn sd_local(&self, p: DVec3) -> f64 {
         let (surf, inside) = self.project_local(p);
         let d = (p - surf).length();
@@ -360,7 +411,9 @@ impl Wall {
             Geometry::Cylinder(s) => s.cast_local_ray(&ray, 1.0, false),
             Geometry::Mesh(s) => s.cast_local_ray(&ray, 1.0, false),
             // A revolved profile is thick: a crossing shows as a change of side.
-            Geometry::Revolved(_) => return (self.sd_local(a) > 0.0) != (self.sd_local(b) > 0.0),
+            Geometry::Revolved { .. } => {
+                return (self.sd_local(a) > 0.0) != (self.sd_local(b) > 0.0)
+            }
         };
         hit.is_some_and(|toi| toi > 0.0 && toi < 1.0)
     }
