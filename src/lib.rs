@@ -11,6 +11,7 @@ pub mod material;
 pub mod output;
 pub mod scene;
 pub mod sph;
+pub mod study;
 pub mod walls;
 
 pub use error::{Error, Result};

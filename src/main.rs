@@ -70,6 +70,20 @@ enum Command {
         /// The run folder (holding history.csv and snapshots/).
         dir: PathBuf,
     },
+    /// Run a sweep over scene overrides and chart error against cost (study.csv, study.png).
+    Study {
+        /// The study file (TOML; see scenes/studies/).
+        study: PathBuf,
+        /// Output folder [default: runs/studies/NAME].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Worker threads [default: all cores].
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        /// Run only the first N points (in order, the last axis varying fastest).
+        #[arg(long, value_name = "N")]
+        max_points: Option<usize>,
+    },
     /// Convert a run's snapshots for other tools.
     Export {
         #[command(subcommand)]
@@ -290,6 +304,21 @@ fn run(cli: Cli) -> Result<()> {
                     println!("wrote {}", path.display());
                 }
             }
+            Ok(())
+        }
+        Command::Study {
+            study,
+            out,
+            threads,
+            max_points,
+        } => {
+            let out = out.unwrap_or_else(|| fibersph::study::default_out(&study));
+            fibersph::study::run(
+                &study,
+                &out,
+                threads.unwrap_or(0),
+                max_points.unwrap_or(usize::MAX),
+            )?;
             Ok(())
         }
         Command::Report { dir } => {

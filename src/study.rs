@@ -1,0 +1,451 @@
+//! `fibersph study STUDY.toml`: a sweep (cartesian product) over scene overrides of a scene
+//! whose metric has a known answer. Each point records its cost (wall seconds, particle-steps,
+//! steps) and its error (a metric of summary.json that is the relative error against the
+//! scene's reference). The study writes `study.csv`, a log–log chart of error against cost
+//! with the Pareto front, and names the cheapest setting that reaches the target error.
+//!
+//! ```toml
+//! scene = "shear-wave"            # built-in name or a path relative to the study file
+//! metric = "decay_rate_error"     # a key of summary.json `metrics`
+//! target_error = 0.01             # |error| wanted (default 0.01)
+//! set = ["time.end=3e-4"]         # overrides applied to every point (optional)
+//!
+//! [[axis]]                        # one axis: a key and its values ...
+//! name = "h_factor"
+//! key = "sph.h_factor"
+//! values = [1.3, 1.6]
+//!
+//! [[axis]]                        # ... or lists of overrides, for linked keys
+//! name = "resolution"
+//! labels = ["10/wavelength", "20/wavelength"]
+//! values = [["particles.dx=0.002", "geometry.max=[0.012, 0.012, 0.02]"], ["particles.dx=0.001"]]
+//! ```
+
+use crate::error::{Error, Result};
+use crate::output::plot::{register_font, FONT};
+use crate::output::write_atomic;
+use plotters::prelude::*;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StudyFile {
+    scene: String,
+    #[serde(default)]
+    description: Option<String>,
+    metric: String,
+    #[serde(default)]
+    target_error: Option<f64>,
+    #[serde(default)]
+    set: Vec<String>,
+    axis: Vec<AxisFile>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AxisFile {
+    name: String,
+    #[serde(default)]
+    key: Option<String>,
+    values: Vec<toml::Value>,
+    #[serde(default)]
+    labels: Option<Vec<String>>,
+}
+
+/// One axis after validation: labels and the overrides of each value.
+struct Axis {
+    name: String,
+    labels: Vec<String>,
+    sets: Vec<Vec<String>>,
+}
+
+/// The result of one point.
+#[derive(Debug, Clone)]
+pub struct Point {
+    pub labels: Vec<String>,
+    /// `Ok((signed error, wall seconds, particle-steps, steps))` or the failure.
+    pub outcome: std::result::Result<(f64, f64, f64, u64), String>,
+}
+
+/// What a study did.
+pub struct StudyOutcome {
+    pub axes: Vec<String>,
+    pub points: Vec<Point>,
+    pub target_error: f64,
+    /// Index of the cheapest point with |error| ≤ target.
+    pub recommended: Option<usize>,
+}
+
+fn parse(path: &Path) -> Result<(StudyFile, Vec<Axis>)> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let display = path.display().to_string();
+    let de = toml::Deserializer::parse(&text).map_err(|e| Error::Syntax {
+        source_name: display.clone(),
+        message: e.to_string(),
+    })?;
+    let file: StudyFile = serde_path_to_error::deserialize(de).map_err(|e| Error::Invalid {
+        path: e.path().to_string(),
+        message: e.inner().to_string(),
+    })?;
+    if file.axis.is_empty() {
+        return Err(Error::invalid("axis", "a study needs at least one [[axis]]"));
+    }
+    let target = file.target_error.unwrap_or(0.01);
+    if !(target > 0.0 && target.is_finite()) {
+        return Err(Error::range("target_error", target, "a number > 0"));
+    }
+    let mut axes = Vec::new();
+    for (k, a) in file.axis.iter().enumerate() {
+        let at = format!("axis[{k}]");
+        if a.values.is_empty() {
+            return Err(Error::invalid(format!("{at}.values"), "needs at least one value"));
+        }
+        let mut sets = Vec::new();
+        let mut labels = Vec::new();
+        for (j, v) in a.values.iter().enumerate() {
+            match (&a.key, v) {
+                (Some(key), v) if !v.is_array() => {
+                    sets.push(vec![format!("{key}={v}")]);
+                    labels.push(match v {
+                        toml::Value::String(s) => s.clone(),
+                        other => other.to_string(),
+                    });
+                }
+                (None, toml::Value::Array(list)) => {
+                    let mut s = Vec::new();
+                    for item in list {
+                        match item {
+                            toml::Value::String(o) => s.push(o.clone()),
+                            _ => {
+                                return Err(Error::invalid(
+                                    format!("{at}.values[{j}]"),
+                                    "without `key`, each value is a list of \"KEY=VALUE\" overrides",
+                                ))
+                            }
+                        }
+                    }
+                    labels.push(s.join(" "));
+                    sets.push(s);
+                }
+                _ => {
+                    return Err(Error::invalid(
+                        format!("{at}.values[{j}]"),
+                        "with `key`, each value is a scalar; without it, a list of \"KEY=VALUE\" overrides",
+                    ))
+                }
+            }
+        }
+        if let Some(l) = &a.labels {
+            if l.len() != sets.len() {
+                return Err(Error::invalid(
+                    format!("{at}.labels"),
+                    format!("has {} labels for {} values", l.len(), sets.len()),
+                ));
+            }
+            labels = l.clone();
+        }
+        axes.push(Axis {
+            name: a.name.clone(),
+            labels,
+            sets,
+        });
+    }
+    Ok((file, axes))
+}
+
+/// Runs the study at `path`, at most `max_points` points (in order, the first axis varying
+/// slowest), writing into `out`.
+pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result<StudyOutcome> {
+    let (file, axes) = parse(path)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let scene_ref = if crate::scene::builtin::find(&file.scene).is_some() {
+        file.scene.clone()
+    } else {
+        base.join(&file.scene).to_string_lossy().into_owned()
+    };
+    // Validate every point's scene before running any.
+    let mut combos: Vec<Vec<usize>> = vec![Vec::new()];
+    for a in &axes {
+        combos = combos
+            .into_iter()
+            .flat_map(|c| {
+                (0..a.sets.len()).map(move |j| {
+                    let mut c = c.clone();
+                    c.push(j);
+                    c
+                })
+            })
+            .collect();
+    }
+    combos.truncate(max_points.max(1));
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let target = file.target_error.unwrap_or(0.01);
+    println!(
+        "study {}: {} points of `{}`, metric `{}`{}",
+        path.display(),
+        combos.len(),
+        file.scene,
+        file.metric,
+        file.description
+            .as_ref()
+            .map(|d| format!(" — {d}"))
+            .unwrap_or_default()
+    );
+    let mut points = Vec::new();
+    for (n, c) in combos.iter().enumerate() {
+        let mut sets = file.set.clone();
+        let mut labels = Vec::new();
+        for (a, &j) in axes.iter().zip(c) {
+            sets.extend(a.sets[j].iter().cloned());
+            labels.push(a.labels[j].clone());
+        }
+        let started = Instant::now();
+        let outcome = (|| -> std::result::Result<(f64, f64, f64, u64), String> {
+            let scene = crate::scene::load(&scene_ref, &sets).map_err(|e| e.to_string())?;
+            let o = crate::sph::run::run(
+                &scene,
+                &crate::sph::run::RunOptions {
+                    out: None,
+                    quiet: true,
+                    threads,
+                    restart: None,
+                },
+            )
+            .map_err(|e| e.to_string())?;
+            let err = o.summary["metrics"][file.metric.as_str()]
+                .as_f64()
+                .ok_or_else(|| format!("the run has no metric `{}`", file.metric))?;
+            let steps = o.summary["steps"].as_u64().unwrap_or(0);
+            let particles = o.summary["particles"].as_u64().unwrap_or(0);
+            Ok((
+                err,
+                started.elapsed().as_secs_f64(),
+                (particles * steps) as f64,
+                steps,
+            ))
+        })();
+        match &outcome {
+            Ok((e, w, _, s)) => println!(
+                "  [{}/{}] {}: error {:+.3e}, {:.1} s, {} steps",
+                n + 1,
+                combos.len(),
+                labels.join(", "),
+                e,
+                w,
+                s
+            ),
+            Err(why) => println!(
+                "  [{}/{}] {}: FAILED: {why}",
+                n + 1,
+                combos.len(),
+                labels.join(", ")
+            ),
+        }
+        points.push(Point { labels, outcome });
+    }
+    let recommended = points
+        .iter()
+        .enumerate()
+        .filter_map(|(k, p)| p.outcome.as_ref().ok().map(|o| (k, o)))
+        .filter(|(_, o)| o.0.abs() <= target)
+        .min_by(|a, b| a.1 .1.partial_cmp(&b.1 .1).unwrap_or(std::cmp::Ordering::Equal))
+        .map(|(k, _)| k);
+    let outcome = StudyOutcome {
+        axes: axes.iter().map(|a| a.name.clone()).collect(),
+        points,
+        target_error: target,
+        recommended,
+    };
+    write_csv(&out.join("study.csv"), &outcome)?;
+    chart(&out.join("study.png"), &file, &outcome)?;
+    match recommended {
+        Some(k) => {
+            let p = &outcome.points[k];
+            let (e, w, _, _) = p.outcome.clone().expect("recommended points succeeded");
+            println!(
+                "recommended for |error| <= {target}: {} (error {e:+.3e}, {w:.1} s)",
+                outcome
+                    .axes
+                    .iter()
+                    .zip(&p.labels)
+                    .map(|(a, l)| format!("{a} = {l}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        None => println!("no point reached |error| <= {target}"),
+    }
+    println!(
+        "wrote {} and {}",
+        out.join("study.csv").display(),
+        out.join("study.png").display()
+    );
+    Ok(outcome)
+}
+
+/// The points on the Pareto front (no other point is both cheaper and more accurate), by cost.
+pub fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..points.len()).collect();
+    order.sort_by(|&a, &b| {
+        points[a]
+            .0
+            .partial_cmp(&points[b].0)
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let mut best = f64::INFINITY;
+    let mut front = Vec::new();
+    for k in order {
+        if points[k].1 < best {
+            best = points[k].1;
+            front.push(k);
+        }
+    }
+    front
+}
+
+fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut header: Vec<String> = o.axes.clone();
+    header.extend(
+        [
+            "status",
+            "error",
+            "abs_error",
+            "wall_seconds",
+            "particle_steps",
+            "steps",
+            "reason",
+        ]
+        .map(String::from),
+    );
+    let io = |e: csv::Error| Error::Usage(format!("{}: {e}", path.display()));
+    w.write_record(&header).map_err(io)?;
+    for p in &o.points {
+        let mut rec = p.labels.clone();
+        match &p.outcome {
+            Ok((e, s, ps, n)) => rec.extend([
+                "ok".to_string(),
+                format!("{e:.9e}"),
+                format!("{:.9e}", e.abs()),
+                format!("{s:.3}"),
+                format!("{ps:.0}"),
+                n.to_string(),
+                String::new(),
+            ]),
+            Err(why) => rec.extend([
+                "failed".to_string(),
+                String::new(),
+                String::new(),
+                String::new(),
+                String::new(),
+                String::new(),
+                why.clone(),
+            ]),
+        }
+        w.write_record(&rec).map_err(io)?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
+    write_atomic(path, |f| f.write_all(&bytes))
+}
+
+/// Log–log chart of |error| against wall seconds, the Pareto front joined.
+fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
+    register_font();
+    let err = |e: String| Error::Plot {
+        path: path.to_path_buf(),
+        message: e,
+    };
+    let ok: Vec<(usize, (f64, f64))> = o
+        .points
+        .iter()
+        .enumerate()
+        .filter_map(|(k, p)| p.outcome.as_ref().ok().map(|r| (k, (r.1, r.0.abs().max(1e-16)))))
+        .collect();
+    let tmp = crate::output::temp_path(path).with_extension("png");
+    {
+        let root = BitMapBackend::new(&tmp, (960, 680)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+        let xs = ok.iter().map(|p| p.1 .0);
+        let ys = ok.iter().map(|p| p.1 .1).chain([o.target_error]);
+        let (x0, x1) = xs.fold((f64::INFINITY, 0.0f64), |a, x| (a.0.min(x), a.1.max(x)));
+        let (y0, y1) = ys.fold((f64::INFINITY, 0.0f64), |a, y| (a.0.min(y), a.1.max(y)));
+        let (x0, x1) = if x0.is_finite() {
+            (x0 / 1.5, x1 * 1.5)
+        } else {
+            (0.1, 10.0)
+        };
+        let (y0, y1) = if y0.is_finite() {
+            (y0 / 2.0, y1 * 2.0)
+        } else {
+            (1e-3, 1.0)
+        };
+        let mut c = ChartBuilder::on(&root)
+            .margin(20)
+            .caption(
+                format!("{}: |{}| against cost", file.scene, file.metric),
+                (FONT, 22),
+            )
+            .x_label_area_size(50)
+            .y_label_area_size(80)
+            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+            .map_err(|e| err(e.to_string()))?;
+        c.configure_mesh()
+            .x_desc("wall time per run (s, this machine)")
+            .y_desc(format!("|{}| (1)", file.metric))
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        let blue = RGBColor(0, 70, 200);
+        let red = RGBColor(200, 30, 30);
+        c.draw_series(ok.iter().map(|p| Circle::new(p.1, 5, blue.filled())))
+            .map_err(|e| err(e.to_string()))?
+            .label("study points")
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, blue.filled()));
+        let pts: Vec<(f64, f64)> = ok.iter().map(|p| p.1).collect();
+        let front: Vec<(f64, f64)> = pareto(&pts).into_iter().map(|k| pts[k]).collect();
+        c.draw_series(LineSeries::new(front.clone(), red.stroke_width(2)))
+            .map_err(|e| err(e.to_string()))?
+            .label("Pareto front")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
+        c.draw_series(front.iter().map(|p| Circle::new(*p, 7, red.stroke_width(2))))
+            .map_err(|e| err(e.to_string()))?;
+        c.draw_series(LineSeries::new(
+            vec![(x0, o.target_error), (x1, o.target_error)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(|e| err(e.to_string()))?
+        .label(format!("target |error| = {}", o.target_error))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+        for (k, p) in &ok {
+            c.draw_series(std::iter::once(Text::new(
+                o.points[*k].labels.join(", "),
+                (p.0 * 1.08, p.1),
+                (FONT, 12).into_font(),
+            )))
+            .map_err(|e| err(e.to_string()))?;
+        }
+        c.configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FONT, 15))
+            .draw()
+            .map_err(|e| err(e.to_string()))?;
+        root.present().map_err(|e| err(e.to_string()))?;
+    }
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// The default output folder of a study: `runs/studies/NAME`.
+pub fn default_out(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "study".into());
+    PathBuf::from("runs").join("studies").join(stem)
+}

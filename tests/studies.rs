@@ -1,0 +1,96 @@
+//! `fibersph study`: the sweep, its records, its chart, and the shipped studies' quick versions
+//! (the first two points of each; the full studies and their timings are in the README).
+
+use fibersph::study;
+use std::path::Path;
+
+fn run_quick(file: &str, points: usize) -> (tempfile::TempDir, study::StudyOutcome) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
+    let o = study::run(&path, dir.path(), 0, points).unwrap_or_else(|e| panic!("{file}: {e}"));
+    (dir, o)
+}
+
+fn rows(dir: &Path) -> Vec<csv::StringRecord> {
+    let mut r = csv::Reader::from_path(dir.join("study.csv")).unwrap();
+    r.records().map(|x| x.unwrap()).collect()
+}
+
+#[test]
+fn the_pareto_front_keeps_the_points_no_other_point_beats_on_both() {
+    // (cost, error)
+    let pts = [(1.0, 0.5), (2.0, 0.6), (3.0, 0.1), (4.0, 0.2), (5.0, 0.01)];
+    assert_eq!(study::pareto(&pts), vec![0, 2, 4]);
+}
+
+#[test]
+fn shipped_studies_run_their_quick_versions() {
+    for (file, metric_is_relative) in [
+        ("scenes/studies/shear-wave.toml", true),
+        ("scenes/studies/squeeze.toml", true),
+        ("scenes/studies/disk.toml", true),
+    ] {
+        let (dir, o) = run_quick(file, 2);
+        assert_eq!(o.points.len(), 2, "{file}");
+        for p in &o.points {
+            let (e, wall, psteps, steps) = p
+                .outcome
+                .clone()
+                .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
+            assert!(e.is_finite() && wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
+            // A relative error of a converged scene is small but not zero.
+            assert!(metric_is_relative && e.abs() < 0.5, "{file}: error {e}");
+        }
+        let r = rows(dir.path());
+        assert_eq!(r.len(), 2);
+        assert!(r.iter().all(|x| x.iter().any(|f| f == "ok")));
+        let png = std::fs::read(dir.path().join("study.png")).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+}
+
+#[test]
+fn a_failed_point_is_recorded_with_its_reason_and_the_study_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("s.toml");
+    std::fs::write(
+        &file,
+        r#"
+scene = "at-rest"
+metric = "max_speed_over_sound_speed"
+target_error = 1e-6
+set = ["time.end=1e-5"]
+[[axis]]
+name = "bulk modulus"
+key = "material.bulk_modulus"
+values = [-1.0, 1.0e6]
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = study::run(&file, &out, 0, usize::MAX).unwrap();
+    let why = o.points[0].outcome.clone().unwrap_err();
+    assert!(why.contains("material.bulk_modulus"), "{why}");
+    let (e, ..) = o.points[1].outcome.clone().unwrap();
+    assert!(e.abs() <= 1e-6);
+    assert_eq!(o.recommended, Some(1));
+    let r = rows(&out);
+    assert_eq!(&r[0][1], "failed");
+    assert!(r[0][7].contains("material.bulk_modulus"));
+}
+
+#[test]
+fn bad_study_files_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    for (text, expect) in [
+        ("scene = \"at-rest\"\nmetric = \"x\"\ncolour = 1\n[[axis]]\nname = \"a\"\nkey = \"time.end\"\nvalues = [1.0]\n", "colour"),
+        ("scene = \"at-rest\"\n[[axis]]\nname = \"a\"\nkey = \"time.end\"\nvalues = [1.0]\n", "metric"),
+        ("scene = \"at-rest\"\nmetric = \"x\"\naxis = []\n", "at least one [[axis]]"),
+        ("scene = \"at-rest\"\nmetric = \"x\"\n[[axis]]\nname = \"a\"\nvalues = [1.0]\n", "axis[0].values[0]"),
+    ] {
+        let file = dir.path().join("bad.toml");
+        std::fs::write(&file, text).unwrap();
+        let e = study::run(&file, &dir.path().join("o"), 0, 1).err().expect("an error");
+        assert!(e.to_string().contains(expect), "{e}");
+    }
+}
