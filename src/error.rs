@@ -61,6 +61,10 @@ pub enum Error {
     #[error("snapshot {}: {message}", path.display())]
     Snapshot { path: PathBuf, message: String },
 
+    /// A run that went beyond one of the scene's `[limits]` with `action = "error"`.
+    #[error("{0}")]
+    Limit(String),
+
     /// A failure while drawing a chart.
     #[error("plot {}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
@@ -96,7 +100,7 @@ impl Error {
     /// Process exit code: 2 for bad input, 1 for failures during a run.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Error::Io { .. } | Error::Diverged { .. } | Error::Plot { .. } => 1,
+            Error::Io { .. } | Error::Diverged { .. } | Error::Plot { .. } | Error::Limit(_) => 1,
             _ => 2,
         }
     }

@@ -90,7 +90,10 @@ fn parse(path: &Path) -> Result<(StudyFile, Vec<Axis>)> {
         message: e.inner().to_string(),
     })?;
     if file.axis.is_empty() {
-        return Err(Error::invalid("axis", "a study needs at least one [[axis]]"));
+        return Err(Error::invalid(
+            "axis",
+            "a study needs at least one [[axis]]",
+        ));
     }
     let target = file.target_error.unwrap_or(0.01);
     if !(target > 0.0 && target.is_finite()) {
@@ -100,7 +103,10 @@ fn parse(path: &Path) -> Result<(StudyFile, Vec<Axis>)> {
     for (k, a) in file.axis.iter().enumerate() {
         let at = format!("axis[{k}]");
         if a.values.is_empty() {
-            return Err(Error::invalid(format!("{at}.values"), "needs at least one value"));
+            return Err(Error::invalid(
+                format!("{at}.values"),
+                "needs at least one value",
+            ));
         }
         let mut sets = Vec::new();
         let mut labels = Vec::new();
@@ -250,7 +256,11 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
         .enumerate()
         .filter_map(|(k, p)| p.outcome.as_ref().ok().map(|o| (k, o)))
         .filter(|(_, o)| o.0.abs() <= target)
-        .min_by(|a, b| a.1 .1.partial_cmp(&b.1 .1).unwrap_or(std::cmp::Ordering::Equal))
+        .min_by(|a, b| {
+            a.1 .1
+                .partial_cmp(&b.1 .1)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
         .map(|(k, _)| k);
     let outcome = StudyOutcome {
         axes: axes.iter().map(|a| a.name.clone()).collect(),
@@ -363,7 +373,12 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
         .points
         .iter()
         .enumerate()
-        .filter_map(|(k, p)| p.outcome.as_ref().ok().map(|r| (k, (r.1, r.0.abs().max(1e-16)))))
+        .filter_map(|(k, p)| {
+            p.outcome
+                .as_ref()
+                .ok()
+                .map(|r| (k, (r.1, r.0.abs().max(1e-16))))
+        })
         .collect();
     let tmp = crate::output::temp_path(path).with_extension("png");
     {
@@ -412,8 +427,12 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
             .map_err(|e| err(e.to_string()))?
             .label("Pareto front")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
-        c.draw_series(front.iter().map(|p| Circle::new(*p, 7, red.stroke_width(2))))
-            .map_err(|e| err(e.to_string()))?;
+        c.draw_series(
+            front
+                .iter()
+                .map(|p| Circle::new(*p, 7, red.stroke_width(2))),
+        )
+        .map_err(|e| err(e.to_string()))?;
         c.draw_series(LineSeries::new(
             vec![(x0, o.target_error), (x1, o.target_error)],
             BLACK.stroke_width(1),

@@ -37,7 +37,10 @@ fn shipped_studies_run_their_quick_versions() {
                 .outcome
                 .clone()
                 .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
-            assert!(e.is_finite() && wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
+            assert!(
+                e.is_finite() && wall > 0.0 && psteps > 0.0 && steps > 0,
+                "{file}"
+            );
             // A relative error of a converged scene is small but not zero.
             assert!(metric_is_relative && e.abs() < 0.5, "{file}: error {e}");
         }

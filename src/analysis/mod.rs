@@ -668,6 +668,9 @@ pub fn metrics(
         }
     }
     m.insert("leaks".into(), json!(solver.leaks));
+    let (dmin, spread) = solver.arrangement();
+    m.insert("min_pair_distance_over_dx".into(), json!(dmin));
+    m.insert("neighbor_count_spread".into(), json!(spread));
     let c = solver.sound_speed();
     let vmax = solver
         .particles

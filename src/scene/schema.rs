@@ -52,6 +52,35 @@ pub struct SceneFile {
     /// `particles.seed_count` particles, the seed paper's model size.
     #[serde(default)]
     pub resolution: Option<Resolution>,
+    /// `[limits]`: what a run tolerates before it warns or fails.
+    #[serde(default)]
+    pub limits: Option<LimitsFile>,
+}
+
+/// `[limits]`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsFile {
+    /// Largest |volume error| (default 0.05).
+    #[serde(default)]
+    pub volume_error: Option<f64>,
+    /// Largest kinetic energy / viscous work in a mass-scaled run (default 1).
+    #[serde(default)]
+    pub kinetic_to_viscous: Option<f64>,
+    /// Most leaked particles (default 0).
+    #[serde(default)]
+    pub leaks: Option<i64>,
+    /// `"warn"` (default) or `"error"`: what a run does beyond a limit.
+    #[serde(default)]
+    pub action: Option<LimitAction>,
+}
+
+/// What a run does beyond a limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LimitAction {
+    Warn,
+    Error,
 }
 
 /// Resolution presets.

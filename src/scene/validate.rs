@@ -15,6 +15,19 @@ use glam::{DMat3, DVec3};
 /// The most increments one element run may take (the run keeps every row in memory).
 pub const MAX_ELEMENT_STEPS: i64 = 10_000_000;
 
+/// What a particle run tolerates before it warns (or, with `error`, fails).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Largest |volume error|.
+    pub volume_error: f64,
+    /// Largest kinetic energy / viscous work in a mass-scaled run.
+    pub kinetic_to_viscous: f64,
+    /// Most leaked particles.
+    pub leaks: i64,
+    /// Fail instead of warning.
+    pub error: bool,
+}
+
 /// Default hourglass-control coefficient (see `crate::sph::solver`).
 pub const DEFAULT_HOURGLASS: f64 = 0.1;
 
@@ -138,6 +151,8 @@ pub struct SphSetup {
     pub end: f64,
     pub initial: Initial,
     pub history_rows: usize,
+    /// What the run tolerates.
+    pub limits: Limits,
     /// Simulated time between snapshots, s (0: only the last).
     pub snapshot_interval: f64,
     pub walls: Vec<crate::walls::Wall>,
@@ -184,6 +199,7 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                 ("reference", file.reference.is_some()),
                 ("squeeze", file.squeeze.is_some()),
                 ("resolution", file.resolution.is_some()),
+                ("limits", file.limits.is_some()),
             ] {
                 if present {
                     return Err(Error::invalid(key, "is only for kind = \"sph\" scenes"));
@@ -1199,6 +1215,31 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             "1 <= history_rows <= 1e6",
         ));
     }
+    let lf = file.limits.clone();
+    let limits = Limits {
+        volume_error: lf.as_ref().and_then(|l| l.volume_error).unwrap_or(0.05),
+        kinetic_to_viscous: lf
+            .as_ref()
+            .and_then(|l| l.kinetic_to_viscous)
+            .unwrap_or(1.0),
+        leaks: lf.as_ref().and_then(|l| l.leaks).unwrap_or(0),
+        error: lf.as_ref().and_then(|l| l.action) == Some(schema::LimitAction::Error),
+    };
+    for (key, v) in [
+        ("limits.volume_error", limits.volume_error),
+        ("limits.kinetic_to_viscous", limits.kinetic_to_viscous),
+    ] {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(Error::range(key, v, "a number > 0"));
+        }
+    }
+    if limits.leaks < 0 {
+        return Err(Error::range(
+            "limits.leaks",
+            limits.leaks as f64,
+            "a whole number >= 0",
+        ));
+    }
     let snapshot_interval = file
         .output
         .as_ref()
@@ -1274,6 +1315,7 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         end,
         initial,
         history_rows: history_rows as usize,
+        limits,
         snapshot_interval,
     })
 }

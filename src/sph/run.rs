@@ -26,13 +26,6 @@ pub struct RunOptions {
     pub restart: Option<PathBuf>,
 }
 
-/// |volume error| above which a run warns (once): the penalty bulk modulus is too low.
-pub const VOLUME_ERROR_WARN: f64 = 0.05;
-
-/// Kinetic energy over viscous work above which a mass-scaled run warns: the scaled inertia
-/// is no longer negligible (DESIGN §6).
-pub const INERTIA_WARN: f64 = 0.1;
-
 /// Names of the binding limits, indexed by their code in the snapshot history.
 const BINDINGS: [&str; 4] = ["acoustic", "viscous", "force", "fixed"];
 
@@ -366,20 +359,32 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         let last = solver.time >= end * (1.0 - 1e-12);
         if solver.step % every == 0 || last {
             let r = row(&solver, &setup, info.dt, info.binding);
-            if !volume_warned && r.volume_error.abs() > VOLUME_ERROR_WARN {
+            let over = r.volume_error.abs() > setup.limits.volume_error;
+            let text = format!(
+                "volume error {:.2}% at t = {:e} s (step {}) exceeds limits.volume_error = {}%: the penalty bulk modulus is low for this stress level (raise material.bulk_modulus)",
+                100.0 * r.volume_error,
+                r.time,
+                r.step,
+                100.0 * setup.limits.volume_error
+            );
+            history.push(r);
+            if over && setup.limits.error {
+                if let Some(b) = &bar {
+                    b.abandon();
+                }
+                if let Some(dir) = &opts.out {
+                    let names: Vec<String> = solver.walls.iter().map(|w| w.name.clone()).collect();
+                    write_history(&dir.join("history.csv"), &columns, &names, &history)?;
+                }
+                return Err(Error::Limit(text));
+            }
+            if over && !volume_warned {
                 volume_warned = true;
-                let text = format!(
-                    "warning: volume error {:.2}% at t = {:e} s exceeds {}%: the penalty bulk modulus is low for this stress level (raise material.bulk_modulus)",
-                    100.0 * r.volume_error,
-                    r.time,
-                    100.0 * VOLUME_ERROR_WARN
-                );
                 match &bar {
-                    Some(b) => b.suspend(|| eprintln!("{text}")),
-                    None => eprintln!("{text}"),
+                    Some(b) => b.suspend(|| eprintln!("warning: {text}")),
+                    None => eprintln!("warning: {text}"),
                 }
             }
-            history.push(r);
         }
         if let Some(dir) = &opts.out {
             if last || (interval > 0.0 && solver.time >= next_index as f64 * interval) {
@@ -448,11 +453,23 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     }
     metrics.insert("viscous_work".into(), json!(work));
     metrics.insert("kinetic_to_viscous".into(), json!(ratio));
-    if ratio > INERTIA_WARN && solver.config.mass_scaling > 1.0 {
-        eprintln!(
-            "warning: kinetic energy / viscous work = {ratio:.3} exceeds {INERTIA_WARN}: inertia is not negligible with time.mass_scaling = {} (lower it)",
-            solver.config.mass_scaling
-        );
+    let mut beyond = Vec::new();
+    if ratio > setup.limits.kinetic_to_viscous && solver.config.mass_scaling > 1.0 {
+        beyond.push(format!(
+            "kinetic energy / viscous work = {ratio:.3} exceeds limits.kinetic_to_viscous = {}: the scaled inertia is not negligible with time.mass_scaling = {} (lower it)",
+            setup.limits.kinetic_to_viscous, solver.config.mass_scaling
+        ));
+    }
+    if solver.leaks as i64 > setup.limits.leaks {
+        beyond.push(format!(
+            "{} particles were found outside the mold or inside a tool (limits.leaks = {}): a tool moves too fast for the contact (lower its speed or refine particles.dx)",
+            solver.leaks, setup.limits.leaks
+        ));
+    }
+    if !setup.limits.error {
+        for b in &beyond {
+            eprintln!("warning: {b}");
+        }
     }
     let binding = binding_counts
         .iter()
@@ -496,6 +513,9 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         write_history(&dir.join("history.csv"), &columns, &names, &history)?;
         let text = serde_json::to_string_pretty(&summary).expect("a JSON value serialises");
         write_atomic(&dir.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
+    }
+    if setup.limits.error && !beyond.is_empty() {
+        return Err(Error::Limit(beyond.join("; ")));
     }
     if !opts.quiet {
         println!(

@@ -1032,6 +1032,47 @@ impl Solver {
     }
 
     /// Mean number of neighbours inside the kernel support (excluding the particle itself).
+    /// Particle-arrangement diagnostics for pairing and voids: (smallest pair distance / dx,
+    /// relative spread std/mean of the neighbour counts within 2h over the particles whose
+    /// neighbourhood is complete, tr M > 2.7). Pairing shows as a small first value; clumps and
+    /// voids as a large second one.
+    pub fn arrangement(&self) -> (f64, f64) {
+        let h2 = (2.0 * self.config.h).powi(2);
+        let p = &self.particles;
+        let per: Vec<(f64, Option<usize>)> = (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut dmin = f64::INFINITY;
+                let mut count = 0usize;
+                for &j in self.lists.of(i) {
+                    let d2 = self
+                        .domain
+                        .separation(p.x[i], p.x[j as usize])
+                        .length_squared();
+                    dmin = dmin.min(d2);
+                    if d2 < h2 {
+                        count += 1;
+                    }
+                }
+                let full = self.b[i].determinant() > 0.0 && {
+                    // B = M⁻ᵀ: tr M from the inverse.
+                    let m = self.b[i].transpose().inverse();
+                    m.x_axis.x + m.y_axis.y + m.z_axis.z > SHIFT_TRACE
+                };
+                (dmin.sqrt(), full.then_some(count))
+            })
+            .collect();
+        let dmin = per.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
+        let counts: Vec<f64> = per.iter().filter_map(|x| x.1).map(|c| c as f64).collect();
+        let n = counts.len().max(1) as f64;
+        let mean = counts.iter().sum::<f64>() / n;
+        let var = counts.iter().map(|c| (c - mean).powi(2)).sum::<f64>() / n;
+        (
+            dmin / self.config.dx,
+            if mean > 0.0 { var.sqrt() / mean } else { 0.0 },
+        )
+    }
+
     pub fn neighbors_in_support(&self) -> f64 {
         let r2 = (2.0 * self.config.h).powi(2);
         let p = &self.particles;

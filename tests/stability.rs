@@ -1,0 +1,212 @@
+//! Where the explicit method fails, and what fibersph does about it: each test provokes the
+//! failure and checks the guard (the message, the exit status, the files left behind).
+
+use fibersph::output::snapshot::{list_snapshots, Snapshot};
+use std::process::{Command, Output};
+
+fn fibersph(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args)
+        .output()
+        .expect("run fibersph")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn summary(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_fixed_step_above_the_explicit_limit_diverges_and_stops_with_a_named_error() {
+    let scene = fibersph::scene::load("shear-wave", &[]).unwrap();
+    let (_, pf) = fibersph::sph::run::preflight(&scene).unwrap();
+    let (name, limit) = pf.dt_limits.binding();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    // Twenty times the binding limit: the shortest mode is amplified at every step.
+    let dt = format!("time.dt={:e}", 20.0 * limit);
+    let o = fibersph(&[
+        "run",
+        "shear-wave",
+        "--set",
+        &dt,
+        "--set",
+        "time.end=1.0",
+        "--set",
+        &format!("output.snapshot_interval={:e}", 100.0 * limit),
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains(&format!("exceeds the {name} limit")),
+        "the pre-flight warning: {e}"
+    );
+    for part in ["run diverged at step", "particle", "binding limit"] {
+        assert!(e.contains(part), "`{part}` missing: {e}");
+    }
+    // Every snapshot written before the divergence is readable, and history.csv holds the
+    // rows up to it.
+    let snaps = list_snapshots(&run);
+    assert!(snaps.len() >= 2, "{snaps:?}");
+    for (_, p) in &snaps {
+        let s = Snapshot::read(p).unwrap();
+        assert!(s.particles.v.iter().all(|v| v.is_finite()));
+    }
+    assert!(
+        std::fs::read_to_string(run.join("history.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            >= 2
+    );
+}
+
+#[test]
+fn the_automatic_step_stays_stable_at_an_anisotropy_of_ten_thousand() {
+    // A shear wave through a fiber suspension with eta11/eta12 = 1e4, fibers at 45 degrees in
+    // the shear plane (the stiffest coupling); 3000 automatic steps.
+    let sets: Vec<String> = [
+        "material.model=\"anisotropic\"",
+        "material.eta11=1.0e6",
+        "material.eta22=100.0",
+        "material.eta12=100.0",
+        "fibers.directions=[[1.0, 0.0, 1.0]]",
+    ]
+    .map(String::from)
+    .to_vec();
+    let scene = fibersph::scene::load("shear-wave", &sets).unwrap();
+    let (_, pf) = fibersph::sph::run::preflight(&scene).unwrap();
+    assert_eq!(pf.binding_limit, "viscous");
+    let mut sets = sets;
+    sets.push(format!("time.end={:e}", 3000.0 * pf.dt));
+    let scene = fibersph::scene::load("shear-wave", &sets).unwrap();
+    let o = fibersph::sph::run::run(
+        &scene,
+        &fibersph::sph::run::RunOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert!(o.summary["steps"].as_u64().unwrap() >= 2900);
+    // The amplitude decays and never grows (a growing mode is the instability).
+    let k = o.columns.iter().position(|c| *c == "amplitude").unwrap();
+    let amp: Vec<f64> = o.history.iter().map(|r| r.extra[k]).collect();
+    assert!(amp.iter().all(|a| a.is_finite()));
+    assert!(
+        amp.windows(2).all(|w| w[1] <= w[0] * (1.0 + 1e-9)),
+        "{amp:?}"
+    );
+    assert!(amp.last().unwrap() < &(0.99 * amp[0]));
+}
+
+#[test]
+fn a_soft_bulk_modulus_is_reported_once_and_fails_when_the_scene_asks() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = [
+        "run",
+        "squeeze-flow",
+        "--set",
+        "squeeze.h0_over_h=1.2",
+        "--set",
+        "material.bulk_modulus=10",
+        "--quiet",
+        "--out",
+    ];
+    let warn = dir.path().join("warn");
+    let mut a = base.to_vec();
+    a.push(warn.to_str().unwrap());
+    let o = fibersph(&a);
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert_eq!(e.matches("exceeds limits.volume_error").count(), 1, "{e}");
+    assert!(summary(&warn)["volume_error_max"].as_f64().unwrap() > 0.05);
+
+    let fail = dir.path().join("fail");
+    let mut a = base.to_vec();
+    a.push(fail.to_str().unwrap());
+    a.extend(["--set", "limits.action=\"error\""]);
+    let o = fibersph(&a);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("exceeds limits.volume_error = 5%") && e.contains("bulk_modulus"),
+        "{e}"
+    );
+    assert!(fail.join("history.csv").exists());
+}
+
+#[test]
+fn too_much_mass_scaling_is_reported_by_the_inertia_monitor() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let o = fibersph(&[
+        "run",
+        "squeeze-flow",
+        "--set",
+        "squeeze.h0_over_h=1.2",
+        "--set",
+        "time.mass_scaling=1e6",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert!(e.contains("exceeds limits.kinetic_to_viscous"), "{e}");
+    let ratio = summary(&run)["metrics"]["kinetic_to_viscous"]
+        .as_f64()
+        .unwrap();
+    assert!(ratio > 1.0, "{ratio}");
+    // The shipped mass scaling of the same scene stays below the limit.
+    let ok = dir.path().join("ok");
+    let o = fibersph(&[
+        "run",
+        "squeeze-flow",
+        "--set",
+        "squeeze.h0_over_h=1.2",
+        "--quiet",
+        "--out",
+        ok.to_str().unwrap(),
+    ]);
+    assert!(!stderr(&o).contains("kinetic_to_viscous"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "run",
+            "squeeze-flow",
+            "--set",
+            "squeeze.h0_over_h=1.3",
+            "--set",
+            "walls[1].velocity=[0, 0, -3.0]",
+            "--quiet",
+            "--out",
+            run.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        a.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let a = args(&[]);
+    let o = fibersph(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert!(
+        e.contains("particles were found outside the mold or inside a tool"),
+        "{e}"
+    );
+    assert!(summary(&run)["leaks"].as_u64().unwrap() > 0);
+    let a = args(&["--set", "limits.action=\"error\""]);
+    let o = fibersph(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+}
