@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Checks a fibersph run folder with the tools people use on it: h5py and h5dump read every
 snapshot dataset with the documented shapes and consistent values, and meshio reads the .vtu
-export with the same values.
+export and the XDMF series with the same values.
 
 usage: check_snapshots.py RUN_DIR   (after `fibersph run ... --out RUN_DIR` and
                                       `fibersph export vtk RUN_DIR`)
@@ -106,9 +106,25 @@ def main():
                         fail(f"{vtu}: {name} differs from the snapshot")
             else:
                 fail(f"{vtu} missing (run `fibersph export vtk {run}` first)")
+    # The XDMF index, read as a time series by meshio's XDMF reader: one step per snapshot,
+    # each step's attributes equal to its snapshot's datasets.
+    with meshio.xdmf.TimeSeriesReader(run / "fibersph.xdmf") as r:
+        points, cells = r.read_points_cells()
+        if r.num_steps != len(snaps):
+            fail(f"fibersph.xdmf has {r.num_steps} steps for {len(snaps)} snapshots")
+        if cells[0].type != "vertex" or len(cells[0].data) != len(points):
+            fail("fibersph.xdmf: expected one vertex cell per particle")
+        for k, path in enumerate(snaps):
+            t, pd, _ = r.read_data(k)
+            with h5py.File(path, "r") as f:
+                if t != float(f.attrs["time"]):
+                    fail(f"fibersph.xdmf step {k}: time {t} != {f.attrs['time']}")
+                for name in ("velocity", "pressure", "density", "stress", "a2"):
+                    if not np.array_equal(pd[name], f[f"particles/{name}"][()]):
+                        fail(f"fibersph.xdmf step {k}: {name} differs from {path}")
     if last_time != summary["simulated_time"]:
         fail(f"last snapshot at t = {last_time}, run ended at {summary['simulated_time']}")
-    print(f"ok: {len(snaps)} snapshots in {run} read by h5py, h5dump and meshio")
+    print(f"ok: {len(snaps)} snapshots in {run} read by h5py, h5dump and meshio (.vtu and .xdmf)")
 
 
 if __name__ == "__main__":

@@ -250,6 +250,14 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
             ),
         }
         points.push(Point { labels, outcome });
+        // The record so far, so that a long study can be read while it runs.
+        let partial = StudyOutcome {
+            axes: axes.iter().map(|a| a.name.clone()).collect(),
+            points: points.clone(),
+            target_error: target,
+            recommended: None,
+        };
+        write_csv(&out.join("study.csv"), &partial)?;
     }
     let recommended = points
         .iter()
@@ -389,7 +397,7 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
         let (x0, x1) = xs.fold((f64::INFINITY, 0.0f64), |a, x| (a.0.min(x), a.1.max(x)));
         let (y0, y1) = ys.fold((f64::INFINITY, 0.0f64), |a, y| (a.0.min(y), a.1.max(y)));
         let (x0, x1) = if x0.is_finite() {
-            (x0 / 1.5, x1 * 1.5)
+            (x0 / 1.5, x1 * 4.0)
         } else {
             (0.1, 10.0)
         };
@@ -409,6 +417,9 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
             .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
             .map_err(|e| err(e.to_string()))?;
         c.configure_mesh()
+            .light_line_style(WHITE)
+            .x_label_formatter(&|v| format!("{v:.3}"))
+            .y_label_formatter(&|v| format!("{v:.1e}"))
             .x_desc("wall time per run (s, this machine)")
             .y_desc(format!("|{}| (1)", file.metric))
             .label_style((FONT, 15))

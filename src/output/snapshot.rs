@@ -14,6 +14,7 @@
 //! | `/particles/fiber_direction` | N×N_p×3 f64 | unit-free (only with fibers) |
 //! | `/particles/fiber_weight` | N×N_p f64 | (only with fibers) |
 //! | `/particles/id` | N u64 | stable particle ids |
+//! | `/topology/vertices` | N×1 u64 | 0..N−1, one vertex cell per particle (for XDMF readers) |
 //! | `/walls/displacement` | N_w×3 f64 | each wall's translation from its scene pose, m |
 //! | `/restart/*` | | the rest of the integrator state, for `run --restart` |
 //!
@@ -137,6 +138,12 @@ impl Snapshot {
         }
         g.create_dataset("id").with_u64_data(&p.id).with_shape(&[n]);
         b.add_group(g.finish());
+        // One vertex cell per particle, for readers that want the topology spelled out.
+        let mut topo = b.create_group("topology");
+        topo.create_dataset("vertices")
+            .with_u64_data(&(0..n).collect::<Vec<u64>>())
+            .with_shape(&[n, 1]);
+        b.add_group(topo.finish());
 
         let nw = self.wall_names.len() as u64;
         let mut w = b.create_group("walls");
@@ -428,7 +435,7 @@ pub fn write_xdmf(dir: &Path, list: &[(u64, f64, usize, usize)]) -> Result<()> {
         ));
         s.push_str(&format!("        <Time Value=\"{t:.17e}\"/>\n"));
         s.push_str(&format!(
-            "        <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{n}\" NodesPerElement=\"1\"/>\n"
+            "        <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{n}\" NodesPerElement=\"1\"><DataItem Dimensions=\"{n} 1\" NumberType=\"UInt\" Precision=\"8\" Format=\"HDF\">{file}:/topology/vertices</DataItem></Topology>\n"
         ));
         s.push_str(&format!(
             "        <Geometry GeometryType=\"XYZ\">{}</Geometry>\n",
