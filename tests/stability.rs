@@ -210,3 +210,37 @@ fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
     let o = fibersph(&a.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
 }
+
+#[test]
+fn particle_shifting_reduces_the_clumping_of_the_disk_s_radial_stretching() {
+    // The isotropic disk fill to 40% (t = 0.4 s): the radially stretching flow behind the front
+    // pulls particles into pairs and clumps (tensile instability). Measured as the fraction of
+    // particles whose nearest neighbour is closer than dx/2 (0 on the initial lattice).
+    let run = |shifting: &str| {
+        let sets = [
+            "material.model=\"newtonian\"".to_string(),
+            "time.end=0.4".to_string(),
+            format!("sph.shifting={shifting}"),
+        ];
+        let s = fibersph::scene::load("center-gated-disk", &sets).unwrap();
+        let o = fibersph::sph::run::run(
+            &s,
+            &fibersph::sph::run::RunOptions {
+                quiet: true,
+                ..Default::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        o.summary["metrics"]["close_pair_fraction"]
+            .as_f64()
+            .unwrap()
+    };
+    let (without, shipped) = (run("0"), run("4"));
+    // Without the stabiliser the stretching clumps particles; the shipped shifting halves it.
+    // (It does not remove it: the "no voids with the defaults" is still open.)
+    assert!(without > 0.05, "clumping without shifting: {without}");
+    assert!(
+        shipped < 0.6 * without,
+        "with shifting {shipped}, without {without}"
+    );
+}

@@ -668,9 +668,10 @@ pub fn metrics(
         }
     }
     m.insert("leaks".into(), json!(solver.leaks));
-    let (dmin, spread) = solver.arrangement();
+    let (dmin, spread, close) = solver.arrangement();
     m.insert("min_pair_distance_over_dx".into(), json!(dmin));
     m.insert("neighbor_count_spread".into(), json!(spread));
+    m.insert("close_pair_fraction".into(), json!(close));
     let c = solver.sound_speed();
     let vmax = solver
         .particles

@@ -1034,9 +1034,10 @@ impl Solver {
     /// Mean number of neighbours inside the kernel support (excluding the particle itself).
     /// Particle-arrangement diagnostics for pairing and voids: (smallest pair distance / dx,
     /// relative spread std/mean of the neighbour counts within 2h over the particles whose
-    /// neighbourhood is complete, tr M > 2.7). Pairing shows as a small first value; clumps and
-    /// voids as a large second one.
-    pub fn arrangement(&self) -> (f64, f64) {
+    /// neighbourhood is complete (tr M > 2.7), fraction of particles whose nearest neighbour is
+    /// closer than dx/2). Pairing and clumping show as a small first and a large third value;
+    /// clumps and voids as a large second one.
+    pub fn arrangement(&self) -> (f64, f64, f64) {
         let h2 = (2.0 * self.config.h).powi(2);
         let p = &self.particles;
         let per: Vec<(f64, Option<usize>)> = (0..p.len())
@@ -1063,6 +1064,8 @@ impl Solver {
             })
             .collect();
         let dmin = per.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
+        let close = per.iter().filter(|x| x.0 < 0.5 * self.config.dx).count() as f64
+            / per.len().max(1) as f64;
         let counts: Vec<f64> = per.iter().filter_map(|x| x.1).map(|c| c as f64).collect();
         let n = counts.len().max(1) as f64;
         let mean = counts.iter().sum::<f64>() / n;
@@ -1070,6 +1073,7 @@ impl Solver {
         (
             dmin / self.config.dx,
             if mean > 0.0 { var.sqrt() / mean } else { 0.0 },
+            close,
         )
     }
 
