@@ -216,12 +216,12 @@ fn particle_shifting_reduces_the_clumping_of_the_disk_s_radial_stretching() {
     // The isotropic disk fill to 40% (t = 0.4 s): the radially stretching flow behind the front
     // pulls particles into pairs and clumps (tensile instability). Measured as the fraction of
     // particles whose nearest neighbour is closer than dx/2 (0 on the initial lattice).
-    let run = |shifting: &str| {
-        let sets = [
+    let run = |shifting: Option<&str>| {
+        let mut sets = vec![
             "material.model=\"newtonian\"".to_string(),
             "time.end=0.4".to_string(),
-            format!("sph.shifting={shifting}"),
         ];
+        sets.extend(shifting.map(|a| format!("sph.shifting={a}")));
         let s = fibersph::scene::load("center-gated-disk", &sets).unwrap();
         let o = fibersph::sph::run::run(
             &s,
@@ -235,7 +235,7 @@ fn particle_shifting_reduces_the_clumping_of_the_disk_s_radial_stretching() {
             .as_f64()
             .unwrap()
     };
-    let (without, shipped) = (run("0"), run("4"));
+    let (without, shipped) = (run(Some("0")), run(None));
     // Without the stabiliser the stretching clumps particles; the shipped shifting halves it.
     // (It does not remove it: the "no voids with the defaults" is still open.)
     assert!(without > 0.05, "clumping without shifting: {without}");

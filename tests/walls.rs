@@ -514,3 +514,27 @@ fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isot
     assert!((ecc[2] - 1.0).abs() < 0.03, "{ecc:?}");
     assert!(ecc[0] > 1.2, "{ecc:?}");
 }
+
+#[test]
+fn center_gated_disk_isotropic_front_follows_volume_conservation() {
+    // The whole isotropic fill (73%): the front radius at 63% fill within 2% of
+    // √(r_g² + V_in/(πb)). The front is the outermost particle centre near each axis, so at
+    // 4 particles across the gap it carries about ±dx/2 / R ≈ 3% of lattice noise; the mean of
+    // the two fronts halves it.
+    let o = run_scene(
+        "center-gated-disk",
+        &[
+            "material.model=\"newtonian\"".to_string(),
+            "output.snapshot_interval=0".to_string(),
+        ],
+    );
+    assert!(metric(&o, "fill_fraction") > 0.63);
+    let err = metric(&o, "front_radius_error_63");
+    assert!(err.abs() < 0.02, "front radius error at 63% fill: {err}");
+    let e63 = metric(&o, "eccentricity_63");
+    assert!(
+        (e63 - 1.0).abs() < 0.03,
+        "isotropic eccentricity at 63%: {e63}"
+    );
+    assert_eq!(metric(&o, "leaks"), 0.0);
+}
