@@ -95,8 +95,11 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut written = Vec::new();
     let t = h.get("time").unwrap_or(&[]).to_vec();
     let ms: Vec<f64> = t.iter().map(|x| x * 1e3).collect();
-    let mut chart = |name: &str, title: &str, ylab: &str, curves: Vec<Curve>| -> Result<()> {
-        if curves.iter().all(|c| c.points.is_empty()) {
+    let mut chart = |name: &str, title: &str, ylab: &str, mut curves: Vec<Curve>| -> Result<()> {
+        // A reference the scene does not have (NaN, e.g. the force of an anisotropic squeeze)
+        // is left out of the legend too.
+        curves.retain(|c| !c.points.is_empty());
+        if curves.is_empty() {
             return Ok(());
         }
         let path = out.join(name);
