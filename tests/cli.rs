@@ -1,17 +1,9 @@
 //! The `fibersph` binary as a user runs it: exit codes, messages, files written.
 
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn fibersph(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fibersph"))
-        .args(args)
-        .output()
-        .expect("run fibersph")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{fibersph, stderr};
 
 #[test]
 fn scenes_lists_every_builtin_with_a_description() {

@@ -2,18 +2,9 @@
 //! failure and checks the guard (the message, the exit status, the files left behind).
 
 use fibersph::output::snapshot::{list_snapshots, Snapshot};
-use std::process::{Command, Output};
 
-fn fibersph(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fibersph"))
-        .args(args)
-        .output()
-        .expect("run fibersph")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+mod common;
+use common::{fibersph, stderr};
 
 fn summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()

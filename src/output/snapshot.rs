@@ -64,12 +64,27 @@ pub fn snapshot_path(dir: &Path, index: u64) -> PathBuf {
     dir.join("snapshots").join(format!("{index:06}.h5"))
 }
 
-fn flat3(v: &[DVec3]) -> Vec<f64> {
+/// Vectors as a flat row-major N×3 array.
+pub fn flat3(v: &[DVec3]) -> Vec<f64> {
     v.iter().flat_map(|x| x.to_array()).collect()
 }
 
-fn flat6(v: &[Sym3]) -> Vec<f64> {
+/// Symmetric tensors as a flat row-major N×6 array (xx, yy, zz, yz, xz, xy).
+pub fn flat6(v: &[Sym3]) -> Vec<f64> {
     v.iter().flat_map(|x| x.to_array()).collect()
+}
+
+/// The orientation tensor a2 of every particle (zero without fibers).
+pub fn orientation(p: &Particles) -> Vec<Sym3> {
+    (0..p.len())
+        .map(|i| {
+            if p.np > 0 {
+                p.fibers(i).a2()
+            } else {
+                Sym3::ZERO
+            }
+        })
+        .collect()
 }
 
 impl Snapshot {
@@ -112,15 +127,7 @@ impl Snapshot {
                 "units",
                 AttrValue::String("Pa; xx, yy, zz, yz, xz, xy".into()),
             );
-        let a2: Vec<Sym3> = (0..p.len())
-            .map(|i| {
-                if p.np > 0 {
-                    p.fibers(i).a2()
-                } else {
-                    Sym3::ZERO
-                }
-            })
-            .collect();
+        let a2 = orientation(p);
         g.create_dataset("a2")
             .with_f64_data(&flat6(&a2))
             .with_shape(&[n, 6])

@@ -2,7 +2,7 @@
 //! snapshot, every field as point data on vertex cells, plus a ParaView `.pvd` series file.
 
 use crate::error::{Error, Result};
-use crate::output::snapshot::{list_snapshots, Snapshot};
+use crate::output::snapshot::{flat3, flat6, list_snapshots, orientation, Snapshot};
 use crate::output::write_atomic;
 use std::path::{Path, PathBuf};
 use vtkio::model::{
@@ -14,18 +14,7 @@ use vtkio::model::{
 pub fn snapshot_vtk(s: &Snapshot) -> Vtk {
     let p = &s.particles;
     let n = p.len();
-    let flat3 = |v: &[glam::DVec3]| -> Vec<f64> { v.iter().flat_map(|x| x.to_array()).collect() };
-    let flat6 =
-        |v: &[crate::material::Sym3]| -> Vec<f64> { v.iter().flat_map(|x| x.to_array()).collect() };
-    let a2: Vec<crate::material::Sym3> = (0..n)
-        .map(|i| {
-            if p.np > 0 {
-                p.fibers(i).a2()
-            } else {
-                crate::material::Sym3::ZERO
-            }
-        })
-        .collect();
+    let a2 = orientation(p);
     let mut point = vec![
         Attribute::vectors("velocity").with_data(flat3(&p.v)),
         Attribute::scalars("pressure", 1).with_data(p.p.clone()),

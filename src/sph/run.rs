@@ -344,8 +344,7 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             let (name, lim) = info.limits.binding();
             if let Some(dir) = &opts.out {
                 // Keep the record up to the failure; the snapshots written so far stay valid.
-                let names: Vec<String> = solver.walls.iter().map(|w| w.name.clone()).collect();
-                write_history(&dir.join("history.csv"), &columns, &names, &history)?;
+                save_history(dir, &solver, &columns, &history)?;
             }
             return Err(Error::Diverged {
                 step: solver.step,
@@ -373,8 +372,7 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
                     b.abandon();
                 }
                 if let Some(dir) = &opts.out {
-                    let names: Vec<String> = solver.walls.iter().map(|w| w.name.clone()).collect();
-                    write_history(&dir.join("history.csv"), &columns, &names, &history)?;
+                    save_history(dir, &solver, &columns, &history)?;
                 }
                 return Err(Error::Limit(text));
             }
@@ -509,8 +507,7 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         "resolved_scene": serde_json::to_value(&resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?,
     });
     if let Some(dir) = &opts.out {
-        let names: Vec<String> = solver.walls.iter().map(|w| w.name.clone()).collect();
-        write_history(&dir.join("history.csv"), &columns, &names, &history)?;
+        save_history(dir, &solver, &columns, &history)?;
         let text = serde_json::to_string_pretty(&summary).expect("a JSON value serialises");
         write_atomic(&dir.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
     }
@@ -543,6 +540,12 @@ fn stage_json(s: &StageSeconds) -> Value {
         "integrate": s.integrate,
         "walls": s.walls,
     })
+}
+
+/// Writes `dir/history.csv` with the solver's wall names.
+fn save_history(dir: &Path, solver: &Solver, columns: &[&str], rows: &[HistoryRow]) -> Result<()> {
+    let names: Vec<String> = solver.walls.iter().map(|w| w.name.clone()).collect();
+    write_history(&dir.join("history.csv"), columns, &names, rows)
 }
 
 /// history.csv: `step, time, dt, binding_limit, kinetic_energy, viscous_power, volume_error,

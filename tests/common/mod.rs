@@ -66,3 +66,16 @@ pub fn viscosities(r: &mut StdRng) -> (f64, f64, f64) {
 pub fn rel(a: Sym3, b: Sym3, scale: f64) -> f64 {
     (a - b).norm() / scale
 }
+
+/// Runs the fibersph binary with `args`.
+pub fn fibersph(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args)
+        .output()
+        .expect("run fibersph")
+}
+
+/// A command's stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
