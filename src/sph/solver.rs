@@ -127,6 +127,13 @@ pub struct Solver {
     pub drho: Vec<f64>,
     /// −∇C of each particle with a complete neighbourhood (zero at free surfaces), 1/m.
     pub shift: Vec<DVec3>,
+    /// M⁻ᵀ of the fluid neighbours alone, for the sources of stick (or Coulomb) ghosts whose
+    /// fluid neighbourhood can be inverted; zero otherwise (see [`Self::update_ghost_stress`]).
+    stick_mt: Vec<DMat3>,
+    /// ∇τ of those particles after the material pass, six components, Pa/m; None for the others.
+    stick_grad: Vec<Option<[DVec3; 6]>>,
+    /// Distance each particle moved in the last integration, m.
+    step_move: Vec<f64>,
 
     /// Mold walls and tools.
     pub walls: Vec<Wall>,
@@ -205,6 +212,16 @@ const STICK_QUADRATIC_DISTANCE: f64 = 0.6;
 
 /// The quadratic extension's change to the mirror velocity, at most this fraction of |v_i − v_w|.
 const STICK_QUADRATIC_CAP: f64 = 0.5;
+
+/// A ghost's contact test in a step.
+enum Probed {
+    /// An image in a symmetry plane: its source's plain ghost is tested.
+    Image,
+    /// Too far from its wall to reach it in the step.
+    Far,
+    /// Probed: whether the step's motion crossed the wall, and the probe at the end.
+    Near(bool, crate::walls::Probe),
+}
 
 /// Distance below which a particle is pushed back out of a wall, as a fraction of dx.
 const CONTACT_GAP: f64 = 0.1;
@@ -315,6 +332,9 @@ impl Solver {
             s: vec![Sym3::ZERO; n],
             drho: vec![0.0; n],
             shift: vec![DVec3::ZERO; n],
+            stick_mt: vec![DMat3::ZERO; n],
+            stick_grad: vec![None; n],
+            step_move: vec![0.0; n],
             stage: StageSeconds::default(),
             rebuilds: 0,
             step: 0,
@@ -515,32 +535,22 @@ impl Solver {
             });
     }
 
-    /// The gradient of the deviatoric stress at every particle that is the source of a stick (or
-    /// Coulomb) ghost, after the material pass, from its fluid neighbours only, with the
-    /// first-order kernel correction of that truncated neighbourhood (Bonet & Lok 1999):
-    /// ∇τ_c = M⁻ᵀ Σ_j V_j (τ_j − τ_i)_c ∇W_ij for the six components c (xx, yy, zz, yz, xz, xy),
-    /// M = −Σ_j V_j r_ij ⊗ ∇W_ij, Pa/m. None where the neighbourhood is too thin for M to be
-    /// inverted safely (det M < (1/2)³, a contact line or a lone particle) and for the other
-    /// particles. Indexed by particle. (Computed in the gradient pass from the previous step's
-    /// stress instead, the isotropic disk front led by +5.5% at 63% fill instead of +1%.)
-    fn stick_stress_gradients<K: Kernel>(&self) -> Vec<Option<[DVec3; 6]>> {
+    /// ∇τ at the sources of stick (or Coulomb) ghosts after the material pass, into
+    /// `stick_grad` (see [`Self::update_ghost_stress`]); M⁻ᵀ comes from the gradient pass.
+    fn stick_stress_gradients<K: Kernel>(&mut self) {
         let h = self.config.h;
         let r2max = K::support(h) * K::support(h);
-        let (p, lists, domain, g) = (&self.particles, &self.lists, &self.domain, &self.ghosts);
-        let mut wanted = vec![false; p.len()];
-        for k in 0..g.len() {
-            if g.beta[k] > 0.0 {
-                wanted[g.src[k] as usize] = true;
-            }
-        }
-        (0..p.len())
-            .into_par_iter()
-            .map(|i| {
-                if !wanted[i] {
-                    return None;
+        let (p, lists, domain, mt) = (&self.particles, &self.lists, &self.domain, &self.stick_mt);
+        let vol: Vec<f64> = p.m.par_iter().zip(&p.rho).map(|(m, r)| m / r).collect();
+        self.stick_grad
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, out)| {
+                if mt[i] == DMat3::ZERO {
+                    *out = None;
+                    return;
                 }
                 let (xi, ti) = (p.x[i], p.tau[i]);
-                let mut mm = DMat3::ZERO;
                 let mut sums = [DVec3::ZERO; 6];
                 for &j in lists.of(i) {
                     let j = j as usize;
@@ -549,39 +559,39 @@ impl Solver {
                     if r2 >= r2max {
                         continue;
                     }
-                    let grad = r * K::f(r2.sqrt(), h);
-                    let vol = p.m[j] / p.rho[j];
-                    mm += outer(r * -vol, grad);
+                    let grad = r * (K::f(r2.sqrt(), h) * vol[j]);
                     let d = p.tau[j] - ti;
                     for (c, s) in [d.xx, d.yy, d.zz, d.yz, d.xz, d.xy]
                         .iter()
                         .zip(sums.iter_mut())
                     {
-                        *s += grad * (vol * c);
+                        *s += grad * *c;
                     }
                 }
-                if mm.determinant() < 0.125 {
-                    return None;
-                }
-                let mt = mm.inverse().transpose();
-                Some(sums.map(|s| mt * s))
-            })
-            .collect()
+                *out = Some(sums.map(|s| mt[i] * s));
+            });
     }
 
     /// Ghost stresses from their sources after the material pass.
+    ///
+    /// A stick ghost's deviatoric stress continues its source's linearly, with the gradient of
+    /// the deviatoric stress at the source from its fluid neighbours only, under the first-order
+    /// kernel correction of that truncated neighbourhood (Bonet & Lok 1999):
+    /// ∇τ_c = M⁻ᵀ Σ_j V_j (τ_j − τ_i)_c ∇W_ij for the six components c (xx, yy, zz, yz, xz, xy),
+    /// M = −Σ_j V_j r_ij ⊗ ∇W_ij, Pa/m. M comes from the gradient pass; the sums run after the
+    /// material pass (with the previous step's stress, from the gradient pass, the isotropic
+    /// disk front led by +5.5% at 63% fill instead of +1%). Where the neighbourhood is
+    /// too thin for M to be inverted safely (det M < (1/2)³, a contact line or a lone particle),
+    /// the ghost takes −RτR.
     fn update_ghost_stress(&mut self) {
         if self.ghosts.is_empty() {
             return;
         }
-        let grads = if self.ghosts.beta.iter().any(|b| *b > 0.0) {
-            match self.config.kernel {
-                KernelName::WendlandC2 => self.stick_stress_gradients::<WendlandC2>(),
-                KernelName::CubicSpline => self.stick_stress_gradients::<CubicSpline>(),
-            }
-        } else {
-            Vec::new()
-        };
+        match self.config.kernel {
+            KernelName::WendlandC2 => self.stick_stress_gradients::<WendlandC2>(),
+            KernelName::CubicSpline => self.stick_stress_gradients::<CubicSpline>(),
+        }
+        let grads = &self.stick_grad;
         let gvec = self.config.gravity;
         let (p, b) = (&self.particles, &self.b);
         let g = &mut self.ghosts;
@@ -598,7 +608,7 @@ impl Solver {
                 let beta = g.beta[k];
                 // Stick: the source's stress continued linearly to the primary ghost, where its
                 // gradient is known; −RτR (even shear, odd normal components) otherwise.
-                let stick = match grads.get(i).copied().flatten() {
+                let stick = match grads[i] {
                     Some(gr) => {
                         let dx = normal[k] * (-2.0 * g.dist[k]);
                         let c = gr.map(|v| v.dot(dx));
@@ -625,7 +635,8 @@ impl Solver {
 
     /// Pushes particles that came closer than the contact gap back out of the walls, removes
     /// their approach velocity, and counts particles found inside a wall or crossing one.
-    fn contact(&mut self, dt: f64) {
+    /// `wall_move` is how far each wall moved in the step, m.
+    fn contact(&mut self, dt: f64, wall_move: &[f64]) {
         if self.ghosts.is_empty() {
             self.leaks_last_step = 0;
             return;
@@ -639,22 +650,33 @@ impl Solver {
         // The crossing test runs from the unwrapped start of the step's motion.
         let test = |w: &Wall, x: DVec3, v: DVec3| (w.crosses(x - v * dt, x, t), w.probe(x, t));
         let (walls, p, g) = (&self.walls, &self.particles, &self.ghosts);
-        let tests: Vec<Option<(bool, crate::walls::Probe)>> = (0..g.len())
+        // A ghost's distance at the start of the step less the particle's and the wall's motion
+        // bounds the distance now (the signed distance changes by at most the displacement):
+        // beyond the gap the particle can neither touch nor cross that wall, and is not probed.
+        let tests: Vec<Probed> = (0..g.len())
             .into_par_iter()
             .map(|k| {
                 let i = g.src[k] as usize;
-                (g.images[k] == 0).then(|| test(&walls[g.wall[k] as usize], p.x[i], p.v[i]))
+                let w = g.wall[k] as usize;
+                if g.images[k] != 0 {
+                    Probed::Image
+                } else if g.dist[k] - self.step_move[i] - wall_move[w] > gap {
+                    Probed::Far
+                } else {
+                    let (crossed, pr) = test(&walls[w], p.x[i], p.v[i]);
+                    Probed::Near(crossed, pr)
+                }
             })
             .collect();
         let mut moved = std::collections::HashSet::new();
         for (k, found) in tests.into_iter().enumerate() {
-            let Some(found) = found else { continue };
             let i = self.ghosts.src[k] as usize;
             let w = &self.walls[self.ghosts.wall[k] as usize];
-            let (crossed, pr) = if moved.contains(&i) {
-                test(w, self.particles.x[i], self.particles.v[i])
-            } else {
-                found
+            let (crossed, pr) = match found {
+                Probed::Image => continue,
+                _ if moved.contains(&i) => test(w, self.particles.x[i], self.particles.v[i]),
+                Probed::Far => continue,
+                Probed::Near(crossed, pr) => (crossed, pr),
             };
             if pr.distance < gap {
                 moved.insert(i);
@@ -781,6 +803,11 @@ impl Solver {
 
     /// Advances one step of at most `dt_cap` seconds.
     pub fn advance(&mut self, dt_cap: f64) -> StepInfo {
+        let wall_start: Vec<DVec3> = self
+            .walls
+            .iter()
+            .map(|w| w.displacement(self.time))
+            .collect();
         let disp = {
             let t0 = Instant::now();
             let d = neighbors::max_displacement(&self.lists, &self.particles.x, &self.domain);
@@ -825,7 +852,13 @@ impl Solver {
             }
         }
         self.time += info.dt;
-        self.contact(info.dt);
+        let wall_move: Vec<f64> = self
+            .walls
+            .iter()
+            .zip(&wall_start)
+            .map(|(w, d0)| (w.displacement(self.time) - *d0).length())
+            .collect();
+        self.contact(info.dt, &wall_move);
         self.time -= info.dt;
         self.stage.walls += t0.elapsed().as_secs_f64();
         self.step += 1;
@@ -886,6 +919,9 @@ impl Solver {
         self.s = vec![Sym3::ZERO; n];
         self.drho = vec![0.0; n];
         self.shift = vec![DVec3::ZERO; n];
+        self.stick_mt = vec![DMat3::ZERO; n];
+        self.stick_grad = vec![None; n];
+        self.step_move = vec![0.0; n];
         self.wall_force = vec![DVec3::ZERO; n * self.walls.len()];
         for (w, fs) in self.walls.iter_mut().zip(&snap.wall_force_state) {
             w.force_state = *fs;
@@ -947,12 +983,20 @@ impl Solver {
         let (lists, domain, gl, gh) = (&self.lists, &self.domain, &self.ghost_lists, &self.ghosts);
         let (x, v, m, rho) = (&p.x, &p.v, &p.m, &p.rho);
         let shifting = self.config.shifting > 0.0;
+        // The sources of stick (or Coulomb) ghosts, which need their fluid-only M.
+        let mut wanted = vec![false; x.len()];
+        for (src, beta) in gh.src.iter().zip(&gh.beta) {
+            if *beta > 0.0 {
+                wanted[*src as usize] = true;
+            }
+        }
         p.l.par_iter_mut()
             .zip(self.b.par_iter_mut())
             .zip(self.drho.par_iter_mut())
             .zip(self.shift.par_iter_mut())
+            .zip(self.stick_mt.par_iter_mut())
             .enumerate()
-            .for_each(|(i, (((l, b), dr), sh))| {
+            .for_each(|(i, ((((l, b), dr), sh), mt))| {
                 let (xi, vi, ri) = (x[i], v[i], rho[i]);
                 let mut g = DMat3::ZERO;
                 let mut mm = DMat3::ZERO;
@@ -974,6 +1018,11 @@ impl Solver {
                     // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
                     diff -= vol * (rho[j] - ri) * f;
                 }
+                *mt = if wanted[i] && mm.determinant() >= 0.125 {
+                    mm.inverse().transpose()
+                } else {
+                    DMat3::ZERO
+                };
                 if !gh.is_empty() {
                     for &k in gl.of(i) {
                         let k = k as usize;
@@ -1158,9 +1207,12 @@ impl Solver {
             .zip(p.x.par_iter_mut())
             .zip(p.a.par_iter())
             .zip(self.shift.par_iter())
-            .for_each(|(((v, x), a), sh)| {
+            .zip(self.step_move.par_iter_mut())
+            .for_each(|((((v, x), a), sh), moved)| {
                 *v += *a * dt;
-                *x = domain.wrap(*x + *v * dt + *sh * (ah * v.length() * dt));
+                let next = *x + *v * dt + *sh * (ah * v.length() * dt);
+                *moved = (next - *x).length();
+                *x = domain.wrap(next);
             });
         self.stage.integrate += t0.elapsed().as_secs_f64();
     }
