@@ -235,3 +235,61 @@ fn particle_shifting_reduces_the_clumping_of_the_disk_s_radial_stretching() {
         "with shifting {shipped}, without {without}"
     );
 }
+
+/// Pairing at a high neighbour count: the Newtonian lubricated squeeze to h0/h = 1.5 at
+/// h = 2 dx (about 270 neighbours in the support, against 75 at the default 1.3 dx). With the
+/// default hourglass control both kernels pair: measured, closest pair 0.0022 dx (cubic spline)
+/// and 0.019 dx (Wendland C2), 28% and 24% of the particles with a neighbour closer than dx/2
+/// (1% and 3% at h = 1.3 dx). In fibersph's formulation (corrected gradients, continuity
+/// density) the pairs are the zero-energy modes that the corrected gradient cannot see, so the
+/// Wendland kernel's positive spectrum does not prevent them; hourglass control 1.0 keeps both
+/// kernels apart (0.63 and 0.66 dx, no close pairs). The run reports the pairing
+/// (`limits.close_pairs`, 0.15 by default; the shipped scenes end at 3–9%).
+#[test]
+fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apart() {
+    let base = [
+        "material.model=\"newtonian\"",
+        "material.viscosity=10",
+        "squeeze.h0_over_h=1.5",
+        "sph.h_factor=2.0",
+    ];
+    let run = |extra: &[&str]| {
+        let sets: Vec<String> = base.iter().chain(extra).map(|s| s.to_string()).collect();
+        let s = fibersph::scene::load("squeeze-flow", &sets).unwrap();
+        let o = fibersph::sph::run::run(
+            &s,
+            &fibersph::sph::run::RunOptions {
+                quiet: true,
+                ..Default::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("{extra:?}: {e}"));
+        let m = &o.summary["metrics"];
+        (
+            m["min_pair_distance_over_dx"].as_f64().unwrap(),
+            m["close_pair_fraction"].as_f64().unwrap(),
+        )
+    };
+    // A pair closer than dx/10 is a collapse: the initial lattice's closest pair is dx, and
+    // the squeeze's affine compression to h0/h = 1.5 brings it to 2/3 dx.
+    for kernel in ["sph.kernel=\"cubic-spline\"", "sph.kernel=\"wendland-c2\""] {
+        // With the default control, through the CLI: the run warns.
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let mut args = vec!["run", "squeeze-flow", "--quiet", "--out", out.to_str().unwrap()];
+        for s in base.iter().chain([&kernel]) {
+            args.extend(["--set", s]);
+        }
+        let o = fibersph(&args);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        assert!(stderr(&o).contains("have paired"), "{}", stderr(&o));
+        let m = &summary(&out)["metrics"];
+        let paired = m["min_pair_distance_over_dx"].as_f64().unwrap();
+        let close = m["close_pair_fraction"].as_f64().unwrap();
+        assert!(paired < 0.1, "{kernel}: closest pair {paired} dx");
+        assert!(close > 0.15, "{kernel}: close pairs {close}");
+        let (apart, close) = run(&[kernel, "sph.hourglass=1.0"]);
+        assert!(apart > 0.4, "{kernel} with control: closest pair {apart} dx");
+        assert!(close < 0.01, "{kernel} with control: close pairs {close}");
+    }
+}

@@ -70,6 +70,10 @@ pub struct LimitsFile {
     /// Most leaked particles (default 0).
     #[serde(default)]
     pub leaks: Option<i64>,
+    /// Largest fraction of particles whose nearest neighbour is closer than dx/2 at the end of
+    /// the run (default 0.15).
+    #[serde(default)]
+    pub close_pairs: Option<f64>,
     /// `"warn"` (default) or `"error"`: what a run does beyond a limit.
     #[serde(default)]
     pub action: Option<LimitAction>,

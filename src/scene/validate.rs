@@ -24,6 +24,8 @@ pub struct Limits {
     pub kinetic_to_viscous: f64,
     /// Most leaked particles.
     pub leaks: i64,
+    /// Largest fraction of particles with a neighbour closer than dx/2 at the end.
+    pub close_pairs: f64,
     /// Fail instead of warning.
     pub error: bool,
 }
@@ -1242,6 +1244,7 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             .and_then(|l| l.kinetic_to_viscous)
             .unwrap_or(1.0),
         leaks: lf.as_ref().and_then(|l| l.leaks).unwrap_or(0),
+        close_pairs: lf.as_ref().and_then(|l| l.close_pairs).unwrap_or(0.15),
         error: lf.as_ref().and_then(|l| l.action) == Some(schema::LimitAction::Error),
     };
     for (key, v) in [
@@ -1251,6 +1254,13 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         if !(v > 0.0 && v.is_finite()) {
             return Err(Error::range(key, v, "a number > 0"));
         }
+    }
+    if !(limits.close_pairs > 0.0 && limits.close_pairs <= 1.0) {
+        return Err(Error::range(
+            "limits.close_pairs",
+            limits.close_pairs,
+            "0 < close_pairs <= 1 (a fraction of the particles)",
+        ));
     }
     if limits.leaks < 0 {
         return Err(Error::range(

@@ -464,6 +464,15 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             solver.leaks, setup.limits.leaks
         ));
     }
+    let close = metrics["close_pair_fraction"].as_f64().unwrap_or(0.0);
+    if close > setup.limits.close_pairs {
+        beyond.push(format!(
+            "{:.1}% of the particles have a neighbour closer than dx/2 at the end (limits.close_pairs = {}): the particles have paired (closest pair {:.2e} dx); raise sph.hourglass (1.0 keeps pairs apart at h = 2 dx) or lower sph.h_factor",
+            100.0 * close,
+            setup.limits.close_pairs,
+            metrics["min_pair_distance_over_dx"].as_f64().unwrap_or(f64::NAN)
+        ));
+    }
     if !setup.limits.error {
         for b in &beyond {
             eprintln!("warning: {b}");
