@@ -243,8 +243,9 @@ fn particle_shifting_reduces_the_clumping_of_the_disk_s_radial_stretching() {
 /// (1% and 3% at h = 1.3 dx). In fibersph's formulation (corrected gradients, continuity
 /// density) the pairs are the zero-energy modes that the corrected gradient cannot see, so the
 /// Wendland kernel's positive spectrum does not prevent them; hourglass control 1.0 keeps both
-/// kernels apart (0.63 and 0.66 dx, no close pairs). The run reports the pairing
-/// (`limits.close_pairs`, 0.15 by default; the shipped scenes end at 3–9%).
+/// kernels apart (0.63 and 0.66 dx, no close pairs). The run warns when more than
+/// `limits.close_pairs` (0.15) of the particles have a neighbour closer than dx/2 and the closest
+/// pair is below 0.1 dx; no shipped scene meets both.
 #[test]
 fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apart() {
     let base = [

@@ -71,7 +71,7 @@ pub struct LimitsFile {
     #[serde(default)]
     pub leaks: Option<i64>,
     /// Largest fraction of particles whose nearest neighbour is closer than dx/2 at the end of
-    /// the run (default 0.15).
+    /// the run, beyond which a run whose closest pair is below 0.1 dx has paired (default 0.15).
     #[serde(default)]
     pub close_pairs: Option<f64>,
     /// `"warn"` (default) or `"error"`: what a run does beyond a limit.

@@ -13,6 +13,9 @@ use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// A pair of particles closer than this (× dx) has collapsed: the pairing warning needs one.
+const COLLAPSED_PAIR: f64 = 0.1;
+
 /// How to run.
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
@@ -464,13 +467,18 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             solver.leaks, setup.limits.leaks
         ));
     }
+    // Pairing: many close pairs and at least one collapsed pair. Either alone is not enough: an
+    // affine squeeze to h0/h = 2 brings half of the lattice to dx/2 without pairing it, and the
+    // disk fill's clumping leaves a few coincident pairs among 8–9% close ones.
     let close = metrics["close_pair_fraction"].as_f64().unwrap_or(0.0);
-    if close > setup.limits.close_pairs {
+    let closest = metrics["min_pair_distance_over_dx"]
+        .as_f64()
+        .unwrap_or(f64::INFINITY);
+    if close > setup.limits.close_pairs && closest < COLLAPSED_PAIR {
         beyond.push(format!(
-            "{:.1}% of the particles have a neighbour closer than dx/2 at the end (limits.close_pairs = {}): the particles have paired (closest pair {:.2e} dx); raise sph.hourglass (1.0 keeps pairs apart at h = 2 dx) or lower sph.h_factor",
+            "{:.1}% of the particles have a neighbour closer than dx/2 at the end (limits.close_pairs = {}) and the closest pair is {closest:.2e} dx (below {COLLAPSED_PAIR} dx): the particles have paired; raise sph.hourglass (1.0 keeps pairs apart at h = 2 dx) or lower sph.h_factor",
             100.0 * close,
             setup.limits.close_pairs,
-            metrics["min_pair_distance_over_dx"].as_f64().unwrap_or(f64::NAN)
         ));
     }
     if !setup.limits.error {
