@@ -9,6 +9,7 @@
 //! metric = "decay_rate_error"     # a key of summary.json `metrics`
 //! target_error = 0.01             # |error| wanted (default 0.01)
 //! set = ["time.end=3e-4"]         # overrides applied to every point (optional)
+//! record = ["max_speed"]          # further metrics written to study.csv (optional)
 //!
 //! [[axis]]                        # one axis: a key and its values ...
 //! name = "h_factor"
@@ -40,6 +41,8 @@ struct StudyFile {
     target_error: Option<f64>,
     #[serde(default)]
     set: Vec<String>,
+    #[serde(default)]
+    record: Vec<String>,
     axis: Vec<AxisFile>,
 }
 
@@ -67,11 +70,15 @@ pub struct Point {
     pub labels: Vec<String>,
     /// `Ok((signed error, wall seconds, particle-steps, steps))` or the failure.
     pub outcome: std::result::Result<(f64, f64, f64, u64), String>,
+    /// The study's `record` metrics of the run (None where the run has no such number).
+    pub extra: Vec<Option<f64>>,
 }
 
 /// What a study did.
 pub struct StudyOutcome {
     pub axes: Vec<String>,
+    /// The names of the further metrics of each point.
+    pub record: Vec<String>,
     pub points: Vec<Point>,
     pub target_error: f64,
     /// Index of the cheapest point with |error| ≤ target.
@@ -208,6 +215,7 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
             labels.push(a.labels[j].clone());
         }
         let started = Instant::now();
+        let mut extra = vec![None; file.record.len()];
         let outcome = (|| -> std::result::Result<(f64, f64, f64, u64), String> {
             let scene = crate::scene::load(&scene_ref, &sets).map_err(|e| e.to_string())?;
             let o = crate::sph::run::run(
@@ -223,6 +231,9 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
             let err = o.summary["metrics"][file.metric.as_str()]
                 .as_f64()
                 .ok_or_else(|| format!("the run has no metric `{}`", file.metric))?;
+            for (x, key) in extra.iter_mut().zip(&file.record) {
+                *x = o.summary["metrics"][key.as_str()].as_f64();
+            }
             let steps = o.summary["steps"].as_u64().unwrap_or(0);
             let particles = o.summary["particles"].as_u64().unwrap_or(0);
             Ok((
@@ -249,10 +260,15 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
                 labels.join(", ")
             ),
         }
-        points.push(Point { labels, outcome });
+        points.push(Point {
+            labels,
+            outcome,
+            extra,
+        });
         // The record so far, so that a long study can be read while it runs.
         let partial = StudyOutcome {
             axes: axes.iter().map(|a| a.name.clone()).collect(),
+            record: file.record.clone(),
             points: points.clone(),
             target_error: target,
             recommended: None,
@@ -272,6 +288,7 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
         .map(|(k, _)| k);
     let outcome = StudyOutcome {
         axes: axes.iter().map(|a| a.name.clone()).collect(),
+        record: file.record.clone(),
         points,
         target_error: target,
         recommended,
@@ -338,6 +355,7 @@ fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
         ]
         .map(String::from),
     );
+    header.extend(o.record.iter().cloned());
     let io = |e: csv::Error| Error::Usage(format!("{}: {e}", path.display()));
     w.write_record(&header).map_err(io)?;
     for p in &o.points {
@@ -362,6 +380,11 @@ fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
                 why.clone(),
             ]),
         }
+        rec.extend(
+            p.extra
+                .iter()
+                .map(|x| x.map(|v| format!("{v:.9e}")).unwrap_or_default()),
+        );
         w.write_record(&rec).map_err(io)?;
     }
     let bytes = w

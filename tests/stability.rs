@@ -277,7 +277,13 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
         // With the default control, through the CLI: the run warns.
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("run");
-        let mut args = vec!["run", "squeeze-flow", "--quiet", "--out", out.to_str().unwrap()];
+        let mut args = vec![
+            "run",
+            "squeeze-flow",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
         for s in base.iter().chain([&kernel]) {
             args.extend(["--set", s]);
         }
@@ -290,7 +296,10 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
         assert!(paired < 0.1, "{kernel}: closest pair {paired} dx");
         assert!(close > 0.15, "{kernel}: close pairs {close}");
         let (apart, close) = run(&[kernel, "sph.hourglass=1.0"]);
-        assert!(apart > 0.4, "{kernel} with control: closest pair {apart} dx");
+        assert!(
+            apart > 0.4,
+            "{kernel} with control: closest pair {apart} dx"
+        );
         assert!(close < 0.01, "{kernel} with control: close pairs {close}");
     }
 }

@@ -283,7 +283,10 @@ fn squeeze(sets: &[&str]) -> RunOutcome {
 }
 
 /// Lubricated squeeze to h0/h = 2 with planar fibers within ±30°: D1/D2 within 3% of the
-/// exact homogeneous solution for η11/η12 = 10 and 100 (measured 0.7% and 1.7%).
+/// exact homogeneous solution for η11/η12 = 10 and 100 (measured 0.7% and 1.7%), and the press
+/// force within 10% of the exact homogeneous plate stress (τ11 − τ33)|ḣ|/h over the area V/h
+/// (measured +6.3% for both; the Newtonian squeeze below is +3.6% at the same 4 particles
+/// across, with transients of up to +14% as the layers are compressed).
 #[test]
 fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
     for sets in [
@@ -305,8 +308,45 @@ fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
             (got / exact - 1.0).abs() < 0.03,
             "{sets:?}: D1/D2 {got} vs {exact}"
         );
+        let ferr = metric(&o, "press_force_error");
+        assert!(ferr.abs() < 0.1, "{sets:?}: press force error {ferr}");
         assert_eq!(o.summary["leaks"], 0);
     }
+}
+
+/// The exact homogeneous squeeze's plate stress per unit closing rate is 3μ for a Newtonian
+/// fluid (DESIGN §4's 3μ(|ḣ|/h)πR²), and an η11 cap keeps the shape but not the force: at
+/// h0/h = 1.5, η11/η12 = 1000 and its cap at 100 differ by under 2% in D1/D2 and by a factor
+/// of about 8 in force.
+#[test]
+fn the_exact_squeeze_force_is_three_mu_for_newtonian_and_an_eta11_cap_loses_it() {
+    let scene = |sets: &[&str]| {
+        let s = fibersph::scene::load(
+            "squeeze-flow",
+            &sets.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+        )
+        .unwrap();
+        let pop = s.fibers.as_ref().map_or_else(
+            || fibersph::material::FiberPopulation::single(glam::DVec3::X),
+            |f| f.population.clone(),
+        );
+        (s.material.viscosity, pop)
+    };
+    let (law, pop) = scene(&["material.model=newtonian", "material.viscosity=10"]);
+    let (a, b, stiff) = fibersph::analysis::squeeze_exact(&law, &pop, 2.0);
+    assert!(
+        (a / b - 1.0).abs() < 1e-9 && (stiff / 30.0 - 1.0).abs() < 1e-9,
+        "{a} {b} {stiff}"
+    );
+    let (law, pop) = scene(&["material.eta11=10000"]);
+    let (t1, t2, true_force) = fibersph::analysis::squeeze_exact(&law, &pop, 1.5);
+    let (law, pop) = scene(&["material.eta11=1000"]);
+    let (c1, c2, capped_force) = fibersph::analysis::squeeze_exact(&law, &pop, 1.5);
+    assert!(((c1 / c2) / (t1 / t2) - 1.0).abs() < 0.02);
+    assert!(
+        true_force > 5.0 * capped_force,
+        "{true_force} {capped_force}"
+    );
 }
 
 /// A Newtonian disk stays round (D1/D2 = 1 within 1%) and the plates carry 3μ(|ḣ|/h)πR²:
@@ -547,6 +587,12 @@ fn center_gated_disk_isotropic_front_follows_volume_conservation() {
         (e63 - 1.0).abs() < 0.03,
         "isotropic eccentricity at 63%: {e63}"
     );
+    // The gate pressure (the cavity ring r_g − dx < r ≤ r_g) against Hele-Shaw's
+    // 6μQ/(πb³) ln(R/r_g): measured −1.9% at 63% fill. The ring mean of about 200 particles
+    // moves by up to ±10% from one history row to the next (the fountain front and the
+    // particle packing at 4 across), which sets the tolerance.
+    let perr = metric(&o, "gate_pressure_error_63");
+    assert!(perr.abs() < 0.1, "gate pressure error at 63% fill: {perr}");
     assert_eq!(metric(&o, "leaks"), 0.0);
 }
 

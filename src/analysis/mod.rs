@@ -27,6 +27,8 @@ pub fn columns(setup: &SphSetup) -> Vec<&'static str> {
             "front_r1",
             "front_r2",
             "front_radius_expected",
+            "gate_pressure",
+            "gate_pressure_expected",
         ]),
         None => {}
     }
@@ -51,7 +53,8 @@ pub fn sample(setup: &SphSetup, solver: &Solver) -> Vec<f64> {
             ReferenceName::DiskFill => {
                 let d = DiskFill::of(solver);
                 let (fill, r1, r2, re) = d.sample(solver);
-                v.extend([fill, r1, r2, re]);
+                let (pg, pge) = d.gate_pressure(solver, re);
+                v.extend([fill, r1, r2, re, pg, pge]);
             }
             ReferenceName::Squeeze | ReferenceName::Stefan => {
                 let sq = Squeeze::of(setup, solver);
@@ -118,6 +121,39 @@ impl DiskFill {
         let cavity = PI * (self.radius * self.radius - self.gate * self.gate) * self.gap;
         let expected = (self.gate * self.gate + vol / (PI * self.gap)).sqrt();
         (vol / cavity, r1, r2, expected)
+    }
+
+    /// (gate pressure, its Hele-Shaw value) now, Pa. The gate pressure is the mean penalty
+    /// pressure of the cavity particles (below the lid) in the ring r_g − dx < r ≤ r_g. Its
+    /// Hele-Shaw value for a Newtonian fluid between stick walls is
+    /// p(r_g) = 6μQ/(πb³) ln(R/r_g) (DESIGN §4, with p = 0 at the front), with the plunger's
+    /// rate Q = |v_p| π r_g² and R the volume-conservation radius `front`; NaN for an
+    /// anisotropic material.
+    pub fn gate_pressure(&self, solver: &Solver, front: f64) -> (f64, f64) {
+        let p = &solver.particles;
+        let (mut sum, mut n) = (0.0, 0usize);
+        for i in 0..p.len() {
+            let d = p.x[i] - self.floor;
+            let r = (d.x * d.x + d.y * d.y).sqrt();
+            if d.z < self.gap && r <= self.gate && r > self.gate - self.dx {
+                sum += p.p[i];
+                n += 1;
+            }
+        }
+        let got = if n > 0 { sum / n as f64 } else { f64::NAN };
+        let expected = match solver.material.viscosity {
+            crate::material::Viscosity::Newtonian(nw) => {
+                let speed = solver
+                    .walls
+                    .iter()
+                    .map(|w| w.velocity(solver.time).length())
+                    .fold(0.0, f64::max);
+                let q = speed * PI * self.gate * self.gate;
+                6.0 * nw.viscosity * q / (PI * self.gap.powi(3)) * (front / self.gate).ln()
+            }
+            crate::material::Viscosity::Anisotropic(_) => f64::NAN,
+        };
+        (got, expected)
     }
 }
 
@@ -245,6 +281,19 @@ pub fn squeeze_shape(
     population: &crate::material::FiberPopulation,
     h0_over_h: f64,
 ) -> (f64, f64) {
+    let (d1, d2, _) = squeeze_exact(law, population, h0_over_h);
+    (d1, d2)
+}
+
+/// [`squeeze_shape`] and the plate stress per unit closing rate at h0/h: with
+/// D = (|ḣ|/h) diag(r1, r2, −1), r1 + r2 = 1, and σ11 = σ22 = 0, the plates carry
+/// −σ33 = (τ11 − τ33)·(|ḣ|/h), so the lubricated press force is that times the disk's area
+/// V/h (Pa·s; 3μ for a Newtonian fluid, the 3μ(|ḣ|/h)πR² of DESIGN §4).
+pub fn squeeze_exact(
+    law: &crate::material::Viscosity,
+    population: &crate::material::FiberPopulation,
+    h0_over_h: f64,
+) -> (f64, f64, f64) {
     let steps = 4000;
     let ds = h0_over_h.ln() / steps as f64;
     let mut pop = population.clone();
@@ -280,7 +329,9 @@ pub fn squeeze_shape(
             (-ds).exp(),
         )));
     }
-    (l1.exp(), l2.exp())
+    let (r1, r2) = rates(&pop);
+    let t = law.stress(pop.view(), Sym3::new(r1, r2, -1.0, 0.0, 0.0, 0.0));
+    (l1.exp(), l2.exp(), t.xx - t.zz)
 }
 
 /// A plane channel between y = y0 and y = y0 + height (the fill box), with the series solutions
@@ -640,6 +691,20 @@ pub fn metrics(
                     "front_radius_error_63".into(),
                     json!(at_crossing(&fill, &err, 0.63)),
                 );
+                let (pg, pge) = (col("gate_pressure"), col("gate_pressure_expected"));
+                let perr: Vec<f64> = pg.iter().zip(&pge).map(|(a, b)| a / b - 1.0).collect();
+                m.insert(
+                    "gate_pressure_63".into(),
+                    json!(at_crossing(&fill, &pg, 0.63)),
+                );
+                m.insert(
+                    "gate_pressure_expected_63".into(),
+                    json!(at_crossing(&fill, &pge, 0.63)),
+                );
+                m.insert(
+                    "gate_pressure_error_63".into(),
+                    json!(at_crossing(&fill, &perr, 0.63)),
+                );
                 let mu_min = match scene.material.viscosity {
                     crate::material::Viscosity::Newtonian(n) => n.viscosity,
                     crate::material::Viscosity::Anisotropic(a) => a.eta12.min(a.b()),
@@ -659,20 +724,27 @@ pub fn metrics(
                 let ratio = d1.zip(d2).map(|(a, b)| a / b);
                 m.insert("h0_over_h".into(), json!(h0h));
                 m.insert("d1_over_d2".into(), json!(ratio));
+                let mut fe = sq.force_expected(r, solver.time);
                 if r == ReferenceName::Squeeze {
                     let pop = scene
                         .fibers
                         .as_ref()
                         .map(|f| f.population.clone())
                         .unwrap_or_else(|| crate::material::FiberPopulation::single(DVec3::X));
-                    let (e1, e2) = squeeze_shape(&scene.material.viscosity, &pop, h0h);
+                    let (e1, e2, stiff) = squeeze_exact(&scene.material.viscosity, &pop, h0h);
                     m.insert("d1_over_d2_exact".into(), json!(e1 / e2));
                     m.insert(
                         "d1_over_d2_error".into(),
                         json!(ratio.map(|x| x / (e1 / e2) - 1.0)),
                     );
+                    // An anisotropic fluid: the exact homogeneous plate stress over the area
+                    // V/h = πR0²h0/h.
+                    if fe.is_none() {
+                        let h = sq.gap(solver.time);
+                        let area = PI * sq.r0 * sq.r0 * sq.h0 / h;
+                        fe = Some(sq.share * stiff * sq.speed / h * area);
+                    }
                 }
-                let fe = sq.force_expected(r, solver.time);
                 let f = solver.press_force(&solver.wall_forces());
                 m.insert("press_force".into(), json!(f));
                 m.insert("press_force_expected".into(), json!(fe));
