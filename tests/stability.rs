@@ -303,3 +303,47 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
         assert!(close < 0.01, "{kernel} with control: close pairs {close}");
     }
 }
+
+/// The free uniaxial extension of a viscous bar (`tests/scenes/bar-extension.toml`: 8 × 2 × 2 mm,
+/// 8 particles across, started at ε̇ = 10/s, no walls). The continuum bar thins as it
+/// stretches; the particle bar instead stops stretching inside (the velocity gradient of the
+/// middle particles falls to zero by t = 0.06 s) and tears into slabs that fly apart, keeping
+/// its width (measured: 12 pieces at t = 0.3 s, the tensile instability). Particle shifting does
+/// not prevent it (6 pieces) and makes pairs (10.5% of the particles closer than dx/2 against
+/// none). The guard is the report: every summary counts the fluid's pieces (`fragments`, groups
+/// connected within the kernel support), and a run that ends in more pieces than it started
+/// with warns, or fails with `limits.action = "error"`. The shipped scenes end in one piece.
+#[test]
+fn a_stretching_bar_tears_apart_and_the_run_reports_it() {
+    let scene = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/scenes/bar-extension.toml"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let pieces = |sets: &[&str], name: &str| {
+        let out = dir.path().join(name);
+        let mut args = vec!["run", scene, "--quiet", "--out", out.to_str().unwrap()];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let o = fibersph(&args);
+        (o, summary(&out))
+    };
+    let (o, s) = pieces(&[], "plain");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let torn = s["metrics"]["fragments"].as_u64().unwrap();
+    assert!(torn >= 4, "pieces without shifting: {torn}");
+    assert!(
+        stderr(&o).contains("pieces at the end (1 at the start)"),
+        "{}",
+        stderr(&o)
+    );
+    let (o, s) = pieces(&["sph.shifting=10"], "shifted");
+    assert!(
+        s["metrics"]["fragments"].as_u64().unwrap() >= 2,
+        "{}",
+        stderr(&o)
+    );
+    let (o, _) = pieces(&["limits.action=\"error\""], "strict");
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+}

@@ -633,7 +633,7 @@ pub fn metrics(
                 );
             }
         }
-        Initial::Rest | Initial::Uniform(_) => {}
+        Initial::Rest | Initial::Uniform(_) | Initial::Extension { .. } => {}
     }
     if let Some(r) = setup.reference {
         let ch = Channel::of(setup, solver);
@@ -773,6 +773,7 @@ pub fn metrics(
     m.insert("min_pair_distance_over_dx".into(), json!(dmin));
     m.insert("neighbor_count_spread".into(), json!(spread));
     m.insert("close_pair_fraction".into(), json!(close));
+    m.insert("fragments".into(), json!(solver.fragments()));
     let c = solver.sound_speed();
     let vmax = solver
         .particles

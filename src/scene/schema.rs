@@ -331,6 +331,7 @@ pub enum InitialName {
     ShearWave,
     TaylorGreen,
     Uniform,
+    Extension,
 }
 
 /// `[initial]`.
@@ -338,7 +339,8 @@ pub enum InitialName {
 #[serde(deny_unknown_fields)]
 pub struct InitialFile {
     /// `rest` (default), `shear-wave` (v1 = U sin(2π z/Lz)), `taylor-green`
-    /// (v = U(sin kx cos ky, −cos kx sin ky, 0), k = 2π/Lx) or `uniform`.
+    /// (v = U(sin kx cos ky, −cos kx sin ky, 0), k = 2π/Lx), `uniform` or `extension`
+    /// (v = ε̇ (x − x_c, −(y − y_c)/2, −(z − z_c)/2) about the centre of the fill).
     #[serde(default)]
     pub velocity: Option<InitialName>,
     /// U, m/s.
@@ -347,6 +349,9 @@ pub struct InitialFile {
     /// The velocity of `uniform`, m/s.
     #[serde(default)]
     pub value: Option<Vec<f64>>,
+    /// The stretch rate of `extension`, 1/s.
+    #[serde(default)]
+    pub rate: Option<f64>,
 }
 
 /// `[output]`.

@@ -136,6 +136,11 @@ pub enum Initial {
         amplitude: f64,
     },
     Uniform(DVec3),
+    /// Uniaxial extension along x about the centre of the fill:
+    /// v = ε̇ (x − x_c, −(y − y_c)/2, −(z − z_c)/2), ε̇ in 1/s.
+    Extension {
+        rate: f64,
+    },
 }
 
 /// A validated particle scene.
@@ -1220,6 +1225,27 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
                         )?,
                     )?;
                     Initial::Uniform(v)
+                }
+                schema::InitialName::Extension => {
+                    if periodic.iter().any(|p| *p) {
+                        return Err(Error::invalid(
+                            "initial.velocity",
+                            "\"extension\" needs a fill that is periodic along no axis",
+                        ));
+                    }
+                    let rate = *required(
+                        &i.rate,
+                        "initial.rate",
+                        " (1/s, required by velocity = \"extension\")",
+                    )?;
+                    if !(rate.is_finite() && rate != 0.0 && rate.abs() <= 1e6) {
+                        return Err(Error::range(
+                            "initial.rate",
+                            rate,
+                            "a stretch rate with 0 < |rate| <= 1e6 1/s",
+                        ));
+                    }
+                    Initial::Extension { rate }
                 }
             }
         }

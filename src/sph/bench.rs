@@ -118,7 +118,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
     let init = Initial::ShearWave { amplitude: 1e-3 };
     let v = x
         .iter()
-        .map(|p| super::setup::initial_velocity(&init, &domain, *p))
+        .map(|p| super::setup::initial_velocity(&init, &domain, DVec3::ZERO, *p))
         .collect();
     let particles = Particles::new(x, v, rho0 * dx * dx * dx, rho0, vec![rho0; n], np, dirs, w);
     let material = Material {

@@ -256,6 +256,7 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
     let (mut solver, pf) = preflight(scene)?;
+    let fragments_start = solver.fragments();
     if !opts.quiet {
         print_preflight(&pf);
     }
@@ -479,6 +480,12 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             "{:.1}% of the particles have a neighbour closer than dx/2 at the end (limits.close_pairs = {}) and the closest pair is {closest:.2e} dx (below {COLLAPSED_PAIR} dx): the particles have paired; raise sph.hourglass (1.0 keeps pairs apart at h = 2 dx) or lower sph.h_factor",
             100.0 * close,
             setup.limits.close_pairs,
+        ));
+    }
+    let fragments = metrics["fragments"].as_u64().unwrap_or(0) as usize;
+    if fragments > fragments_start {
+        beyond.push(format!(
+            "the fluid is in {fragments} pieces at the end ({fragments_start} at the start): groups of particles separated beyond the kernel support, the tensile instability of a stretching flow (neither sph.shifting nor sph.hourglass prevents it in the free extension of a bar)"
         ));
     }
     if !setup.limits.error {

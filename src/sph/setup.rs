@@ -65,12 +65,16 @@ pub fn fill_lattice(
     x
 }
 
-/// The initial velocity at a position.
-pub fn initial_velocity(initial: &Initial, domain: &Domain, x: DVec3) -> DVec3 {
+/// The initial velocity at a position; `centre` is the centre of the fill, m.
+pub fn initial_velocity(initial: &Initial, domain: &Domain, centre: DVec3, x: DVec3) -> DVec3 {
     let size = domain.size();
     let r = x - domain.min;
     match *initial {
         Initial::Rest => DVec3::ZERO,
+        Initial::Extension { rate } => {
+            let c = x - centre;
+            DVec3::new(c.x, -0.5 * c.y, -0.5 * c.z) * rate
+        }
         Initial::Uniform(v) => v,
         Initial::ShearWave { amplitude } => {
             DVec3::new(amplitude * (2.0 * PI * r.z / size.z).sin(), 0.0, 0.0)
@@ -128,9 +132,11 @@ pub fn particles(scene: &Scene, setup: &SphSetup) -> Particles {
         }
         None => (0, vec![], vec![]),
     };
+    // The centre of the fill: the mean of the lattice (exact for a symmetric fill).
+    let centre = x.iter().copied().sum::<DVec3>() / x.len().max(1) as f64;
     let v = x
         .iter()
-        .map(|p| initial_velocity(&setup.initial, &setup.domain, *p))
+        .map(|p| initial_velocity(&setup.initial, &setup.domain, centre, *p))
         .collect();
     // A hydrostatic reference starts in the penalty law's equilibrium:
     // P = ρ0 |g| (y_top − y), J = 1 − P/K, ρ = ρ0/J.

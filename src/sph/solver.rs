@@ -1300,6 +1300,37 @@ impl Solver {
         )
     }
 
+    /// The number of pieces the fluid is in: groups of particles connected through pairs closer
+    /// than the kernel support (union–find over the neighbour lists). A fill starts as one; a
+    /// flow that tears it (the tensile instability of a stretching bar) leaves several.
+    pub fn fragments(&self) -> usize {
+        let support = match self.config.kernel {
+            KernelName::WendlandC2 => WendlandC2::support(self.config.h),
+            KernelName::CubicSpline => CubicSpline::support(self.config.h),
+        };
+        let p = &self.particles;
+        let mut parent: Vec<usize> = (0..p.len()).collect();
+        fn root(parent: &mut [usize], mut a: usize) -> usize {
+            while parent[a] != a {
+                parent[a] = parent[parent[a]];
+                a = parent[a];
+            }
+            a
+        }
+        for i in 0..p.len() {
+            for &j in self.lists.of(i) {
+                let j = j as usize;
+                if self.domain.separation(p.x[i], p.x[j]).length() < support {
+                    let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                    if a != b {
+                        parent[a] = b;
+                    }
+                }
+            }
+        }
+        (0..p.len()).filter(|&i| root(&mut parent, i) == i).count()
+    }
+
     pub fn neighbors_in_support(&self) -> f64 {
         let r2 = (2.0 * self.config.h).powi(2);
         let p = &self.particles;
