@@ -4,7 +4,7 @@
 use fibersph::output::snapshot::{list_snapshots, Snapshot};
 
 mod common;
-use common::{fibersph, stderr};
+use common::{fibersph, run_scene, stderr};
 
 fn summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
@@ -76,15 +76,7 @@ fn the_automatic_step_stays_stable_at_an_anisotropy_of_ten_thousand() {
     assert_eq!(pf.binding_limit, "viscous");
     let mut sets = sets;
     sets.push(format!("time.end={:e}", 3000.0 * pf.dt));
-    let scene = fibersph::scene::load("shear-wave", &sets).unwrap();
-    let o = fibersph::sph::run::run(
-        &scene,
-        &fibersph::sph::run::RunOptions {
-            quiet: true,
-            ..Default::default()
-        },
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let o = run_scene("shear-wave", &sets);
     assert!(o.summary["steps"].as_u64().unwrap() >= 2900);
     // The amplitude decays and never grows (a growing mode is the instability).
     let k = o.columns.iter().position(|c| *c == "amplitude").unwrap();
@@ -213,16 +205,7 @@ fn particle_shifting_reduces_the_clumping_of_the_disk_s_radial_stretching() {
             "time.end=0.4".to_string(),
         ];
         sets.extend(shifting.map(|a| format!("sph.shifting={a}")));
-        let s = fibersph::scene::load("center-gated-disk", &sets).unwrap();
-        let o = fibersph::sph::run::run(
-            &s,
-            &fibersph::sph::run::RunOptions {
-                quiet: true,
-                ..Default::default()
-            },
-        )
-        .unwrap_or_else(|e| panic!("{e}"));
-        o.summary["metrics"]["close_pair_fraction"]
+        run_scene("center-gated-disk", &sets).summary["metrics"]["close_pair_fraction"]
             .as_f64()
             .unwrap()
     };
@@ -256,15 +239,7 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
     ];
     let run = |extra: &[&str]| {
         let sets: Vec<String> = base.iter().chain(extra).map(|s| s.to_string()).collect();
-        let s = fibersph::scene::load("squeeze-flow", &sets).unwrap();
-        let o = fibersph::sph::run::run(
-            &s,
-            &fibersph::sph::run::RunOptions {
-                quiet: true,
-                ..Default::default()
-            },
-        )
-        .unwrap_or_else(|e| panic!("{extra:?}: {e}"));
+        let o = run_scene("squeeze-flow", &sets);
         let m = &o.summary["metrics"];
         (
             m["min_pair_distance_over_dx"].as_f64().unwrap(),

@@ -3,22 +3,11 @@
 
 use fibersph::scene;
 use fibersph::sph::run::{self, RunOptions, RunOutcome};
+
+mod common;
+use common::run_scene;
 use fibersph::walls::{self, ContactLaw, Motion, Wall};
 use glam::{DQuat, DVec3};
-
-fn run_scene(name: &str, sets: &[String]) -> RunOutcome {
-    let s = scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
-    run::run(
-        &s,
-        &RunOptions {
-            out: None,
-            quiet: true,
-            threads: 0,
-            restart: None,
-        },
-    )
-    .unwrap_or_else(|e| panic!("{name}: {e}"))
-}
 
 fn column(o: &RunOutcome, name: &str) -> Vec<(f64, f64)> {
     let k = o

@@ -737,13 +737,11 @@ pub fn metrics(
                         "d1_over_d2_error".into(),
                         json!(ratio.map(|x| x / (e1 / e2) - 1.0)),
                     );
-                    // An anisotropic fluid: the exact homogeneous plate stress over the area
-                    // V/h = πR0²h0/h.
-                    if fe.is_none() {
-                        let h = sq.gap(solver.time);
-                        let area = PI * sq.r0 * sq.r0 * sq.h0 / h;
-                        fe = Some(sq.share * stiff * sq.speed / h * area);
-                    }
+                    // The exact homogeneous plate stress over the area V/h = πR0²h0/h (for a
+                    // Newtonian fluid the 3μ(|ḣ|/h)πR² of the history column).
+                    let h = sq.gap(solver.time);
+                    let area = PI * sq.r0 * sq.r0 * sq.h0 / h;
+                    fe = Some(sq.share * stiff * sq.speed / h * area);
                 }
                 let f = solver.press_force(&solver.wall_forces());
                 m.insert("press_force".into(), json!(f));

@@ -97,4 +97,12 @@ impl KernelName {
             KernelName::CubicSpline => CubicSpline::NAME,
         }
     }
+
+    /// The support radius of the named kernel for smoothing length h, m.
+    pub fn support(&self, h: f64) -> f64 {
+        match self {
+            KernelName::WendlandC2 => WendlandC2::support(h),
+            KernelName::CubicSpline => CubicSpline::support(h),
+        }
+    }
 }

@@ -1304,10 +1304,7 @@ impl Solver {
     /// than the kernel support (union–find over the neighbour lists). A fill starts as one; a
     /// flow that tears it (the tensile instability of a stretching bar) leaves several.
     pub fn fragments(&self) -> usize {
-        let support = match self.config.kernel {
-            KernelName::WendlandC2 => WendlandC2::support(self.config.h),
-            KernelName::CubicSpline => CubicSpline::support(self.config.h),
-        };
+        let support = self.config.kernel.support(self.config.h);
         let p = &self.particles;
         let mut parent: Vec<usize> = (0..p.len()).collect();
         fn root(parent: &mut [usize], mut a: usize) -> usize {

@@ -79,3 +79,17 @@ pub fn fibersph(args: &[&str]) -> std::process::Output {
 pub fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// Runs a scene (built-in name or path) with overrides, quietly, writing nothing; panics with
+/// the scene's name on an error.
+pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sph::run::RunOutcome {
+    let s = fibersph::scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
+    fibersph::sph::run::run(
+        &s,
+        &fibersph::sph::run::RunOptions {
+            quiet: true,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
