@@ -380,3 +380,57 @@ fn report_draws_the_history_and_the_disk_bottom_views() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no history.csv"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_step_budget_refuses_a_run_that_predicts_more_and_stops_one_that_takes_more() {
+    use fibersph::output::snapshot::Snapshot;
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full");
+    let o = fibersph(&["run", "at-rest", "--quiet", "--out", full.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(full.join("summary.json")).unwrap()).unwrap();
+    let predicted = summary["predicted_steps"].as_u64().unwrap();
+    let (_, end) = last_snapshot(&full);
+    let steps = Snapshot::read(&end).unwrap().step;
+    assert!(steps > 4, "{steps} steps");
+
+    // Predicted beyond the budget: refused before the first snapshot, exit status 1.
+    let refused = dir.path().join("refused");
+    let budget = format!("time.max_steps={}", predicted - 1);
+    let o = fibersph(&[
+        "run", "at-rest", "--quiet", "--out", refused.to_str().unwrap(), "--set", &budget,
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains(&format!("about {predicted} steps"))
+            && e.contains(&format!("time.max_steps = {}", predicted - 1)),
+        "{e}"
+    );
+    assert!(fibersph::output::snapshot::list_snapshots(&refused).is_empty());
+
+    // Taken beyond the budget (a restart is not refused up front): the run stops at the budget
+    // with its history and a readable last snapshot.
+    let half = steps / 2;
+    let budget = format!("time.max_steps={half}");
+    let (_, first) = fibersph::output::snapshot::list_snapshots(&full)[0].clone();
+    let cut = dir.path().join("cut");
+    let o = fibersph(&[
+        "run",
+        "at-rest",
+        "--quiet",
+        "--out",
+        cut.to_str().unwrap(),
+        "--set",
+        &budget,
+        "--restart",
+        first.to_str().unwrap(),
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains(&format!("time.max_steps = {half} reached")), "{e}");
+    let (_, last) = last_snapshot(&cut);
+    assert_eq!(Snapshot::read(&last).unwrap().step, half);
+    assert!(std::fs::read_to_string(cut.join("history.csv")).unwrap().lines().count() > 2);
+}

@@ -338,26 +338,34 @@ fn the_exact_squeeze_force_is_three_mu_for_newtonian_and_an_eta11_cap_loses_it()
     );
 }
 
-/// A Newtonian disk stays round (D1/D2 = 1 within 1%) and the plates carry 3μ(|ḣ|/h)πR²:
-/// within 5% at the end and on average over h0/h = 1.1…2 (measured +3.6%: four particles across
-/// the gap). Not asserted pointwise: near h0/h ≈ 1.2, as the particle layers are compressed to
-/// 0.83 dx, the force shows transient spikes of up to +14% (an open problem, see the README).
+/// The press force against 3μ(|ḣ|/h)πR² at every history row from h0/h = 1.1 on.
+fn newtonian_press_force_deviation(o: &RunOutcome) -> Vec<f64> {
+    let expected = column(o, "press_force_expected");
+    let gap = column(o, "gap");
+    let h0 = gap[0].1;
+    o.history
+        .iter()
+        .zip(expected.iter().zip(&gap))
+        .filter(|(_, (_, (_, h)))| h0 / h >= 1.1)
+        .map(|(r, ((_, e), _))| r.press_force / e - 1.0)
+        .collect()
+}
+
+/// A Newtonian disk stays round (D1/D2 = 1 within 1%) and the plates carry 3μ(|ḣ|/h)πR²
+/// (four particles across the gap).
+/// - From the regular lattice: within 5% at the end and on average over h0/h = 1.1…2 (measured
+///   +3.6% at the end). Not pointwise: near h0/h ≈ 1.2, as the four layers are compressed to
+///   0.83 dx, they rearrange together and the force spikes to +14%.
+/// - From a disordered packing (`particles.jitter = 0.25`) the layers do not rearrange in step:
+///   every row is within 5% (measured within −0.9…+1.0% for seeds 1–3). The 5% is the issue's
+///   limit; the end-state resolution (four particles across h) sets the +3.6% bias of the
+///   regular lattice, which the disorder removes.
 #[test]
 fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
-    let o = squeeze(&["material.model=newtonian", "material.viscosity=10"]);
+    let newtonian = ["material.model=newtonian", "material.viscosity=10"];
+    let o = squeeze(&newtonian);
     assert!((metric(&o, "d1_over_d2") - 1.0).abs() < 0.01);
-    let (f, fe) = (
-        column(&o, "press_force_expected"),
-        o.history.iter().map(|r| r.press_force).collect::<Vec<_>>(),
-    );
-    let gap = column(&o, "gap");
-    let dev: Vec<f64> = f
-        .iter()
-        .zip(&fe)
-        .zip(&gap)
-        .filter(|(_, (_, h))| 0.004 / h >= 1.1)
-        .map(|(((_, e), g), _)| g / e - 1.0)
-        .collect();
+    let dev = newtonian_press_force_deviation(&o);
     assert!(dev.len() > 100);
     let mean = dev.iter().sum::<f64>() / dev.len() as f64;
     assert!(mean.abs() < 0.05, "mean press-force deviation {mean}");
@@ -366,6 +374,13 @@ fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
         "final press force error {}",
         metric(&o, "press_force_error")
     );
+
+    let o = squeeze(&[newtonian[0], newtonian[1], "particles.jitter=0.25"]);
+    assert!((metric(&o, "d1_over_d2") - 1.0).abs() < 0.01);
+    let dev = newtonian_press_force_deviation(&o);
+    assert!(dev.len() > 100);
+    let worst = dev.iter().fold(0.0f64, |w, d| if d.abs() > w.abs() { *d } else { w });
+    assert!(worst.abs() < 0.05, "press-force deviation {worst} in a row");
 }
 
 #[test]

@@ -321,6 +321,10 @@ pub struct TimeFile {
     /// Mass scaling S ≥ 1 (default 1).
     #[serde(default)]
     pub mass_scaling: Option<f64>,
+    /// A step budget: the run refuses to start when it predicts more steps, and stops when it
+    /// takes more (default: none).
+    #[serde(default)]
+    pub max_steps: Option<i64>,
 }
 
 /// Initial velocity fields.

@@ -162,6 +162,8 @@ pub struct SphSetup {
     pub limits: Limits,
     /// Simulated time between snapshots, s (0: only the last).
     pub snapshot_interval: f64,
+    /// Step budget (`time.max_steps`), none by default.
+    pub max_steps: Option<u64>,
     pub walls: Vec<crate::walls::Wall>,
     pub reference: Option<schema::ReferenceName>,
 }
@@ -1178,6 +1180,11 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             "1 <= mass_scaling <= 1e12",
         ));
     }
+    let max_steps = match tf.max_steps {
+        None => None,
+        Some(n) if n >= 1 => Some(n as u64),
+        Some(n) => return Err(Error::range("time.max_steps", n as f64, "an integer >= 1")),
+    };
 
     let initial = match &file.initial {
         None => Initial::Rest,
@@ -1372,5 +1379,6 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
         history_rows: history_rows as usize,
         limits,
         snapshot_interval,
+        max_steps,
     })
 }

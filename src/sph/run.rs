@@ -263,6 +263,14 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     for w in &pf.warnings {
         eprintln!("warning: {w}");
     }
+    if let Some(max) = setup.max_steps {
+        if opts.restart.is_none() && pf.predicted_steps > max {
+            return Err(Error::Limit(format!(
+                "the run needs about {} steps (time.end = {:.4e} s at dt = {:.4e} s, bound by the {} limit), more than time.max_steps = {max}: raise the budget, coarsen particles.dx or raise time.mass_scaling",
+                pf.predicted_steps, setup.end, pf.dt, pf.binding_limit
+            )));
+        }
+    }
     let every = (pf.predicted_steps / setup.history_rows as u64).max(1);
     let columns = analysis::columns(&setup);
     let momentum_scale = crate::sph::solver::det_sum(solver.particles.len(), |i| {
@@ -360,6 +368,20 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             });
         }
         let last = solver.time >= end * (1.0 - 1e-12);
+        if let Some(max) = setup.max_steps.filter(|&m| solver.step >= m && !last) {
+            if let Some(b) = &bar {
+                b.abandon();
+            }
+            history.push(row(&solver, &setup, info.dt, info.binding));
+            if let Some(dir) = &opts.out {
+                save_history(dir, &solver, &columns, &history)?;
+                write_snapshot(dir, scene, &mut solver, next_index, &history, &mut written)?;
+            }
+            return Err(Error::Limit(format!(
+                "time.max_steps = {max} reached at t = {:.4e} s of time.end = {:.4e} s (dt = {:.4e} s, bound by the {} limit): raise the budget, or restart from the last snapshot with a larger one",
+                solver.time, end, info.dt, info.binding
+            )));
+        }
         if solver.step % every == 0 || last {
             let r = row(&solver, &setup, info.dt, info.binding);
             let over = r.volume_error.abs() > setup.limits.volume_error;
