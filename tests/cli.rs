@@ -399,7 +399,13 @@ fn a_step_budget_refuses_a_run_that_predicts_more_and_stops_one_that_takes_more(
     let refused = dir.path().join("refused");
     let budget = format!("time.max_steps={}", predicted - 1);
     let o = fibersph(&[
-        "run", "at-rest", "--quiet", "--out", refused.to_str().unwrap(), "--set", &budget,
+        "run",
+        "at-rest",
+        "--quiet",
+        "--out",
+        refused.to_str().unwrap(),
+        "--set",
+        &budget,
     ]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{e}");
@@ -429,8 +435,17 @@ fn a_step_budget_refuses_a_run_that_predicts_more_and_stops_one_that_takes_more(
     ]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{e}");
-    assert!(e.contains(&format!("time.max_steps = {half} reached")), "{e}");
+    assert!(
+        e.contains(&format!("time.max_steps = {half} reached")),
+        "{e}"
+    );
     let (_, last) = last_snapshot(&cut);
     assert_eq!(Snapshot::read(&last).unwrap().step, half);
-    assert!(std::fs::read_to_string(cut.join("history.csv")).unwrap().lines().count() > 2);
+    assert!(
+        std::fs::read_to_string(cut.join("history.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            > 2
+    );
 }

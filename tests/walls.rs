@@ -379,7 +379,9 @@ fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
     assert!((metric(&o, "d1_over_d2") - 1.0).abs() < 0.01);
     let dev = newtonian_press_force_deviation(&o);
     assert!(dev.len() > 100);
-    let worst = dev.iter().fold(0.0f64, |w, d| if d.abs() > w.abs() { *d } else { w });
+    let worst = dev
+        .iter()
+        .fold(0.0f64, |w, d| if d.abs() > w.abs() { *d } else { w });
     assert!(worst.abs() < 0.05, "press-force deviation {worst} in a row");
 }
 
