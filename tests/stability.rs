@@ -281,9 +281,11 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
 
 /// The free uniaxial extension of a viscous bar (`tests/scenes/bar-extension.toml`: 8 × 2 × 2 mm,
 /// 8 particles across, started at ε̇ = 10/s, no walls). The continuum bar thins as it
-/// stretches; the particle bar instead stops stretching inside (the velocity gradient of the
-/// middle particles falls to zero by t = 0.06 s) and tears into slabs that fly apart, keeping
-/// its width (measured: 12 pieces at t = 0.3 s, the tensile instability). Particle shifting does
+/// stretches. The particle bar does so at first: its middle coasts at ε̇ = 9.1, 8.3, 7.6, 6.4/s
+/// at t = 0.01…0.04 s (free coasting 10/(1 + 10 t): 9.1, 8.3, 7.7, 7.1) and thins from 1.75 to
+/// 1.49 mm. Then, with the layers across the bar 1.45 dx apart, they pull into pairs: the
+/// middle's velocity gradient falls to zero by t = 0.06 s and the bar tears into slabs that fly
+/// apart (measured: 12 pieces at t = 0.3 s, the tensile instability). Particle shifting does
 /// not prevent it (6 pieces) and makes pairs (10.5% of the particles closer than dx/2 against
 /// none). The guard is the report: every summary counts the fluid's pieces (`fragments`, groups
 /// connected within the kernel support), and a run that ends in more pieces than it started
