@@ -615,6 +615,21 @@ fn stefan_ratio(o: &RunOutcome) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// The Stefan force ratio averaged over bins of 0.05 in h0/h from 1.1 (bin k covers
+/// 1.1 + 0.05k ≤ h0/h < 1.1 + 0.05(k + 1)); bins with fewer than 5 history rows are left out.
+fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {
+    let mut sums: std::collections::BTreeMap<usize, (f64, usize)> = Default::default();
+    for (s, r) in stefan_ratio(o) {
+        let e = sums.entry(((s - 1.1) / 0.05) as usize).or_default();
+        e.0 += r;
+        e.1 += 1;
+    }
+    sums.into_iter()
+        .filter(|(_, (_, n))| *n >= 5)
+        .map(|(k, (sum, n))| (k, sum / n as f64))
+        .collect()
+}
+
 /// Symmetry planes: the built-in one-eighth Stefan model (mid-plane plus the planes x = 0 and
 /// y = 0, with image ghosts where they meet each other and the stick plate) carries the same
 /// press force, relative to its quarter of Stefan's law, as the half model (mid-plane only),
@@ -624,8 +639,9 @@ fn stefan_ratio(o: &RunOutcome) -> Vec<(f64, f64)> {
 /// force ratio has a noise of 2.2% (one standard deviation, measured) with rare one-row
 /// transients up to 16%, so the comparison is made on means over bins of 0.05 in h0/h (11–22
 /// rows each: 0.7% noise, a transient moves a bin by at most 1.5%): every bin within 4%
-/// (measured: within 1% but one bin at −3.0%, the one with a transient) and the mean over the
-/// run within 1% (measured −0.3%). A missing image at a corner, or a wrong share of the
+/// (measured with the scene's earlier K = 0.4 MPa and hourglass control 0.1: within 1% but one
+/// bin at −3.0%, the one with a transient) and the mean over the run within 1% (measured
+/// −0.3%). A missing image at a corner, or a wrong share of the
 /// expected force, moves the ratio by more.
 #[test]
 fn the_one_eighth_stefan_model_matches_the_half_model() {
@@ -638,19 +654,7 @@ fn the_one_eighth_stefan_model_matches_the_half_model() {
     let half = run_scene(half_path, &sets);
     assert_eq!(eighth.summary["leaks"], 0);
     assert_eq!(half.summary["leaks"], 0);
-    let bins = |o: &RunOutcome| -> Vec<(usize, f64)> {
-        let mut sums: std::collections::BTreeMap<usize, (f64, usize)> = Default::default();
-        for (s, r) in stefan_ratio(o) {
-            let e = sums.entry(((s - 1.1) / 0.05) as usize).or_default();
-            e.0 += r;
-            e.1 += 1;
-        }
-        sums.into_iter()
-            .filter(|(_, (_, n))| *n >= 5)
-            .map(|(k, (sum, n))| (k, sum / n as f64))
-            .collect()
-    };
-    let (a, b) = (bins(&eighth), bins(&half));
+    let (a, b) = (stefan_bins(&eighth), stefan_bins(&half));
     let pairs: Vec<(usize, f64)> = a
         .iter()
         .filter_map(|(k, r)| {
@@ -674,4 +678,29 @@ fn the_one_eighth_stefan_model_matches_the_half_model() {
         (ecc - 1.0).abs() < 0.01,
         "the eighth model stays round: {ecc}"
     );
+}
+
+/// Stefan's law: the built-in `stefan-squeeze` (R0 = 8 mm, h0 = 2 mm, stick plates) to
+/// h0/h = 2 carries 3πμR⁴|ḣ|/(2h³) within the 10% in every bin of 0.05 in h0/h from
+/// 1.1 (11–22 history rows each; single rows carry ±2% noise and rare transients of the
+/// layer rearrangement). Measured: 0…−8.2%, the deficit growing with h0/h as the gap closes to
+/// four particles across (at 6 across a Poiseuille channel is 0.5% fast, at 4 across 2.3%),
+/// and with the penalty compression, which takes about 4p/K of the plate's displacement rate at
+/// the centre (1% at h0/h = 2 with the scene's K; 4% with a quarter of it, which read −10.8%).
+/// The first 5% of the closure is the impulsive start's acoustic ringing and is not part of
+/// the comparison.
+#[test]
+fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
+    let o = run_scene("stefan-squeeze", &[]);
+    assert_eq!(o.summary["leaks"], 0);
+    assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);
+    let bins = stefan_bins(&o);
+    assert!(bins.len() >= 18, "bins: {}", bins.len());
+    for (k, r) in &bins {
+        assert!(
+            (r - 1.0).abs() < 0.1,
+            "h0/h {:.2}: press force / Stefan = {r}",
+            1.1 + 0.05 * *k as f64
+        );
+    }
 }
