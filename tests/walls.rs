@@ -687,8 +687,8 @@ fn the_one_eighth_stefan_model_matches_the_half_model() {
 /// four particles across (at 6 across a Poiseuille channel is 0.5% fast, at 4 across 2.3%),
 /// and with the penalty compression, which takes about 4p/K of the plate's displacement rate at
 /// the centre (1% at h0/h = 2 with the scene's K; 4% with a quarter of it, which read −10.8%).
-/// The first 5% of the closure is the impulsive start's acoustic ringing and is not part of
-/// the comparison.
+/// The comparison starts at h0/h = 1.1: to h0/h ≈ 1.04 the impulsive start rings acoustically
+/// (single rows ±270%); the rows from 1.05 to 1.1 read +1.7…+3.8%.
 #[test]
 fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
     let o = run_scene("stefan-squeeze", &[]);
