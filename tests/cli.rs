@@ -3,7 +3,7 @@
 use std::process::Command;
 
 mod common;
-use common::{fibersph, stderr};
+use common::{fibersph, stderr, summary};
 
 #[test]
 fn scenes_lists_every_builtin_with_a_description() {
@@ -242,8 +242,7 @@ fn snapshots_have_the_documented_layout_and_export_to_vtu() {
     let first = Snapshot::read(&list[0].1).unwrap();
     let last = Snapshot::read(&list.last().unwrap().1).unwrap();
     assert_eq!(first.time, 0.0);
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let summary = summary(&run);
     assert_eq!(last.time, summary["simulated_time"].as_f64().unwrap());
     assert_eq!(last.step, summary["steps"].as_u64().unwrap());
     assert_eq!(last.wall_names, ["bottom", "plunger"]);
@@ -388,9 +387,7 @@ fn a_step_budget_refuses_a_run_that_predicts_more_and_stops_one_that_takes_more(
     let full = dir.path().join("full");
     let o = fibersph(&["run", "at-rest", "--quiet", "--out", full.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(full.join("summary.json")).unwrap()).unwrap();
-    let predicted = summary["predicted_steps"].as_u64().unwrap();
+    let predicted = summary(&full)["predicted_steps"].as_u64().unwrap();
     let (_, end) = last_snapshot(&full);
     let steps = Snapshot::read(&end).unwrap().step;
     assert!(steps > 4, "{steps} steps");

@@ -4,11 +4,7 @@
 use fibersph::output::snapshot::{list_snapshots, Snapshot};
 
 mod common;
-use common::{fibersph, run_scene, stderr};
-
-fn summary(dir: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
-}
+use common::{fibersph, run_scene, stderr, summary};
 
 #[test]
 fn a_fixed_step_above_the_explicit_limit_diverges_and_stops_with_a_named_error() {

@@ -338,17 +338,24 @@ fn the_exact_squeeze_force_is_three_mu_for_newtonian_and_an_eta11_cap_loses_it()
     );
 }
 
-/// The press force against 3μ(|ḣ|/h)πR² at every history row from h0/h = 1.1 on.
-fn newtonian_press_force_deviation(o: &RunOutcome) -> Vec<f64> {
-    let expected = column(o, "press_force_expected");
+/// The press force over the run, as (h0/h, F/F_expected) for h0/h ≥ 1.1 (past the start-up);
+/// F_expected is the scene's `press_force_expected` column (3μ(|ḣ|/h)πR² for the lubricated
+/// Newtonian squeeze, Stefan's law for the stick squeeze).
+fn press_force_ratio(o: &RunOutcome) -> Vec<(f64, f64)> {
     let gap = column(o, "gap");
+    let fe = column(o, "press_force_expected");
     let h0 = gap[0].1;
     o.history
         .iter()
-        .zip(expected.iter().zip(&gap))
-        .filter(|(_, (_, (_, h)))| h0 / h >= 1.1)
-        .map(|(r, ((_, e), _))| r.press_force / e - 1.0)
+        .zip(gap.iter().zip(&fe))
+        .map(|(r, ((_, h), (_, e)))| (h0 / h, r.press_force / e))
+        .filter(|(s, _)| *s >= 1.1)
         .collect()
+}
+
+/// The press force against 3μ(|ḣ|/h)πR² at every history row from h0/h = 1.1 on.
+fn newtonian_press_force_deviation(o: &RunOutcome) -> Vec<f64> {
+    press_force_ratio(o).iter().map(|(_, r)| r - 1.0).collect()
 }
 
 /// A Newtonian disk stays round (D1/D2 = 1 within 1%) and the plates carry 3μ(|ḣ|/h)πR²
@@ -602,24 +609,11 @@ fn center_gated_disk_isotropic_front_follows_volume_conservation() {
     assert_eq!(metric(&o, "leaks"), 0.0);
 }
 
-/// The press force over the run, as (h0/h, F/F_expected) for h0/h ≥ 1.1 (past the start-up).
-fn stefan_ratio(o: &RunOutcome) -> Vec<(f64, f64)> {
-    let gap = column(o, "gap");
-    let fe = column(o, "press_force_expected");
-    let h0 = gap[0].1;
-    o.history
-        .iter()
-        .zip(gap.iter().zip(&fe))
-        .map(|(r, ((_, h), (_, e)))| (h0 / h, r.press_force / e))
-        .filter(|(s, _)| *s >= 1.1)
-        .collect()
-}
-
 /// The Stefan force ratio averaged over bins of 0.05 in h0/h from 1.1 (bin k covers
 /// 1.1 + 0.05k ≤ h0/h < 1.1 + 0.05(k + 1)); bins with fewer than 5 history rows are left out.
 fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {
     let mut sums: std::collections::BTreeMap<usize, (f64, usize)> = Default::default();
-    for (s, r) in stefan_ratio(o) {
+    for (s, r) in press_force_ratio(o) {
         let e = sums.entry(((s - 1.1) / 0.05) as usize).or_default();
         e.0 += r;
         e.1 += 1;

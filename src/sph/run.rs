@@ -344,6 +344,17 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     let start = Instant::now();
     let mut last_report = Instant::now();
     let end = setup.end;
+    // A run that stops early clears its progress bar and keeps its record up to the stop; the
+    // snapshots written so far stay valid.
+    let keep_record = |solver: &Solver, history: &[HistoryRow]| -> Result<()> {
+        if let Some(b) = &bar {
+            b.abandon();
+        }
+        match &opts.out {
+            Some(dir) => save_history(dir, solver, &columns, history),
+            None => Ok(()),
+        }
+    };
     while solver.time < end * (1.0 - 1e-12) {
         let info = solver.advance(end - solver.time);
         dt_min = dt_min.min(info.dt);
@@ -354,10 +365,7 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         }
         if let Some((i, what)) = solver.find_unphysical() {
             let (name, lim) = info.limits.binding();
-            if let Some(dir) = &opts.out {
-                // Keep the record up to the failure; the snapshots written so far stay valid.
-                save_history(dir, &solver, &columns, &history)?;
-            }
+            keep_record(&solver, &history)?;
             return Err(Error::Diverged {
                 step: solver.step,
                 time: solver.time,
@@ -369,12 +377,9 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
         }
         let last = solver.time >= end * (1.0 - 1e-12);
         if let Some(max) = setup.max_steps.filter(|&m| solver.step >= m && !last) {
-            if let Some(b) = &bar {
-                b.abandon();
-            }
             history.push(row(&solver, &setup, info.dt, info.binding));
+            keep_record(&solver, &history)?;
             if let Some(dir) = &opts.out {
-                save_history(dir, &solver, &columns, &history)?;
                 write_snapshot(dir, scene, &mut solver, next_index, &history, &mut written)?;
             }
             return Err(Error::Limit(format!(
@@ -394,12 +399,7 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
             );
             history.push(r);
             if over && setup.limits.error {
-                if let Some(b) = &bar {
-                    b.abandon();
-                }
-                if let Some(dir) = &opts.out {
-                    save_history(dir, &solver, &columns, &history)?;
-                }
+                keep_record(&solver, &history)?;
                 return Err(Error::Limit(text));
             }
             if over && !volume_warned {

@@ -93,3 +93,10 @@ pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sph::run::RunOutcome 
     )
     .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
+
+/// The summary.json of a run folder.
+pub fn summary(dir: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("summary.json"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    serde_json::from_str(&text).unwrap()
+}
