@@ -191,27 +191,36 @@ fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
 }
 
 #[test]
-fn particle_shifting_reduces_the_clumping_of_the_disk_s_radial_stretching() {
+fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
     // The isotropic disk fill to 40% (t = 0.4 s): the radially stretching flow behind the front
     // pulls particles into pairs and clumps (tensile instability). Measured as the fraction of
-    // particles whose nearest neighbour is closer than dx/2 (0 on the initial lattice).
+    // particles whose nearest neighbour is closer than dx/2 (0 on the initial lattice) and the
+    // closest pair. Measured: without shifting 18.4% and coincident pairs (1e-11 dx); with the
+    // scene's shifting (A = 10 at the speed rate) 0.81%, closest 0.33 dx. The same shifting
+    // without its free-surface rule (no shift where tr M <= 2.7) left 7.2% and coincident
+    // pairs.
     let run = |shifting: Option<&str>| {
         let mut sets = vec![
             "material.model=\"newtonian\"".to_string(),
             "time.end=0.4".to_string(),
         ];
         sets.extend(shifting.map(|a| format!("sph.shifting={a}")));
-        run_scene("center-gated-disk", &sets).summary["metrics"]["close_pair_fraction"]
-            .as_f64()
-            .unwrap()
+        let s = run_scene("center-gated-disk", &sets).summary;
+        let m = &s["metrics"];
+        (
+            m["close_pair_fraction"].as_f64().unwrap(),
+            m["min_pair_distance_over_dx"].as_f64().unwrap(),
+        )
     };
     let (without, shipped) = (run(Some("0")), run(None));
-    // Without the stabiliser the stretching clumps particles; the shipped shifting halves it.
-    // (It does not remove it: the "no voids with the defaults" is still open.)
-    assert!(without > 0.05, "clumping without shifting: {without}");
+    assert!(without.0 > 0.05, "clumping without shifting: {without:?}");
+    assert!(without.1 < 0.1, "no pairs without shifting: {without:?}");
+    // With it no pair closer than 0.1 dx (the `limits.close_pairs` criterion) and under a
+    // twentieth of the unshifted close fraction (measured: a fortieth).
+    assert!(shipped.1 > 0.1, "paired with shifting: {shipped:?}");
     assert!(
-        shipped < 0.6 * without,
-        "with shifting {shipped}, without {without}"
+        shipped.0 < 0.05 * without.0,
+        "with shifting {shipped:?}, without {without:?}"
     );
 }
 
@@ -275,48 +284,85 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
     }
 }
 
-/// The free uniaxial extension of a viscous bar (`tests/scenes/bar-extension.toml`: 8 × 2 × 2 mm,
-/// 8 particles across, started at ε̇ = 10/s, no walls). The continuum bar thins as it
-/// stretches. The particle bar does so at first: its middle coasts at ε̇ = 9.1, 8.3, 7.6, 6.4/s
-/// at t = 0.01…0.04 s (free coasting 10/(1 + 10 t): 9.1, 8.3, 7.7, 7.1) and thins from 1.75 to
-/// 1.49 mm. Then, with the layers across the bar 1.45 dx apart, they pull into pairs: the
-/// middle's velocity gradient falls to zero by t = 0.06 s and the bar tears into slabs that fly
-/// apart (measured: 12 pieces at t = 0.3 s, the tensile instability). Particle shifting does
-/// not prevent it (6 pieces) and makes pairs (10.5% of the particles closer than dx/2 against
-/// none). The guard is the report: every summary counts the fluid's pieces (`fragments`, groups
-/// connected within the kernel support), and a run that ends in more pieces than it started
-/// with warns, or fails with `limits.action = "error"`. The shipped scenes end in one piece.
+/// Tensile instability in the free extension of a bar (`tests/scenes/bar-extension.toml`): a
+/// continuum bar coasts, its middle's stretch rate decaying from 10/(1 + 10 t) (free coasting)
+/// only by the viscous stress, and it thins but stays whole.
+///
+/// Without particle shifting the particle bar does so at first (its middle at 0.99 of free
+/// coasting at t = 0.03 s), then the layers across it, 1.45 dx apart, pull into pairs: the
+/// middle's stretch rate falls to zero by t = 0.06 s and the bar tears into slabs that fly apart
+/// (measured: 12 pieces at t = 0.3 s). The run reports it: every summary counts the fluid's
+/// pieces (`fragments`, groups connected within the kernel support), and a run that ends in
+/// more pieces than it started with warns, or fails with `limits.action = "error"`.
+///
+/// With the default shifting (A = 100, diffusivity A h² |D| Δt) the bar stays in one piece to
+/// t = 0.3 s, 2.8 times its length, and its middle keeps stretching: measured 0.99, 0.96, 0.93,
+/// 0.91, 0.86, 0.82 of free coasting at t = 0.03, 0.06, 0.12, 0.18, 0.21, 0.3 s, width 1.75 →
+/// 0.95 mm; 1.8% of the particles closer than dx/2 at the end, closest 0.19 dx.
 #[test]
-fn a_stretching_bar_tears_apart_and_the_run_reports_it() {
+fn a_stretching_bar_stays_whole_with_the_default_shifting_and_tears_without_it() {
     let scene = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/tests/scenes/bar-extension.toml"
     );
     let dir = tempfile::tempdir().unwrap();
-    let pieces = |sets: &[&str], name: &str| {
+    let run = |sets: &[&str], name: &str| {
         let out = dir.path().join(name);
         let mut args = vec!["run", scene, "--quiet", "--out", out.to_str().unwrap()];
         for s in sets {
             args.extend(["--set", s]);
         }
         let o = fibersph(&args);
-        (o, summary(&out))
+        (o, out)
     };
-    let (o, s) = pieces(&[], "plain");
+    // The middle's stretch rate (mean ∂v_x/∂x within 1 mm of the centre) over free coasting, at
+    // every snapshot after the first step.
+    let coasting = |out: &std::path::Path| -> Vec<(f64, f64)> {
+        list_snapshots(out)
+            .iter()
+            .map(|(_, p)| Snapshot::read(p).unwrap())
+            .filter(|s| s.time > 0.0)
+            .map(|s| {
+                let p = &s.particles;
+                let xc = p.x.iter().map(|x| x.x).sum::<f64>() / p.x.len() as f64;
+                let mid: Vec<f64> = (0..p.x.len())
+                    .filter(|&i| (p.x[i].x - xc).abs() < 1e-3)
+                    .map(|i| p.l[i].x_axis.x)
+                    .collect();
+                let rate = mid.iter().sum::<f64>() / mid.len() as f64;
+                (s.time, rate * (1.0 + 10.0 * s.time) / 10.0)
+            })
+            .collect()
+    };
+
+    let (o, out) = run(&[], "default");
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let torn = s["metrics"]["fragments"].as_u64().unwrap();
+    let m = &summary(&out)["metrics"];
+    assert_eq!(m["fragments"].as_u64(), Some(1), "{}", stderr(&o));
+    // Not paired: below the `limits.close_pairs` criterion (a pair under 0.1 dx).
+    assert!(
+        m["min_pair_distance_over_dx"].as_f64().unwrap() > 0.1,
+        "{m}"
+    );
+    let ratios = coasting(&out);
+    assert!(ratios.len() >= 9, "{ratios:?}");
+    for (t, r) in &ratios {
+        // The viscous stress only slows the coasting (a little above 1 is the corrected
+        // gradient's error on the stretched packing); a torn middle falls to 0.
+        assert!(*r > 0.7 && *r < 1.02, "t = {t}: {r} of free coasting");
+    }
+
+    let (o, out) = run(&["sph.shifting=0"], "unshifted");
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let torn = summary(&out)["metrics"]["fragments"].as_u64().unwrap();
     assert!(torn >= 4, "pieces without shifting: {torn}");
     assert!(
         stderr(&o).contains("pieces at the end (1 at the start)"),
         "{}",
         stderr(&o)
     );
-    let (o, s) = pieces(&["sph.shifting=10"], "shifted");
-    assert!(
-        s["metrics"]["fragments"].as_u64().unwrap() >= 2,
-        "{}",
-        stderr(&o)
-    );
-    let (o, _) = pieces(&["limits.action=\"error\""], "strict");
+    let last = *coasting(&out).last().unwrap();
+    assert!(last.1.abs() < 0.1, "torn middle still stretching: {last:?}");
+    let (o, _) = run(&["sph.shifting=0", "limits.action=\"error\""], "strict");
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
 }

@@ -569,6 +569,7 @@ fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isot
             metric(&o, "eccentricity_17")
         })
         .collect();
+    eprintln!("eccentricity at 17% fill, isotropic {e_iso}, θ = 0.5, 45, 90°: {ecc:?}");
     assert!(
         ecc[0] > ecc[1] && ecc[1] > ecc[2],
         "eccentricity at 17% fill for θ = 0.5, 45, 90°: {ecc:?}"
@@ -594,6 +595,11 @@ fn center_gated_disk_isotropic_front_follows_volume_conservation() {
     );
     assert!(metric(&o, "fill_fraction") > 0.63);
     let err = metric(&o, "front_radius_error_63");
+    eprintln!(
+        "isotropic disk at 63% fill: front {err:+.4}, eccentricity {}, gate pressure {:+.4}",
+        metric(&o, "eccentricity_63"),
+        metric(&o, "gate_pressure_error_63")
+    );
     assert!(err.abs() < 0.02, "front radius error at 63% fill: {err}");
     let e63 = metric(&o, "eccentricity_63");
     assert!(
@@ -677,10 +683,11 @@ fn the_one_eighth_stefan_model_matches_the_half_model() {
 /// Stefan's law: the built-in `stefan-squeeze` (R0 = 8 mm, h0 = 2 mm, stick plates) to
 /// h0/h = 2 carries 3πμR⁴|ḣ|/(2h³) within the 10% in every bin of 0.05 in h0/h from
 /// 1.1 (11–22 history rows each; single rows carry ±2% noise and rare transients of the
-/// layer rearrangement). Measured: 0…−8.2%, the deficit growing with h0/h as the gap closes to
-/// four particles across (at 6 across a Poiseuille channel is 0.5% fast, at 4 across 2.3%),
-/// and with the penalty compression, which takes about 4p/K of the plate's displacement rate at
-/// the centre (1% at h0/h = 2 with the scene's K; 4% with a quarter of it, which read −10.8%).
+/// layer rearrangement). Measured: −2.0…+3.3% to h0/h = 1.6, then growing to +6.6% at 1.95
+/// (with the shifting before its free-surface rule: 0…−8.2%, the deficit growing with h0/h as
+/// the gap closed to four particles across and with the penalty compression, which takes
+/// about 4p/K of the plate's displacement rate at the centre, 1% at h0/h = 2 with the scene's
+/// K).
 /// The comparison starts at h0/h = 1.1: to h0/h ≈ 1.04 the impulsive start rings acoustically
 /// (single rows ±270%); the rows from 1.05 to 1.1 read +1.7…+3.8%.
 #[test]
@@ -690,6 +697,8 @@ fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
     assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);
     let bins = stefan_bins(&o);
     assert!(bins.len() >= 18, "bins: {}", bins.len());
+    // Shown with `cargo test --release -- --nocapture`.
+    eprintln!("Stefan bins (h0/h, force / Stefan): {bins:?}");
     for (k, r) in &bins {
         assert!(
             (r - 1.0).abs() < 0.1,

@@ -11,7 +11,7 @@ use std::path::Path;
 
 pub use validate::{
     planar_midpoints, ElementSetup, FiberSetup, Fill, Initial, Loading, RandomPlanar, Scene,
-    SceneSetup, Segment, SphSetup, DEFAULT_HOURGLASS,
+    SceneSetup, Segment, SphSetup, DEFAULT_HOURGLASS, DEFAULT_SHIFTING,
 };
 
 /// Where a scene came from.

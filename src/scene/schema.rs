@@ -297,9 +297,12 @@ pub struct SphFile {
     /// Hourglass-control coefficient (default 0.1; 0 = off).
     #[serde(default)]
     pub hourglass: Option<f64>,
-    /// Particle-shifting coefficient A of δr = −A h |v| Δt ∇C (default 0 = off; 2 typical).
+    /// Particle-shifting coefficient A of δr = −A h² × rate × Δt ∇C (default 100; 0 = off).
     #[serde(default)]
     pub shifting: Option<f64>,
+    /// What sets the shifting rate: "strain" (|D|, default) or "speed" (|v|/h).
+    #[serde(default)]
+    pub shifting_rate: Option<crate::sph::solver::ShiftingRate>,
     /// Body force per unit mass, m/s² (default [0, 0, 0]).
     #[serde(default)]
     pub gravity: Option<Vec<f64>>,

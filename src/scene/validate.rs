@@ -9,7 +9,7 @@ use crate::material::{
 };
 use crate::sph::domain::Domain;
 use crate::sph::kernel::KernelName;
-use crate::sph::solver::SolverConfig;
+use crate::sph::solver::{ShiftingRate, SolverConfig};
 use glam::{DMat3, DVec3};
 
 /// The most increments one element run may take (the run keeps every row in memory).
@@ -32,6 +32,11 @@ pub struct Limits {
 
 /// Default hourglass-control coefficient (see `crate::sph::solver`).
 pub const DEFAULT_HOURGLASS: f64 = 0.1;
+
+/// Default particle-shifting coefficient A, with the strain rate setting the rate (see
+/// `crate::sph::solver`): the smallest that keeps the stretching bar in one piece (measured:
+/// 50 tears it, 100 and 200 hold it).
+pub const DEFAULT_SHIFTING: f64 = 100.0;
 
 /// The most memory a particle run may plan for, bytes (the machines have 24 GB).
 pub const MAX_MEMORY_BYTES: f64 = 16e9;
@@ -1059,12 +1064,12 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             "0 <= hourglass <= 1 (0.1 default, 0 = off)",
         ));
     }
-    let shifting = sf.shifting.unwrap_or(0.0);
-    if !(0.0..=10.0).contains(&shifting) {
+    let shifting = sf.shifting.unwrap_or(DEFAULT_SHIFTING);
+    if !(0.0..=1000.0).contains(&shifting) {
         return Err(Error::range(
             "sph.shifting",
             shifting,
-            "0 <= shifting <= 10 (0 = off, 2 typical)",
+            "0 <= shifting <= 1000 (100 default, 0 = off)",
         ));
     }
     let gravity = match &sf.gravity {
@@ -1368,6 +1373,7 @@ fn sph(file: &SceneFile, fiber_update: FiberUpdate, base: &std::path::Path) -> R
             artificial_viscosity: alpha,
             hourglass,
             shifting,
+            shifting_rate: sf.shifting_rate.unwrap_or(ShiftingRate::Strain),
             gravity,
             mass_scaling,
             safety,

@@ -136,6 +136,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         artificial_viscosity: 0.0,
         hourglass: crate::scene::DEFAULT_HOURGLASS,
         shifting: 0.0,
+        shifting_rate: crate::sph::solver::ShiftingRate::Strain,
         gravity: DVec3::ZERO,
         mass_scaling: 1.0,
         safety: 1.0,

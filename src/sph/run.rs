@@ -7,7 +7,7 @@ use crate::analysis;
 use crate::error::{Error, Result};
 use crate::output::snapshot::{list_snapshots, snapshot_path, write_xdmf, Snapshot};
 use crate::output::{num, write_atomic};
-use crate::scene::Scene;
+use crate::scene::{Scene, DEFAULT_SHIFTING};
 use glam::DVec3;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
@@ -507,7 +507,8 @@ fn run_in_pool(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     let fragments = metrics["fragments"].as_u64().unwrap_or(0) as usize;
     if fragments > fragments_start {
         beyond.push(format!(
-            "the fluid is in {fragments} pieces at the end ({fragments_start} at the start): groups of particles separated beyond the kernel support, the tensile instability of a stretching flow (neither sph.shifting nor sph.hourglass prevents it in the free extension of a bar)"
+            "the fluid is in {fragments} pieces at the end ({fragments_start} at the start): groups of particles separated beyond the kernel support, the tensile instability of a stretching flow; this run has sph.shifting = {} (the default {DEFAULT_SHIFTING} keeps the free extension of a bar whole, 50 lets it tear)",
+            solver.config.shifting
         ));
     }
     if !setup.limits.error {

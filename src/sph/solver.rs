@@ -55,10 +55,17 @@ pub struct SolverConfig {
     pub artificial_viscosity: f64,
     /// Hourglass-control coefficient c_hg (0 = off).
     pub hourglass: f64,
-    /// Particle-shifting coefficient A (0 = off): after each step, particles with a complete
-    /// neighbourhood move by δr = −A h |v| Δt ∇C, ∇C = Σ_j V_j ∇W_ij (Skillen et al. 2013,
-    /// Eq. 23, after Lind et al. 2012), which closes the voids a stretching flow opens.
+    /// Particle-shifting coefficient A (0 = off): after each step, particles move by
+    /// δr = −D ∇C, ∇C = Σ_j V_j ∇W_ij, the Fickian shifting of Lind et al. 2012 (Skillen et
+    /// al. 2013, Eq. 23), with the diffusivity D = A h² × rate × Δt (at most
+    /// [`SHIFT_MAX_STEP`] h²), the rate given by [`SolverConfig::shifting_rate`]. At a free
+    /// surface only along the complete directions ([`shift_direction`]). It keeps the particles
+    /// of a stretching flow from pulling into pairs and tearing apart.
     pub shifting: f64,
+    /// What sets the shifting rate: the strain rate |D| = (D:D)^½ (Galilean invariant, zero in
+    /// a rigid motion) or, as in Lind et al. 2012's D = A h |v| Δt, the speed over h (the speed
+    /// relative to the frame, the mold's in a filling).
+    pub shifting_rate: ShiftingRate,
     /// Body force per unit mass, m/s².
     pub gravity: DVec3,
     /// Mass scaling S ≥ 1 (inertia × S).
@@ -203,8 +210,51 @@ impl Ghosts {
     }
 }
 
-/// tr M above which a particle's neighbourhood counts as complete for shifting (3 when full).
+/// What sets the particle-shifting rate ([`SolverConfig::shifting_rate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShiftingRate {
+    /// The strain rate |D|, 1/s (the default).
+    Strain,
+    /// The speed over the smoothing length |v|/h, 1/s.
+    Speed,
+}
+
+/// tr M above which a particle's neighbourhood counts as complete (3 when full): it shifts
+/// freely, and counts in the neighbour-count spread.
 const SHIFT_TRACE: f64 = 2.7;
+
+/// Below [`SHIFT_TRACE`] a particle shifts only along the eigenvectors of sym M whose eigenvalue
+/// exceeds this (1 in a complete neighbourhood, about ½ in every direction at a free surface).
+/// Measured on the stretching bar (A = 100): 0.5–0.7 keep it in one piece with 1.6–4.3% close
+/// pairs, 0.8 with 11%, 0.9 lets it tear.
+const SHIFT_SURFACE_EIGEN: f64 = 0.7;
+
+/// Largest shifting diffusivity of one step, × h². The explicit shift overshoots above about
+/// h² per step (the stretching bar breaks up at 1.8 h²; at 0.9 h² it pairs 10%).
+const SHIFT_MAX_STEP: f64 = 0.5;
+
+/// Direction and size of a particle's shift per unit diffusivity, 1/m: −∇C where the
+/// neighbourhood is complete; in an incomplete one (a free surface, tr M ≤ [`SHIFT_TRACE`])
+/// only its components along the directions in which M is still complete, so that shifting
+/// does not pull particles off the surface (Lind et al. 2012 shift free-surface particles only
+/// tangentially).
+fn shift_direction(mm: DMat3, grad_c: DVec3) -> DVec3 {
+    if mm.x_axis.x + mm.y_axis.y + mm.z_axis.z > SHIFT_TRACE {
+        return -grad_c;
+    }
+    let ms = (mm + mm.transpose()) * 0.5;
+    let eig = nalgebra::Matrix3::from_fn(|r, c| ms.col(c)[r]).symmetric_eigen();
+    let mut shift = DVec3::ZERO;
+    for k in 0..3 {
+        if eig.eigenvalues[k] > SHIFT_SURFACE_EIGEN {
+            let e = eig.eigenvectors.column(k);
+            let e = DVec3::new(e[0], e[1], e[2]);
+            shift -= e * e.dot(grad_c);
+        }
+    }
+    shift
+}
 
 /// Stick ghosts of particles closer to the wall than this (× dx: the first layer, at dx/2 on a
 /// lattice) take the quadratic velocity extension.
@@ -1048,10 +1098,8 @@ impl Solver {
                 *l = g * minv;
                 *b = minv.transpose();
                 *dr = dcoef * diff;
-                // tr M = 3 in a complete neighbourhood; a free surface lowers it. Shifting there
-                // would pull particles off the surface, so only full neighbourhoods shift.
-                *sh = if shifting && mm.x_axis.x + mm.y_axis.y + mm.z_axis.z > SHIFT_TRACE {
-                    -grad_c
+                *sh = if shifting {
+                    shift_direction(mm, grad_c)
                 } else {
                     DVec3::ZERO
                 };
@@ -1201,16 +1249,27 @@ impl Solver {
     fn integrate(&mut self, dt: f64) {
         let t0 = Instant::now();
         let domain = self.domain;
-        let ah = self.config.shifting * self.config.h;
+        let h = self.config.h;
+        let a_shift = self.config.shifting;
+        let rate_of = self.config.shifting_rate;
         let p = &mut self.particles;
+        let lgrad = &p.l;
         p.v.par_iter_mut()
             .zip(p.x.par_iter_mut())
             .zip(p.a.par_iter())
             .zip(self.shift.par_iter())
             .zip(self.step_move.par_iter_mut())
-            .for_each(|((((v, x), a), sh), moved)| {
+            .enumerate()
+            .for_each(|(i, ((((v, x), a), sh), moved))| {
                 *v += *a * dt;
-                let next = *x + *v * dt + *sh * (ah * v.length() * dt);
+                // Shifting diffusivity of the step, m²: A h² × rate × Δt, at most SHIFT_MAX_STEP h².
+                // The shifting rate, 1/s: the strain rate |D| or the speed over h.
+                let rate = match rate_of {
+                    ShiftingRate::Strain => Sym3::sym(&lgrad[i]).norm(),
+                    ShiftingRate::Speed => v.length() / h,
+                };
+                let diffusivity = (a_shift * rate * dt).min(SHIFT_MAX_STEP) * h * h;
+                let next = *x + *v * dt + *sh * diffusivity;
                 *moved = (next - *x).length();
                 *x = domain.wrap(next);
             });
