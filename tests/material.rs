@@ -255,3 +255,21 @@ fn invalid_viscosities_are_rejected_with_the_rule() {
     assert!(Anisotropic::new(1.0, 1.0, 0.0).is_err());
     assert!(Newtonian::new(f64::NAN).is_err());
 }
+
+#[test]
+fn the_symmetric_eigendecomposition_rebuilds_the_tensor_from_orthonormal_vectors() {
+    let mut r = rng(11);
+    for _ in 0..100 {
+        let a = strain_rate(&mut r);
+        let (values, vectors) = a.eigen();
+        let mut rebuilt = Sym3::ZERO;
+        for (l, e) in values.iter().zip(vectors) {
+            // A e = λ e, |e| = 1, and Σ λ e ⊗ e = A, to round-off of entries of order 1.
+            assert!((a.mul_vec(e) - e * *l).length() < 1e-12);
+            assert!((e.length() - 1.0).abs() < 1e-12);
+            rebuilt += Sym3::dyad(e) * *l;
+        }
+        assert!((rebuilt - a).norm() < 1e-12, "{a:?} from {values:?}");
+        assert!((vectors[0].dot(vectors[1])).abs() < 1e-12);
+    }
+}

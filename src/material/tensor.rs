@@ -170,6 +170,20 @@ impl Sym3 {
         self.ddot(self).sqrt()
     }
 
+    /// Eigenvalues and unit eigenvectors, in matching order (nalgebra's symmetric
+    /// eigendecomposition).
+    pub fn eigen(self) -> ([f64; 3], [DVec3; 3]) {
+        let e = nalgebra::Matrix3::from_fn(|i, j| self.get(i, j)).symmetric_eigen();
+        let vec = |k: usize| {
+            let c = e.eigenvectors.column(k);
+            DVec3::new(c[0], c[1], c[2])
+        };
+        (
+            [e.eigenvalues[0], e.eigenvalues[1], e.eigenvalues[2]],
+            [vec(0), vec(1), vec(2)],
+        )
+    }
+
     pub fn is_finite(self) -> bool {
         self.to_array().iter().all(|v| v.is_finite())
     }

@@ -240,20 +240,21 @@ const SHIFT_MAX_STEP: f64 = 0.5;
 /// does not pull particles off the surface (Lind et al. 2012 shift free-surface particles only
 /// tangentially).
 fn shift_direction(mm: DMat3, grad_c: DVec3) -> DVec3 {
-    if mm.x_axis.x + mm.y_axis.y + mm.z_axis.z > SHIFT_TRACE {
+    if complete(&mm) {
         return -grad_c;
     }
-    let ms = (mm + mm.transpose()) * 0.5;
-    let eig = nalgebra::Matrix3::from_fn(|r, c| ms.col(c)[r]).symmetric_eigen();
-    let mut shift = DVec3::ZERO;
-    for k in 0..3 {
-        if eig.eigenvalues[k] > SHIFT_SURFACE_EIGEN {
-            let e = eig.eigenvectors.column(k);
-            let e = DVec3::new(e[0], e[1], e[2]);
-            shift -= e * e.dot(grad_c);
-        }
-    }
-    shift
+    let (values, vectors) = Sym3::sym(&mm).eigen();
+    values
+        .iter()
+        .zip(vectors)
+        .filter(|(l, _)| **l > SHIFT_SURFACE_EIGEN)
+        .map(|(_, e)| e * -e.dot(grad_c))
+        .sum()
+}
+
+/// Whether a neighbourhood with the matrix M is complete: tr M > [`SHIFT_TRACE`].
+fn complete(mm: &DMat3) -> bool {
+    mm.x_axis.x + mm.y_axis.y + mm.z_axis.z > SHIFT_TRACE
 }
 
 /// Stick ghosts of particles closer to the wall than this (× dx: the first layer, at dx/2 on a
@@ -1262,14 +1263,16 @@ impl Solver {
             .enumerate()
             .for_each(|(i, ((((v, x), a), sh), moved))| {
                 *v += *a * dt;
-                // Shifting diffusivity of the step, m²: A h² × rate × Δt, at most SHIFT_MAX_STEP h².
-                // The shifting rate, 1/s: the strain rate |D| or the speed over h.
-                let rate = match rate_of {
-                    ShiftingRate::Strain => Sym3::sym(&lgrad[i]).norm(),
-                    ShiftingRate::Speed => v.length() / h,
-                };
-                let diffusivity = (a_shift * rate * dt).min(SHIFT_MAX_STEP) * h * h;
-                let next = *x + *v * dt + *sh * diffusivity;
+                let mut next = *x + *v * dt;
+                if a_shift > 0.0 {
+                    // The shifting rate, 1/s, and the step's diffusivity A h² × rate × Δt, m²
+                    // (at most SHIFT_MAX_STEP h²).
+                    let rate = match rate_of {
+                        ShiftingRate::Strain => Sym3::sym(&lgrad[i]).norm(),
+                        ShiftingRate::Speed => v.length() / h,
+                    };
+                    next += *sh * ((a_shift * rate * dt).min(SHIFT_MAX_STEP) * h * h);
+                }
                 *moved = (next - *x).length();
                 *x = domain.wrap(next);
             });
@@ -1337,11 +1340,9 @@ impl Solver {
                         count += 1;
                     }
                 }
-                let full = self.b[i].determinant() > 0.0 && {
-                    // B = M⁻ᵀ: tr M from the inverse.
-                    let m = self.b[i].transpose().inverse();
-                    m.x_axis.x + m.y_axis.y + m.z_axis.z > SHIFT_TRACE
-                };
+                // B = M⁻ᵀ: M from the inverse.
+                let full =
+                    self.b[i].determinant() > 0.0 && complete(&self.b[i].transpose().inverse());
                 (dmin.sqrt(), full.then_some(count))
             })
             .collect();
