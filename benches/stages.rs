@@ -3,7 +3,7 @@
 //! Run with `cargo bench --bench stages`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use fibersph::sph::bench::{solver, BenchOptions};
+use fibersph::sim::bench::{solver, BenchOptions};
 use std::hint::black_box;
 
 fn stages(c: &mut Criterion) {
@@ -17,7 +17,7 @@ fn stages(c: &mut Criterion) {
         let mut s = solver(&opts);
         s.advance(f64::INFINITY);
         let dt = s.next_dt().dt;
-        let n = s.particles.len() as u64;
+        let n = s.state.particles.len() as u64;
         let mut g = c.benchmark_group(format!("stage/{name}"));
         g.throughput(Throughput::Elements(n));
         g.sample_size(20);

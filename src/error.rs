@@ -34,8 +34,8 @@ pub enum Error {
         allowed: String,
     },
 
-    /// A bad `--set KEY=VALUE` override.
-    #[error("--set {arg}: {message}")]
+    /// A bad `KEY=VALUE` override (the command line's `--set`).
+    #[error("override `{arg}`: {message}")]
     Override { arg: String, message: String },
 
     /// A scene name that is neither a built-in scene nor a readable file.
@@ -69,6 +69,10 @@ pub enum Error {
     #[error("plot {}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
 
+    /// An output file that could not be encoded (HDF5).
+    #[error("HDF5 encoding failed: {message}")]
+    Hdf5 { message: String },
+
     /// A command used with a scene of the wrong kind.
     #[error("{0}")]
     Usage(String),
@@ -97,10 +101,15 @@ impl Error {
         }
     }
 
-    /// Process exit code: 2 for bad input, 1 for failures during a run.
+    /// Process exit code: 2 for bad input, 1 for failures during a run (I/O, encoding, a
+    /// diverged run, an exceeded limit).
     pub fn exit_code(&self) -> u8 {
         match self {
-            Error::Io { .. } | Error::Diverged { .. } | Error::Plot { .. } | Error::Limit(_) => 1,
+            Error::Io { .. }
+            | Error::Diverged { .. }
+            | Error::Plot { .. }
+            | Error::Hdf5 { .. }
+            | Error::Limit(_) => 1,
             _ => 2,
         }
     }

@@ -10,6 +10,7 @@ pub mod error;
 pub mod material;
 pub mod output;
 pub mod scene;
+pub mod sim;
 pub mod sph;
 pub mod study;
 pub mod walls;

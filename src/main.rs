@@ -210,7 +210,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let s = load(&scene, json)?;
             if let SceneSetup::Sph(_) = &s.setup {
-                let (_, pf) = fibersph::sph::run::preflight(&s)?;
+                let (_, pf) = fibersph::sim::preflight(&s)?;
                 if json {
                     let mut v = serde_json::to_value(&pf).expect("serialisable");
                     v["scene"] = serde_json::json!(s.name);
@@ -224,7 +224,7 @@ fn run(cli: Cli) -> Result<()> {
                 if !s.description.is_empty() {
                     println!("description: {}", s.description);
                 }
-                fibersph::sph::run::print_preflight(&pf);
+                println!("{pf}");
                 for w in &pf.warnings {
                     eprintln!("warning: {w}");
                 }
@@ -282,7 +282,7 @@ fn run(cli: Cli) -> Result<()> {
             restart,
         } => {
             let s = load(&scene, quiet)?;
-            let setup = fibersph::sph::setup::sph_setup(&s)?;
+            let setup = fibersph::sim::setup::sph_setup(&s)?;
             if plot.is_some()
                 && setup.reference != Some(fibersph::scene::schema::ReferenceName::Squeeze)
             {
@@ -291,15 +291,15 @@ fn run(cli: Cli) -> Result<()> {
                 ));
             }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(sanitize(&s.name)));
-            let opts = fibersph::sph::run::RunOptions {
+            let opts = fibersph::sim::RunOptions {
                 out: Some(out),
-                quiet,
                 threads: threads.unwrap_or(0),
                 restart,
             };
-            let o = fibersph::sph::run::run(&s, &opts)?;
+            let o = fibersph::sim::run_with(&s, &opts, &Console::new(quiet))?;
             if let Some(path) = plot {
-                fibersph::analysis::squeeze_chart(&s, &o, &path)?;
+                let col = |name: &str| o.column(name).unwrap_or_default();
+                fibersph::analysis::squeeze_chart(&s, &col("gap"), &col("d1"), &col("d2"), &path)?;
                 if !quiet {
                     println!("wrote {}", path.display());
                 }
@@ -318,6 +318,7 @@ fn run(cli: Cli) -> Result<()> {
                 &out,
                 threads.unwrap_or(0),
                 max_points.unwrap_or(usize::MAX),
+                &Console::new(false),
             )?;
             Ok(())
         }
@@ -359,7 +360,7 @@ fn run(cli: Cli) -> Result<()> {
             if steps == 0 {
                 return Err(Error::range("--steps", 0.0, "steps >= 1"));
             }
-            let opts = fibersph::sph::bench::BenchOptions {
+            let opts = fibersph::sim::bench::BenchOptions {
                 particles,
                 steps,
                 anisotropic: matches!(model, BenchModel::Anisotropic),
@@ -371,7 +372,7 @@ fn run(cli: Cli) -> Result<()> {
                 h_factor,
                 threads: threads.unwrap_or(0),
             };
-            let r = fibersph::sph::bench::run(&opts)?;
+            let r = fibersph::sim::bench::run(&opts)?;
             if json {
                 println!(
                     "{}",
@@ -445,4 +446,101 @@ fn sanitize(name: &str) -> String {
             }
         })
         .collect()
+}
+
+/// The binary's reporter: the pre-flight report and the end of a run on stdout (unless quiet),
+/// warnings on stderr, and progress as a bar on a terminal or a line every 5 s in a log.
+struct Console {
+    quiet: bool,
+    /// The progress bar (on a terminal) and when progress was last shown.
+    bar: std::sync::Mutex<(Option<indicatif::ProgressBar>, std::time::Instant)>,
+}
+
+impl Console {
+    fn new(quiet: bool) -> Console {
+        let bar = (!quiet && std::io::IsTerminal::is_terminal(&std::io::stderr())).then(|| {
+            let b = indicatif::ProgressBar::new(10_000);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{bar:30.cyan/blue} {percent:>3}% [{elapsed_precise}, ETA {eta_precise}] {msg}",
+                )
+                .expect("a valid template"),
+            );
+            b
+        });
+        Console {
+            quiet,
+            bar: std::sync::Mutex::new((bar, std::time::Instant::now())),
+        }
+    }
+}
+
+impl fibersph::sim::Reporter for Console {
+    fn report(&self, event: fibersph::sim::Event<'_>) {
+        use fibersph::sim::Event;
+        let mut guard = self.bar.lock().unwrap_or_else(|e| e.into_inner());
+        let (bar, last) = &mut *guard;
+        match event {
+            Event::Preflight(pf) if !self.quiet => println!("{pf}"),
+            Event::Restart { path, time, step } if !self.quiet => println!(
+                "restarting from {} (t = {time:e} s, step {step})",
+                path.display()
+            ),
+            Event::Warning(w) => match bar {
+                Some(b) => b.suspend(|| eprintln!("warning: {w}")),
+                None => eprintln!("warning: {w}"),
+            },
+            Event::Progress(p) => match bar {
+                Some(b) => {
+                    if last.elapsed().as_secs_f64() > 0.2 {
+                        *last = std::time::Instant::now();
+                        b.set_position((p.time / p.end * 1e4) as u64);
+                        b.set_message(format!(
+                            "t = {:.4e} s, step {}, dt = {:.3e} s ({})",
+                            p.time, p.step, p.dt, p.binding
+                        ));
+                    }
+                }
+                None if !self.quiet && last.elapsed().as_secs_f64() > 5.0 => {
+                    // Not a terminal (a log file): one line every 5 s.
+                    *last = std::time::Instant::now();
+                    let frac = p.time / p.end;
+                    eprintln!(
+                        "t = {:.4e} s ({:.1}%), step {}, dt = {:.3e} s ({}), elapsed {:.0} s, ETA {:.0} s",
+                        p.time,
+                        100.0 * frac,
+                        p.step,
+                        p.dt,
+                        p.binding,
+                        p.elapsed,
+                        p.elapsed * (1.0 - frac) / frac.max(1e-12)
+                    );
+                }
+                None => {}
+            },
+            Event::Stopped => {
+                if let Some(b) = bar.take() {
+                    b.finish_and_clear();
+                }
+            }
+            Event::Finished {
+                scene,
+                steps,
+                time,
+                wall,
+                particle_steps_per_second,
+                volume_error_max,
+                out,
+            } if !self.quiet => {
+                println!(
+                    "{scene}: {steps} steps to t = {time:e} s in {wall:.2} s ({particle_steps_per_second:.3e} particle-steps/s), volume error max {volume_error_max:.2e}"
+                );
+                if let Some(dir) = out {
+                    println!("wrote {}/history.csv and summary.json", dir.display());
+                }
+            }
+            Event::Line(l) if !self.quiet => println!("{l}"),
+            _ => {}
+        }
+    }
 }

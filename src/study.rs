@@ -25,6 +25,7 @@
 use crate::error::{Error, Result};
 use crate::output::plot::{register_font, FONT};
 use crate::output::write_atomic;
+use crate::sim::reporter::{Event, Reporter};
 use plotters::prelude::*;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -170,7 +171,14 @@ fn parse(path: &Path) -> Result<(StudyFile, Vec<Axis>)> {
 
 /// Runs the study at `path`, at most `max_points` points (in order, the first axis varying
 /// slowest), writing into `out`.
-pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result<StudyOutcome> {
+pub fn run(
+    path: &Path,
+    out: &Path,
+    threads: usize,
+    max_points: usize,
+    reporter: &dyn Reporter,
+) -> Result<StudyOutcome> {
+    let say = |line: String| reporter.report(Event::Line(&line));
     let (file, axes) = parse(path)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let scene_ref = if crate::scene::builtin::find(&file.scene).is_some() {
@@ -195,7 +203,7 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
     combos.truncate(max_points.max(1));
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let target = file.target_error.unwrap_or(0.01);
-    println!(
+    say(format!(
         "study {}: {} points of `{}`, metric `{}`{}",
         path.display(),
         combos.len(),
@@ -205,7 +213,7 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
             .as_ref()
             .map(|d| format!(" — {d}"))
             .unwrap_or_default()
-    );
+    ));
     let mut points = Vec::new();
     for (n, c) in combos.iter().enumerate() {
         let mut sets = file.set.clone();
@@ -218,11 +226,10 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
         let mut extra = vec![None; file.record.len()];
         let outcome = (|| -> std::result::Result<(f64, f64, f64, u64), String> {
             let scene = crate::scene::load(&scene_ref, &sets).map_err(|e| e.to_string())?;
-            let o = crate::sph::run::run(
+            let o = crate::sim::run::run(
                 &scene,
-                &crate::sph::run::RunOptions {
+                &crate::sim::run::RunOptions {
                     out: None,
-                    quiet: true,
                     threads,
                     restart: None,
                 },
@@ -234,8 +241,8 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
             for (x, key) in extra.iter_mut().zip(&file.record) {
                 *x = o.summary["metrics"][key.as_str()].as_f64();
             }
-            let steps = o.summary["steps"].as_u64().unwrap_or(0);
-            let particles = o.summary["particles"].as_u64().unwrap_or(0);
+            let steps = o.solver.state.step;
+            let particles = o.solver.particles().len() as u64;
             Ok((
                 err,
                 started.elapsed().as_secs_f64(),
@@ -244,7 +251,7 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
             ))
         })();
         match &outcome {
-            Ok((e, w, _, s)) => println!(
+            Ok((e, w, _, s)) => say(format!(
                 "  [{}/{}] {}: error {:+.3e}, {:.1} s, {} steps",
                 n + 1,
                 combos.len(),
@@ -252,13 +259,13 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
                 e,
                 w,
                 s
-            ),
-            Err(why) => println!(
+            )),
+            Err(why) => say(format!(
                 "  [{}/{}] {}: FAILED: {why}",
                 n + 1,
                 combos.len(),
                 labels.join(", ")
-            ),
+            )),
         }
         points.push(Point {
             labels,
@@ -299,7 +306,7 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
         Some(k) => {
             let p = &outcome.points[k];
             let (e, w, _, _) = p.outcome.clone().expect("recommended points succeeded");
-            println!(
+            say(format!(
                 "recommended for |error| <= {target}: {} (error {e:+.3e}, {w:.1} s)",
                 outcome
                     .axes
@@ -308,15 +315,15 @@ pub fn run(path: &Path, out: &Path, threads: usize, max_points: usize) -> Result
                     .map(|(a, l)| format!("{a} = {l}"))
                     .collect::<Vec<_>>()
                     .join(", ")
-            );
+            ));
         }
-        None => println!("no point reached |error| <= {target}"),
+        None => say(format!("no point reached |error| <= {target}")),
     }
-    println!(
+    say(format!(
         "wrote {} and {}",
         out.join("study.csv").display(),
         out.join("study.png").display()
-    );
+    ));
     Ok(outcome)
 }
 

@@ -27,13 +27,12 @@ fn good_scenes_load_and_run() {
         let s = scene::load(f.to_str().unwrap(), &[])
             .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         if let scene::SceneSetup::Sph(_) = &s.setup {
-            let opts = fibersph::sph::run::RunOptions {
+            let opts = fibersph::sim::run::RunOptions {
                 out: None,
-                quiet: true,
                 threads: 0,
                 restart: None,
             };
-            let run = fibersph::sph::run::run(&s, &opts)
+            let run = fibersph::sim::run::run(&s, &opts)
                 .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
             assert!(run.summary["steps"].as_u64().unwrap() > 0);
             continue;
@@ -189,7 +188,7 @@ fn corrupted_scenes_never_panic() {
                         let size = sph.domain.size() / sph.dx;
                         if size.x * size.y * size.z <= 5000.0 {
                             let mut solver =
-                                fibersph::sph::setup::solver(&s).map_err(|e| e.to_string())?;
+                                fibersph::sim::setup::solver(&s).map_err(|e| e.to_string())?;
                             for _ in 0..3 {
                                 solver.advance(sph.end);
                             }

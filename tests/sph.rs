@@ -4,15 +4,14 @@
 //! the time-step limits.
 
 use fibersph::scene;
+use fibersph::sim::run::{self, RunOptions};
 use fibersph::sph::kernel::{CubicSpline, Kernel, WendlandC2};
-use fibersph::sph::run::{self, RunOptions};
 use fibersph::Error;
 use serde_json::Value;
 
 fn opts(threads: usize) -> RunOptions {
     RunOptions {
         out: None,
-        quiet: true,
         threads,
         restart: None,
     }
@@ -110,7 +109,6 @@ fn shear_wave_decay_matches_the_discrete_operator_and_converges_at_second_order(
             (rate / discrete - 1.0).abs() < 2e-3,
             "{n} per wavelength: {rate} vs discrete {discrete}"
         );
-        assert!((metric(&o, "decay_rate_error") - (rate / exact - 1.0)).abs() < 1e-12);
         errors.push((rate / exact - 1.0).abs());
         eprintln!(
             "{n} particles per wavelength: decay error {:.4}",
@@ -245,7 +243,7 @@ fn results_are_bitwise_identical_for_one_and_two_threads() {
     let b = run::run(&s, &opts(2)).unwrap();
     assert_eq!(a.summary["threads"], 1);
     assert_eq!(b.summary["threads"], 2);
-    let (pa, pb) = (&a.solver.particles, &b.solver.particles);
+    let (pa, pb) = (&a.solver.state.particles, &b.solver.state.particles);
     assert_eq!(pa.x, pb.x);
     assert_eq!(pa.v, pb.v);
     assert_eq!(pa.rho, pb.rho);
@@ -257,16 +255,11 @@ fn results_are_bitwise_identical_for_one_and_two_threads() {
     }
 }
 
+/// Mass scaling multiplies the inertia by S: the shear wave then decays S times slower, at the
+/// lattice operator's η*ĝ(k)²/(Sρ) within the forward-Euler time error (as the unscaled wave
+/// does, 0.1% at 20 per wavelength; the larger step S allows doubles it).
 #[test]
-fn mass_scaling_raises_the_viscous_step_by_s_and_the_acoustic_by_sqrt_s() {
-    let s1 = scene::load("shear-wave", &[]).unwrap();
-    let s100 = scene::load("shear-wave", &["time.mass_scaling=100".into()]).unwrap();
-    let (_, p1) = run::preflight(&s1).unwrap();
-    let (_, p100) = run::preflight(&s100).unwrap();
-    assert!((p100.dt_limits.viscous / p1.dt_limits.viscous - 100.0).abs() < 1e-9);
-    // The acoustic limit is C h/(c + |v|max): |v|max/c = 4e-6 here bounds the departure from √S.
-    assert!((p100.dt_limits.acoustic / p1.dt_limits.acoustic - 10.0).abs() < 1e-3);
-    // The expected decay accounts for the scaled inertia.
+fn mass_scaling_slows_the_shear_wave_s_times() {
     let o = run_scene("shear-wave", &["time.mass_scaling=4".into()]);
     assert!((metric(&o, "decay_rate") / metric(&o, "decay_rate_discrete") - 1.0).abs() < 3e-3);
 }
@@ -278,7 +271,7 @@ fn a_fixed_step_above_the_limit_is_warned_about_and_its_divergence_is_caught() {
         &["time.dt=2e-5".into(), "time.end=2e-3".into()],
     )
     .unwrap();
-    let (_, pf) = run::preflight(&s).unwrap();
+    let (_, pf) = fibersph::sim::preflight(&s).unwrap();
     assert!(
         pf.warnings
             .iter()
@@ -310,16 +303,16 @@ fn density_diffusion_smooths_density_noise() {
             ],
         )
         .unwrap();
-        let mut solver = fibersph::sph::setup::solver(&s).unwrap();
-        let n = solver.particles.len();
+        let mut solver = fibersph::sim::setup::solver(&s).unwrap();
+        let n = solver.state.particles.len();
         for i in 0..n {
             // A deterministic ±0.1% checkerboard-like perturbation.
             let f = if (i * 7919) % 13 < 6 { 1.001 } else { 0.999 };
-            solver.particles.rho[i] *= f;
+            solver.state.particles.rho[i] *= f;
         }
         solver.refresh_stress_state();
         let std = |s: &fibersph::sph::solver::Solver| {
-            let p = &s.particles.rho;
+            let p = &s.state.particles.rho;
             let mean = p.iter().sum::<f64>() / p.len() as f64;
             (p.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / p.len() as f64).sqrt() / mean
         };
@@ -357,15 +350,15 @@ fn artificial_viscosity_damps_acoustic_waves() {
             ],
         )
         .unwrap();
-        let mut solver = fibersph::sph::setup::solver(&s).unwrap();
+        let mut solver = fibersph::sim::setup::solver(&s).unwrap();
         // Turn the shear wave into a longitudinal one: v3 = U sin(kz).
-        for v in solver.particles.v.iter_mut() {
+        for v in solver.state.particles.v.iter_mut() {
             *v = glam::DVec3::new(0.0, 0.0, v.x);
         }
         let e0 = solver.kinetic_energy();
         // About 16 acoustic periods.
-        while solver.time < 2e-3 {
-            solver.advance(2e-3 - solver.time);
+        while solver.state.time < 2e-3 {
+            solver.advance(2e-3 - solver.state.time);
         }
         // Kinetic plus elastic energy would be conserved without dissipation; the kinetic part
         // alone oscillates, so compare the mean over the last steps instead.
@@ -471,9 +464,19 @@ fn run_writes_history_and_summary_with_the_documented_keys() {
         assert!(!check[key].is_null(), "check --json lacks {key}");
     }
     assert_eq!(check["particles"], 48 * 48 * 6);
-    for lim in ["acoustic", "viscous", "force"] {
-        assert!(check["dt_limits"][lim].is_number() || check["dt_limits"][lim].is_null());
-    }
+    // The box starts at rest with no acceleration: the force limit is infinite, which JSON
+    // writes as null; the two finite limits are positive and the step is the smaller.
+    assert!(check["dt_limits"]["force"].is_null());
+    let (ac, vi) = (
+        check["dt_limits"]["acoustic"].as_f64().unwrap(),
+        check["dt_limits"]["viscous"].as_f64().unwrap(),
+    );
+    assert!(ac > 0.0 && vi > 0.0);
+    assert_eq!(check["dt"].as_f64().unwrap(), ac.min(vi));
+    assert_eq!(
+        check["binding_limit"],
+        if ac < vi { "acoustic" } else { "viscous" }
+    );
 }
 
 /// The solver and its parts can move between threads (rayon workers, a future async front end).

@@ -9,7 +9,7 @@ use common::{fibersph, run_scene, stderr, summary};
 #[test]
 fn a_fixed_step_above_the_explicit_limit_diverges_and_stops_with_a_named_error() {
     let scene = fibersph::scene::load("shear-wave", &[]).unwrap();
-    let (_, pf) = fibersph::sph::run::preflight(&scene).unwrap();
+    let (_, pf) = fibersph::sim::preflight(&scene).unwrap();
     let (name, limit) = pf.dt_limits.binding();
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
@@ -68,8 +68,8 @@ fn the_automatic_step_stays_stable_at_an_anisotropy_of_ten_thousand() {
     .map(String::from)
     .to_vec();
     let scene = fibersph::scene::load("shear-wave", &sets).unwrap();
-    let (_, pf) = fibersph::sph::run::preflight(&scene).unwrap();
-    assert_eq!(pf.binding_limit, "viscous");
+    let (_, pf) = fibersph::sim::preflight(&scene).unwrap();
+    assert_eq!(pf.binding_limit.as_str(), "viscous");
     let mut sets = sets;
     sets.push(format!("time.end={:e}", 3000.0 * pf.dt));
     let o = run_scene("shear-wave", &sets);

@@ -7,7 +7,7 @@ use std::path::Path;
 fn run_quick(file: &str, points: usize) -> (tempfile::TempDir, study::StudyOutcome) {
     let dir = tempfile::tempdir().unwrap();
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
-    let o = study::run(&path, dir.path(), 0, points).unwrap_or_else(|e| panic!("{file}: {e}"));
+    let o = study::run(&path, dir.path(), 0, points, &()).unwrap_or_else(|e| panic!("{file}: {e}"));
     (dir, o)
 }
 
@@ -71,7 +71,7 @@ values = [-1.0, 1.0e6]
     )
     .unwrap();
     let out = dir.path().join("out");
-    let o = study::run(&file, &out, 0, usize::MAX).unwrap();
+    let o = study::run(&file, &out, 0, usize::MAX, &()).unwrap();
     let why = o.points[0].outcome.clone().unwrap_err();
     assert!(why.contains("material.bulk_modulus"), "{why}");
     let (e, ..) = o.points[1].outcome.clone().unwrap();
@@ -93,7 +93,7 @@ fn bad_study_files_are_named_errors() {
     ] {
         let file = dir.path().join("bad.toml");
         std::fs::write(&file, text).unwrap();
-        let e = study::run(&file, &dir.path().join("o"), 0, 1).err().expect("an error");
+        let e = study::run(&file, &dir.path().join("o"), 0, 1, &()).err().expect("an error");
         assert!(e.to_string().contains(expect), "{e}");
     }
 }

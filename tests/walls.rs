@@ -2,7 +2,7 @@
 //! against their series solutions (Couette, Poiseuille) and a column at rest (hydrostatic).
 
 use fibersph::scene;
-use fibersph::sph::run::{self, RunOptions, RunOutcome};
+use fibersph::sim::run::{self, RunOptions, RunOutcome};
 
 mod common;
 use common::run_scene;
@@ -256,10 +256,30 @@ fn poiseuille_reaches_the_steady_centerline_velocity() {
     assert_eq!(o.summary["leaks"], 0);
 }
 
+/// The column keeps the hydrostatic pressure profile p(y) = ρ g (H − y) through two acoustic
+/// periods: a force balance that were wrong anywhere inside (the pressure gradient, the gravity
+/// term, the wall ghosts' pressure) would set it ringing and bend the profile. (The bottom
+/// force alone carries the weight by global balance whatever the profile.) Compared below the
+/// free surface's kernel truncation (2h from the top), relative to ρgH.
 #[test]
-fn hydrostatic_column_carries_its_weight_and_stays_at_rest() {
+fn hydrostatic_column_keeps_the_pressure_profile_and_stays_at_rest() {
     let o = run_scene("hydrostatic", &[]);
-    assert!(metric(&o, "bottom_pressure_error").abs() < 0.02);
+    let (rho, g, top) = (1500.0, 9.81, 0.02);
+    let p = o.solver.particles();
+    let h = o.solver.config.h;
+    let mut worst = 0.0f64;
+    let mut n = 0;
+    for i in 0..p.len() {
+        let y = p.x[i].y;
+        if y < top - 2.0 * h {
+            let exact = rho * g * (top - y);
+            worst = worst.max((p.p[i] - exact).abs() / (rho * g * top));
+            n += 1;
+        }
+    }
+    assert!(n > p.len() / 2, "{n} of {} particles compared", p.len());
+    // The penalty law's own compression (ρgH/K = 3e-4) bounds how far the lattice may settle.
+    assert!(worst < 3e-3, "largest pressure error {worst:e} of rho g H");
     assert!(metric(&o, "max_speed_over_sqrt_gh") <= 1e-3);
     assert_eq!(o.summary["leaks"], 0);
 }
@@ -432,10 +452,11 @@ fn the_disk_cavity_builder_bounds_cavity_and_reservoir() {
     assert!((p(0.0, 0.0, 3.0).distance - 2.0).abs() < 1e-12);
 }
 
-/// A force-controlled plunger on a lubricated Newtonian disk settles at the target force, and
-/// its speed then follows the lubrication law V = F h/(3μπR²), R² = R0²h0/h.
+/// A force-controlled plunger on a lubricated Newtonian disk moves as the lubrication law says
+/// a constant force moves it: its travel over the run and its speed at the end,
+/// V = F h/(3μπR²), R² = R0²h0/h.
 #[test]
-fn a_force_controlled_plunger_holds_its_target_force() {
+fn a_force_controlled_plunger_moves_as_the_lubrication_law_says() {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/scenes/sph/squeeze-flow.toml"
@@ -481,22 +502,32 @@ fn a_force_controlled_plunger_holds_its_target_force() {
         &s,
         &RunOptions {
             out: None,
-            quiet: true,
             threads: 0,
             restart: None,
         },
     )
     .unwrap();
-    let last = o.history.last().unwrap();
-    assert!(
-        (last.press_force / target - 1.0).abs() < 0.05,
-        "press force {} vs target {target}",
-        last.press_force
+    let w = &o.solver.boundary.walls[1];
+    let (h0, r0, mu) = (0.004, 0.008, 10.0);
+    let h = h0 - w.force_state.travel;
+    let r2 = r0 * r0 * h0 / h;
+    let v_expected = target * h / (3.0 * mu * std::f64::consts::PI * r2);
+    // Under a constant force the lubrication law dh/dt = −F h²/(3μπR0²h0) integrates to
+    // 1/h = 1/h0 + F t/(3μπR0²h0): the plunger's travel over the run, from the fluid's response
+    // alone (the controller only knows the target force).
+    let t_end = o.solver.time();
+    let h_exact =
+        1.0 / (1.0 / h0 + target * t_end / (3.0 * mu * std::f64::consts::PI * r0 * r0 * h0));
+    let travel_exact = h0 - h_exact;
+    eprintln!(
+        "travel {} vs exact {travel_exact}, speed {} vs {v_expected}",
+        w.force_state.travel, w.force_state.speed
     );
-    let w = &o.solver.walls[1];
-    let h = 0.004 - w.force_state.travel;
-    let r2 = 0.008f64.powi(2) * 0.004 / h;
-    let v_expected = target * h / (3.0 * 10.0 * std::f64::consts::PI * r2);
+    assert!(
+        (w.force_state.travel / travel_exact - 1.0).abs() < TRAVEL_TOLERANCE,
+        "travel {} vs the lubrication law's {travel_exact}",
+        w.force_state.travel
+    );
     // The lubrication force itself is reproduced to about 4% at this resolution (see the
     // Newtonian squeeze test), so the speed that holds the target is off by as much.
     assert!(

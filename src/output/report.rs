@@ -84,8 +84,7 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
     let hist_path = dir.join("history.csv");
     if !hist_path.exists() {
         return Err(Error::Usage(format!(
-            "{}: no history.csv (run `fibersph run SCENE --out {}` first)",
-            dir.display(),
+            "{}: no history.csv: not the output folder of a particle run",
             dir.display()
         )));
     }

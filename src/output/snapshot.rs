@@ -207,8 +207,9 @@ impl Snapshot {
                 .with_shape(&[rows, self.history_width as u64]);
         }
         b.add_group(r.finish());
-        b.finish()
-            .map_err(|e| Error::Usage(format!("HDF5 encoding failed: {e}")))
+        b.finish().map_err(|e| Error::Hdf5 {
+            message: e.to_string(),
+        })
     }
 
     /// Writes the snapshot atomically (temporary name, then rename).

@@ -2,6 +2,7 @@
 //! embedded in the binary and loaded by name exactly like files.
 
 pub mod builtin;
+pub mod lattice;
 pub mod overrides;
 pub mod schema;
 mod validate;
@@ -10,8 +11,8 @@ use crate::error::{Error, Result};
 use std::path::Path;
 
 pub use validate::{
-    planar_midpoints, ElementSetup, FiberSetup, Fill, Initial, Loading, RandomPlanar, Scene,
-    SceneSetup, Segment, SphSetup, DEFAULT_HOURGLASS, DEFAULT_SHIFTING,
+    planar_midpoints, ElementSetup, FiberSetup, Fill, Initial, Limits, Loading, RandomPlanar,
+    Scene, SceneSetup, Segment, SphSetup, DEFAULT_HOURGLASS, DEFAULT_SHIFTING,
 };
 
 /// Where a scene came from.

@@ -302,7 +302,7 @@ pub struct SphFile {
     pub shifting: Option<f64>,
     /// What sets the shifting rate: "strain" (|D|, default) or "speed" (|v|/h).
     #[serde(default)]
-    pub shifting_rate: Option<crate::sph::solver::ShiftingRate>,
+    pub shifting_rate: Option<crate::sph::config::ShiftingRate>,
     /// Body force per unit mass, m/s² (default [0, 0, 0]).
     #[serde(default)]
     pub gravity: Option<Vec<f64>>,

@@ -3,6 +3,24 @@
 
 use std::f64::consts::PI;
 
+/// Runs `$body` with the type `$k` set to the kernel named by `$name` (a [`KernelName`]): the
+/// one place where a kernel name becomes a monomorphised kernel type.
+macro_rules! with_kernel {
+    ($name:expr, $k:ident => $body:expr) => {
+        match $name {
+            $crate::sph::kernel::KernelName::WendlandC2 => {
+                type $k = $crate::sph::kernel::WendlandC2;
+                $body
+            }
+            $crate::sph::kernel::KernelName::CubicSpline => {
+                type $k = $crate::sph::kernel::CubicSpline;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use with_kernel;
+
 /// A radial smoothing kernel W(r, h) with compact support 2h.
 pub trait Kernel: Copy + Send + Sync + 'static {
     /// The scene name of the kernel.
@@ -92,17 +110,11 @@ pub enum KernelName {
 
 impl KernelName {
     pub fn as_str(&self) -> &'static str {
-        match self {
-            KernelName::WendlandC2 => WendlandC2::NAME,
-            KernelName::CubicSpline => CubicSpline::NAME,
-        }
+        with_kernel!(self, K => K::NAME)
     }
 
     /// The support radius of the named kernel for smoothing length h, m.
     pub fn support(&self, h: f64) -> f64 {
-        match self {
-            KernelName::WendlandC2 => WendlandC2::support(h),
-            KernelName::CubicSpline => CubicSpline::support(h),
-        }
+        with_kernel!(self, K => K::support(h))
     }
 }

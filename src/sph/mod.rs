@@ -1,11 +1,23 @@
-//! The particle engine: storage, kernels, neighbour search, the explicit step, setup from a
-//! scene and the run loop.
+//! The particle engine: storage, kernels, neighbour search, the passes of the explicit step, the
+//! mirror-ghost wall method and the solver that runs them in order. It imports nothing of the
+//! scene, the run driver or the output.
+//!
+//! - [`config`]: the solver's settings; [`state`]: particles, lists and the clock;
+//! - [`particles`], [`kernel`], [`neighbors`], [`domain`]: storage, kernels, Verlet lists, the
+//!   periodic box; [`timestep`]: the explicit limits; [`reduce`]: deterministic sums;
+//! - [`passes`]: gradient, material, forces, shifting, integration;
+//! - [`boundary`]: ghosts, contact, friction;
+//! - [`solver`]: the step; [`diagnostics`]: what a run reports of the state.
 
-pub mod bench;
+pub mod boundary;
+pub mod config;
+pub mod diagnostics;
 pub mod domain;
 pub mod kernel;
 pub mod neighbors;
 pub mod particles;
-pub mod run;
-pub mod setup;
+pub mod passes;
+pub mod reduce;
 pub mod solver;
+pub mod state;
+pub mod timestep;

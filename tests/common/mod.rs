@@ -82,12 +82,11 @@ pub fn stderr(o: &std::process::Output) -> String {
 
 /// Runs a scene (built-in name or path) with overrides, quietly, writing nothing; panics with
 /// the scene's name on an error.
-pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sph::run::RunOutcome {
+pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome {
     let s = fibersph::scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
-    fibersph::sph::run::run(
+    fibersph::sim::run::run(
         &s,
-        &fibersph::sph::run::RunOptions {
-            quiet: true,
+        &fibersph::sim::run::RunOptions {
             ..Default::default()
         },
     )

@@ -1,13 +1,14 @@
 //! The particle-throughput benchmark of `fibersph bench`: a periodic box with a shear wave
 //! (so that every stage does real work), timed per stage.
 
-use super::solver::{Solver, SolverConfig};
 use crate::error::Result;
 use crate::material::{Anisotropic, FiberPopulation, FiberUpdate, Material, Newtonian, Viscosity};
 use crate::scene::{Fill, Initial};
+use crate::sph::config::{ShiftingRate, SolverConfig};
 use crate::sph::domain::Domain;
 use crate::sph::kernel::KernelName;
 use crate::sph::particles::Particles;
+use crate::sph::solver::Solver;
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
@@ -82,7 +83,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         min: domain.min,
         max: domain.max,
     };
-    let x = super::setup::lattice(&fill, &domain, dx);
+    let x = crate::scene::lattice::lattice(&fill, &domain, dx);
     let n = x.len();
     let rho0 = 1500.0;
     let (viscosity, np) = if opts.anisotropic {
@@ -118,7 +119,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
     let init = Initial::ShearWave { amplitude: 1e-3 };
     let v = x
         .iter()
-        .map(|p| super::setup::initial_velocity(&init, &domain, DVec3::ZERO, *p))
+        .map(|p| crate::scene::lattice::initial_velocity(&init, &domain, DVec3::ZERO, *p))
         .collect();
     let particles = Particles::new(x, v, rho0 * dx * dx * dx, rho0, vec![rho0; n], np, dirs, w);
     let material = Material {
@@ -136,7 +137,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         artificial_viscosity: 0.0,
         hourglass: crate::scene::DEFAULT_HOURGLASS,
         shifting: 0.0,
-        shifting_rate: crate::sph::solver::ShiftingRate::Strain,
+        shifting_rate: ShiftingRate::Strain,
         gravity: DVec3::ZERO,
         mass_scaling: 1.0,
         safety: 1.0,
@@ -151,19 +152,19 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads)
         .build()
-        .map_err(|e| crate::Error::Usage(format!("--threads {}: {e}", opts.threads)))?;
+        .map_err(|e| crate::Error::Usage(format!("{} worker threads: {e}", opts.threads)))?;
     pool.install(|| {
         let mut s = solver(opts);
         // One warm-up step outside the timing (first-touch of every array).
         s.advance(f64::INFINITY);
         s.stage = Default::default();
-        let rebuilds0 = s.rebuilds;
+        let rebuilds0 = s.state.rebuilds;
         let t0 = std::time::Instant::now();
         for _ in 0..opts.steps {
             s.advance(f64::INFINITY);
         }
         let wall = t0.elapsed().as_secs_f64();
-        let n = s.particles.len();
+        let n = s.state.particles.len();
         let ps = n as f64 * opts.steps as f64;
         let nb = s.neighbors_in_support();
         let passes = 2;
@@ -177,7 +178,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
             } else {
                 "newtonian"
             },
-            fibers_per_particle: s.particles.np,
+            fibers_per_particle: s.state.particles.np,
             kernel: opts.kernel.as_str(),
             h_factor: opts.h_factor,
             threads: rayon::current_num_threads(),
@@ -194,7 +195,7 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
                 forces: ns(st.forces),
                 integrate: ns(st.integrate),
             },
-            neighbor_rebuilds: s.rebuilds - rebuilds0,
+            neighbor_rebuilds: s.state.rebuilds - rebuilds0,
         })
     })
 }

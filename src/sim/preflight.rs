@@ -1,0 +1,86 @@
+//! What a scene will cost before it runs (`fibersph check`): particles, every Δt limit and the
+//! binding one, predicted steps and memory.
+
+use super::setup;
+use crate::error::Result;
+use crate::scene::Scene;
+use crate::sph::solver::Solver;
+use crate::sph::timestep::{Binding, DtLimits};
+
+/// What a scene will cost, before it runs.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Preflight {
+    pub particles: usize,
+    pub fibers_per_particle: usize,
+    pub neighbors_per_particle: f64,
+    /// Every explicit limit, s.
+    pub dt_limits: DtLimits,
+    /// The first step, s.
+    pub dt: f64,
+    pub binding_limit: Binding,
+    pub predicted_steps: u64,
+    pub memory_bytes: u64,
+    /// Smoothing length, m.
+    pub h: f64,
+    /// Penalty sound speed, m/s.
+    pub sound_speed: f64,
+    pub warnings: Vec<String>,
+}
+
+/// Builds the solver and its pre-flight report.
+pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
+    let s = setup::solver(scene)?;
+    let info = s.next_dt();
+    let end = setup::sph_setup(scene)?.end;
+    let mut warnings = Vec::new();
+    if s.config.fixed_dt.is_some() {
+        let (name, lim) = info.limits.binding();
+        if info.dt > lim {
+            warnings.push(format!(
+                "time.dt = {} s exceeds the {name} limit {lim:e} s by a factor {:.3}: the explicit step may be unstable",
+                info.dt,
+                info.dt / lim
+            ));
+        }
+    }
+    let nb = s.neighbors_in_support();
+    let p = s.particles();
+    let pf = Preflight {
+        particles: p.len(),
+        fibers_per_particle: p.np,
+        neighbors_per_particle: nb,
+        dt_limits: info.limits,
+        dt: info.dt,
+        binding_limit: info.binding,
+        predicted_steps: (end / info.dt).ceil() as u64,
+        memory_bytes: setup::memory_estimate(p.len(), p.np, s.state.lists.mean_len()),
+        h: s.config.h,
+        sound_speed: s.sound_speed(),
+        warnings,
+    };
+    Ok((s, pf))
+}
+
+impl std::fmt::Display for Preflight {
+    /// The report as `fibersph check` and `fibersph run` print it, three lines.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "particles: {} ({} fibers each), neighbours per particle: {:.1}, h = {:e} m",
+            self.particles, self.fibers_per_particle, self.neighbors_per_particle, self.h
+        )?;
+        writeln!(
+            f,
+            "dt limits: acoustic {:e} s (c = {:.4e} m/s), viscous {:e} s, force {:e} s",
+            self.dt_limits.acoustic, self.sound_speed, self.dt_limits.viscous, self.dt_limits.force
+        )?;
+        write!(
+            f,
+            "dt = {:e} s, binding: {}, predicted steps: {}, memory: {:.1} MB",
+            self.dt,
+            self.binding_limit,
+            self.predicted_steps,
+            self.memory_bytes as f64 / 1e6
+        )
+    }
+}

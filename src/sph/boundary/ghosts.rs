@@ -1,0 +1,321 @@
+//! Mirror ghost particles (see [`crate::walls`]): one per (particle, wall) pair within 2h + skin
+//! of the wall at the last list build, reflected through the wall's closest point, with images
+//! in the symmetry planes the ghost is near. Their velocity is the stick (2v_w − v_i, with a
+//! capped quadratic correction for the first layer), slip (the normal component reversed) or
+//! Coulomb (a blend by the stick fraction β) extension of the source's; their stress continues
+//! the source's (linear extension for stick, reflection for slip) and their pressure follows
+//! Adami et al. (2012), Eq. 27.
+
+use crate::material::Sym3;
+use crate::sph::domain::Domain;
+use crate::sph::kernel::Kernel;
+use crate::sph::neighbors::NeighborList;
+use crate::sph::particles::Particles;
+use crate::sph::passes::{for_each_pair, outer, stress_over_rho2, Fluid};
+use crate::sph::reduce::REDUCE_CHUNK;
+use crate::walls::Wall;
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+/// Stick ghosts of particles closer to the wall than this (× dx: the first layer, at dx/2 on a
+/// lattice) take the quadratic velocity extension.
+const STICK_QUADRATIC_DISTANCE: f64 = 0.6;
+
+/// The quadratic extension's change to the mirror velocity, at most this fraction of |v_i − v_w|.
+const STICK_QUADRATIC_CAP: f64 = 0.5;
+
+/// Mirror ghost particles: one per (particle, wall) pair near the wall, and its images.
+#[derive(Debug, Clone, Default)]
+pub struct Ghosts {
+    /// Source particle.
+    pub src: Vec<u32>,
+    /// Wall index.
+    pub wall: Vec<u16>,
+    /// Position, m.
+    pub x: Vec<DVec3>,
+    /// Velocity, m/s.
+    pub v: Vec<DVec3>,
+    /// Wall normal at the source's closest point, into the fluid (R = I − 2nn reflects).
+    pub n: Vec<DVec3>,
+    /// σ/ρ² of the ghost, Pa·m⁶/kg².
+    pub s: Vec<Sym3>,
+    /// Kernel-gradient correction of the ghost (R B_src R).
+    pub b: Vec<DMat3>,
+    /// Velocity gradient of the ghost's mirrored field (stick −L R, slip R L R), 1/s.
+    pub l: Vec<DMat3>,
+    /// Stick fraction β (1 stick, 0 slip; between for Coulomb friction).
+    pub beta: Vec<f64>,
+    /// Ghost volume (and mass) per unit source volume: the mirror map's Jacobian
+    /// ([`crate::walls::Wall::ghost_volume_ratio`]).
+    pub jac: Vec<f64>,
+    /// Symmetry images (bit k: the k-th symmetry wall) applied after the wall's mirror; 0 for
+    /// a plain ghost. An image is the ghost seen in the mirror planes of the part, the method
+    /// of images for orthogonal planes (corners where a symmetry plane meets another wall).
+    pub images: Vec<u8>,
+    /// The symmetry images' reflection R_S (identity for a plain ghost).
+    pub reflect: Vec<DMat3>,
+    /// The source's distance from the ghost's wall, m (the primary ghost is 2d behind it).
+    pub dist: Vec<f64>,
+}
+
+impl Ghosts {
+    pub fn len(&self) -> usize {
+        self.src.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.src.is_empty()
+    }
+
+    /// The ghosts of every particle within `reach` (m) of a wall at time `t` (s), with their
+    /// symmetry images; positions and fields are set by [`Ghosts::update_kinematics`] and
+    /// [`Ghosts::update_stress`].
+    pub fn find(x: &[DVec3], walls: &[Wall], reach: f64, t: f64) -> Ghosts {
+        let mut g = Ghosts::default();
+        if walls.is_empty() {
+            return g;
+        }
+        let found: Vec<Vec<(u32, u16)>> = x
+            .par_chunks(REDUCE_CHUNK)
+            .enumerate()
+            .map(|(c, ch)| {
+                let mut out = Vec::new();
+                for (k, xi) in ch.iter().enumerate() {
+                    for (w, wall) in walls.iter().enumerate() {
+                        if wall.probe(*xi, t).distance < reach {
+                            out.push(((c * REDUCE_CHUNK + k) as u32, w as u16));
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        let sym: Vec<usize> = (0..walls.len()).filter(|&w| walls[w].symmetry).collect();
+        for (i, w) in found.into_iter().flatten() {
+            g.src.push(i);
+            g.wall.push(w);
+            g.images.push(0);
+            if sym.is_empty() {
+                continue;
+            }
+            // Images in the symmetry planes that the ghost is near, each set once: a ghost
+            // of symmetry plane k only takes the planes after k.
+            let wall = &walls[w as usize];
+            let pr = wall.probe(x[i as usize], t);
+            let first = sym
+                .iter()
+                .position(|&s| s == w as usize)
+                .map_or(0, |k| k + 1);
+            let mut stack = vec![(x[i as usize] - pr.normal * (2.0 * pr.distance), 0u8, first)];
+            while let Some((xg, set, from)) = stack.pop() {
+                for (k, &s) in sym.iter().enumerate().skip(from) {
+                    let ps = walls[s].probe(xg, t);
+                    if ps.distance.abs() < reach {
+                        let next = set | (1u8 << k);
+                        g.src.push(i);
+                        g.wall.push(w);
+                        g.images.push(next);
+                        stack.push((xg - ps.normal * (2.0 * ps.distance), next, k + 1));
+                    }
+                }
+            }
+        }
+        let n = g.src.len();
+        g.x = vec![DVec3::ZERO; n];
+        g.v = vec![DVec3::ZERO; n];
+        g.n = vec![DVec3::ZERO; n];
+        g.s = vec![Sym3::ZERO; n];
+        g.b = vec![DMat3::IDENTITY; n];
+        g.l = vec![DMat3::ZERO; n];
+        g.beta = vec![1.0; n];
+        g.jac = vec![1.0; n];
+        g.reflect = vec![DMat3::IDENTITY; n];
+        g.dist = vec![0.0; n];
+        g
+    }
+
+    /// Ghost positions, velocities and reflections from their sources at time `t` (s); `dx` is
+    /// the lattice spacing, m.
+    pub fn update_kinematics(
+        &mut self,
+        p: &Particles,
+        walls: &[Wall],
+        domain: &Domain,
+        dx: f64,
+        t: f64,
+    ) {
+        if self.is_empty() {
+            return;
+        }
+        let g = self;
+        let (src, wall, images) = (&g.src, &g.wall, &g.images);
+        let nw = walls.len();
+        let sym: Vec<&Wall> = walls.iter().filter(|w| w.symmetry).collect();
+        let first_layer = STICK_QUADRATIC_DISTANCE * dx;
+        g.x.par_iter_mut()
+            .zip(g.v.par_iter_mut())
+            .zip(g.n.par_iter_mut())
+            .zip(g.beta.par_iter_mut())
+            .zip(g.jac.par_iter_mut())
+            .zip(g.reflect.par_iter_mut())
+            .zip(g.dist.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, ((((((x, v), normal), beta), jac), reflect), dist))| {
+                let i = src[k] as usize;
+                let w = &walls[wall[k] as usize];
+                let pr = w.probe(p.x[i], t);
+                *jac = w.ghost_volume_ratio(p.x[i], &pr, t);
+                let n = pr.normal;
+                *x = domain.wrap(p.x[i] - n * (2.0 * pr.distance));
+                let vw = w.velocity(t);
+                // Stick: the mirror extension 2v_w − v_i, exact for a linear profile. For the
+                // first layer, the quadratic through the wall velocity, v_i and the particle's
+                // normal derivative L_i n adds 2(d L_i n − (v_i − v_w)); that term is capped at
+                // half of |v_i − v_w| (uncapped it diverges where L_i is poor, at contact lines).
+                let w_rel = p.v[i] - vw;
+                let mut stick = vw - w_rel;
+                if pr.distance < first_layer {
+                    let c = (p.l[i] * n * pr.distance - w_rel) * 2.0;
+                    let cap = STICK_QUADRATIC_CAP * w_rel.length();
+                    let cl = c.length();
+                    stick += if cl > cap { c * (cap / cl) } else { c };
+                }
+                let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
+                *beta = p.wall_beta[i * nw + wall[k] as usize];
+                *v = stick * *beta + slip * (1.0 - *beta);
+                *normal = n;
+                *dist = pr.distance;
+                *reflect = DMat3::IDENTITY;
+                if images[k] != 0 {
+                    // The ghost's images in the (static) symmetry planes, in their order.
+                    let mut xg = p.x[i] - n * (2.0 * pr.distance);
+                    for (b, s) in sym.iter().enumerate() {
+                        if images[k] & (1 << b) != 0 {
+                            let ps = s.probe(xg, t);
+                            xg -= ps.normal * (2.0 * ps.distance);
+                            *v -= ps.normal * (2.0 * v.dot(ps.normal));
+                            *reflect =
+                                (DMat3::IDENTITY - outer(ps.normal, ps.normal) * 2.0) * *reflect;
+                        }
+                    }
+                    *x = domain.wrap(xg);
+                }
+            });
+    }
+
+    /// Ghost stresses from their sources after the material pass.
+    ///
+    /// A stick ghost's deviatoric stress continues its source's linearly, with the gradient of
+    /// the deviatoric stress at the source from its fluid neighbours only, under the first-order
+    /// kernel correction of that truncated neighbourhood (Bonet & Lok 1999):
+    /// ∇τ_c = M⁻ᵀ Σ_j V_j (τ_j − τ_i)_c ∇W_ij for the six components c (xx, yy, zz, yz, xz, xy),
+    /// M = −Σ_j V_j r_ij ⊗ ∇W_ij, Pa/m. M⁻ᵀ (`stick_mt`, zero where it is not used) comes from
+    /// the gradient pass; the sums run after the material pass (with the previous step's
+    /// stress, from the gradient pass, the isotropic disk front led by +5.5% at 63% fill instead
+    /// of +1%). Where the neighbourhood is too thin for M to be inverted safely
+    /// (det M < (1/2)³, a contact line or a lone particle), the ghost takes −RτR. `b` is the
+    /// fluid's kernel-gradient correction, `gravity` the body force per unit mass (m/s²).
+    #[allow(clippy::too_many_arguments)]
+    pub fn update_stress<K: Kernel>(
+        &mut self,
+        p: &Particles,
+        lists: &NeighborList,
+        domain: &Domain,
+        h: f64,
+        gravity: DVec3,
+        b: &[DMat3],
+        stick_mt: &[DMat3],
+        scratch: &mut StickScratch,
+    ) {
+        if self.is_empty() {
+            return;
+        }
+        scratch.stress_gradients::<K>(p, lists, domain, h, stick_mt);
+        let grads = &scratch.grad;
+        let g = self;
+        let (src, x, normal) = (&g.src, &g.x, &g.n);
+        g.s.par_iter_mut()
+            .zip(g.b.par_iter_mut())
+            .zip(g.l.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, ((s, bg), lg))| {
+                let i = src[k] as usize;
+                let rk = DMat3::IDENTITY - outer(normal[k], normal[k]) * 2.0;
+                let reflected = Sym3::sym(&(rk * p.tau[i].to_mat3() * rk));
+                // Stick: −RτR; slip: RτR; Coulomb blends them with the stick fraction β.
+                let beta = g.beta[k];
+                // Stick: the source's stress continued linearly to the primary ghost, where its
+                // gradient is known; −RτR (even shear, odd normal components) otherwise.
+                let stick = match grads[i] {
+                    Some(gr) => {
+                        let dx = normal[k] * (-2.0 * g.dist[k]);
+                        let c = gr.map(|v| v.dot(dx));
+                        p.tau[i] + Sym3::new(c[0], c[1], c[2], c[3], c[4], c[5])
+                    }
+                    None => reflected * -1.0,
+                };
+                let tau = stick * beta + reflected * (1.0 - beta);
+                // Adami et al. (2012), Eq. 27, for a wall at rest or moving uniformly.
+                let dxg = x[k] - p.x[i];
+                let pg = p.p[i] + p.rho[i] * gravity.dot(dxg);
+                let rs = g.reflect[k];
+                let rt = rs.transpose();
+                let tau = if g.images[k] != 0 {
+                    Sym3::sym(&(rs * tau.to_mat3() * rt))
+                } else {
+                    tau
+                };
+                *s = stress_over_rho2(tau, pg, p.rho[i]);
+                *bg = rs * rk * b[i] * rk * rt;
+                *lg = rs * ((p.l[i] * rk) * (-beta) + (rk * p.l[i] * rk) * (1.0 - beta)) * rt;
+            });
+    }
+}
+
+/// The stick sources' stress gradients (kept between steps, reused).
+#[derive(Debug, Clone, Default)]
+pub struct StickScratch {
+    /// ∇τ at each stick source after the material pass, six components, Pa/m; None for the
+    /// other particles.
+    pub grad: Vec<Option<[DVec3; 6]>>,
+    /// Particle volumes m/ρ, m³.
+    vol: Vec<f64>,
+}
+
+impl StickScratch {
+    /// ∇τ at the sources of stick (or Coulomb) ghosts, into `grad`.
+    fn stress_gradients<K: Kernel>(
+        &mut self,
+        p: &Particles,
+        lists: &NeighborList,
+        domain: &Domain,
+        h: f64,
+        mt: &[DMat3],
+    ) {
+        self.vol.clear();
+        self.vol
+            .par_extend(p.m.par_iter().zip(&p.rho).map(|(m, r)| m / r));
+        self.grad.resize(p.len(), None);
+        let vol = &self.vol;
+        let fluid = Fluid { p, s: &[], b: &[] };
+        self.grad.par_iter_mut().enumerate().for_each(|(i, out)| {
+            if mt[i] == DMat3::ZERO {
+                *out = None;
+                return;
+            }
+            let ti = p.tau[i];
+            let mut sums = [DVec3::ZERO; 6];
+            for_each_pair::<K, _>(&fluid, lists.of(i), p.x[i], domain, h, |j, r, _, f| {
+                let grad = r * (f * vol[j]);
+                let d = p.tau[j] - ti;
+                for (c, s) in [d.xx, d.yy, d.zz, d.yz, d.xz, d.xy]
+                    .iter()
+                    .zip(sums.iter_mut())
+                {
+                    *s += grad * *c;
+                }
+            });
+            *out = Some(sums.map(|s| mt[i] * s));
+        });
+    }
+}

@@ -1,0 +1,66 @@
+//! Numerical settings of the particle solver, validated from the scene. Plain data: the scene
+//! fills it in, the passes read it.
+
+use super::kernel::KernelName;
+use crate::material::FiberUpdate;
+use glam::DVec3;
+
+/// Numerical settings of the particle solver. Defaults are the scene defaults
+/// (`crate::scene`), which document each value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverConfig {
+    pub kernel: KernelName,
+    /// Initial lattice spacing dx, m.
+    pub dx: f64,
+    /// Smoothing length h, m (support 2h).
+    pub h: f64,
+    /// Verlet skin, m.
+    pub skin: f64,
+    /// Neighbour rebuilds between locality reorders.
+    pub reorder_every: u32,
+    /// δ-SPH coefficient (0 = off), dimensionless.
+    pub density_diffusion: f64,
+    /// Monaghan artificial-viscosity α (0 = off), dimensionless.
+    pub artificial_viscosity: f64,
+    /// Hourglass-control coefficient c_hg (0 = off), dimensionless
+    /// ([`super::passes::forces::hourglass_term`]).
+    pub hourglass: f64,
+    /// Particle-shifting coefficient A (0 = off), dimensionless: after each step, particles
+    /// move by δr = −D ∇C, ∇C = Σ_j V_j ∇W_ij, the Fickian shifting of Lind et al. 2012
+    /// (Skillen et al. 2013, Eq. 23), with the diffusivity D = A h² × rate × Δt (at most
+    /// [`super::passes::shifting::SHIFT_MAX_STEP`] h²), the rate given by
+    /// [`SolverConfig::shifting_rate`]. At a free surface only along the complete directions
+    /// ([`super::passes::shifting::shift_direction`]). It keeps the particles of a stretching
+    /// flow from pulling into pairs and tearing apart.
+    pub shifting: f64,
+    /// What sets the shifting rate: the strain rate |D| = (D:D)^½ (Galilean invariant, zero in
+    /// a rigid motion) or, as in Lind et al. 2012's D = A h |v| Δt, the speed over h (the speed
+    /// relative to the frame, the mold's in a filling).
+    pub shifting_rate: ShiftingRate,
+    /// Body force per unit mass, m/s².
+    pub gravity: DVec3,
+    /// Mass scaling S ≥ 1 (inertia × S), dimensionless.
+    pub mass_scaling: f64,
+    /// Safety factor on the automatic step, dimensionless.
+    pub safety: f64,
+    /// A fixed step that overrides the automatic one, s.
+    pub fixed_dt: Option<f64>,
+    pub fiber_update: FiberUpdate,
+}
+
+impl SolverConfig {
+    /// Kernel support 2h plus the skin: the radius of the Verlet lists, m.
+    pub fn list_radius(&self) -> f64 {
+        2.0 * self.h + self.skin
+    }
+}
+
+/// What sets the particle-shifting rate ([`SolverConfig::shifting_rate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShiftingRate {
+    /// The strain rate |D|, 1/s (the default).
+    Strain,
+    /// The speed over the smoothing length |v|/h, 1/s.
+    Speed,
+}

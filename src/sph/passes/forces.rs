@@ -1,0 +1,157 @@
+//! The force pass: dv_i/dt = (1/S) Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j²)·∇̃W_ij + g with the
+//! antisymmetric corrected gradient ∇̃W_ij = ½(B_i + B_j)∇W_ij (linear momentum is conserved to
+//! round-off), hourglass control ([`hourglass_term`]) and the optional Monaghan (1992)
+//! artificial viscosity; S is the mass-scaling factor. Wall ghosts enter through the same pair
+//! terms, and the opposite of their force on each particle is that wall's reaction.
+
+use super::{for_each_pair, Fluid, ForceSource, GhostSource, NeighborSource};
+use crate::material::Sym3;
+use crate::sph::boundary::Ghosts;
+use crate::sph::domain::Domain;
+use crate::sph::kernel::Kernel;
+use crate::sph::neighbors::NeighborList;
+use crate::sph::particles::Particles;
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+/// The pass's settings.
+#[derive(Debug, Clone, Copy)]
+pub struct ForceParams {
+    /// Smoothing length, m.
+    pub h: f64,
+    /// 1/S, the inverse mass scaling.
+    pub inv_s: f64,
+    /// Body force per unit mass, m/s².
+    pub gravity: DVec3,
+    /// Monaghan α (0 = off).
+    pub alpha: f64,
+    /// Sound speed of the artificial viscosity, m/s.
+    pub sound_speed: f64,
+    /// Hourglass-control coefficient c_hg (0 = off).
+    pub hourglass: f64,
+}
+
+/// Hourglass control for one pair (per unit mass of i): a Morris-type viscosity μ_hg acting only
+/// on the part of the velocity difference that the pair's mean gradient does not explain,
+/// `resid` = (v_j − v_i) + ½(L_i + L_j)(x_i − x_j). Zero for linear fields, it damps the modes
+/// the corrected gradient cannot see; antisymmetric in i ↔ j. `fr` = (dW/dr)/r.
+#[inline(always)]
+pub fn hourglass_term(
+    resid: DVec3,
+    mu_hg: f64,
+    m_j: f64,
+    rho_i: f64,
+    rho_j: f64,
+    fr: f64,
+) -> DVec3 {
+    resid * (-2.0 * mu_hg * m_j / (rho_i * rho_j) * fr)
+}
+
+/// What the pair terms need of particle i.
+#[derive(Clone, Copy)]
+struct Own {
+    v: DVec3,
+    s: Sym3,
+    b: DMat3,
+    l: DMat3,
+    lam: f64,
+    rho: f64,
+}
+
+/// The stress term of the pair (i, k) and the corrected kernel gradient ½(B_i + B_k)∇W.
+#[inline(always)]
+fn stress_term<S: ForceSource>(src: &S, k: usize, me: &Own, r: DVec3, fr: f64) -> (DVec3, DVec3) {
+    let gt = (me.b + src.b(k)) * (0.5 * (r * fr));
+    ((me.s + src.s(k)).mul_vec(gt) * src.mass(k), gt)
+}
+
+/// The hourglass term of the pair (i, k) with the coefficient `c_hg`.
+#[inline(always)]
+fn hourglass<S: ForceSource>(src: &S, k: usize, me: &Own, r: DVec3, fr: f64, c_hg: f64) -> DVec3 {
+    let resid = (src.v(k) - me.v) + (me.l + src.l(k)) * (r * 0.5);
+    let mu = 0.25 * c_hg * (me.lam + src.lam(k));
+    hourglass_term(resid, mu, src.mass(k), me.rho, src.rho(k), fr)
+}
+
+/// Writes the acceleration of every particle, and the reaction force of each of the `nw`
+/// walls from each particle's ghost pairs into `wall_force` (N × nw, N).
+#[allow(clippy::too_many_arguments)]
+pub fn forces<K: Kernel>(
+    particles: &mut Particles,
+    s: &[Sym3],
+    b: &[DMat3],
+    lists: &NeighborList,
+    domain: &Domain,
+    ghosts: &Ghosts,
+    ghost_lists: &NeighborList,
+    wall_force: &mut [DVec3],
+    nw: usize,
+    params: ForceParams,
+) {
+    let h = params.h;
+    let eps = 0.01 * h * h;
+    let (alpha, c, c_hg) = (params.alpha, params.sound_speed, params.hourglass);
+    // The acceleration is written; everything else of the particles is read.
+    let mut acc = std::mem::take(&mut particles.a);
+    let p = &*particles;
+    let fluid = Fluid { p, s, b };
+    let gsrc = GhostSource { g: ghosts, p };
+    let own = |i: usize| Own {
+        v: p.v[i],
+        s: s[i],
+        b: b[i],
+        l: p.l[i],
+        lam: p.lambda_max[i],
+        rho: p.rho[i],
+    };
+    if nw > 0 {
+        wall_force
+            .par_chunks_mut(nw)
+            .enumerate()
+            .for_each(|(i, f)| {
+                f.iter_mut().for_each(|x| *x = DVec3::ZERO);
+                let me = own(i);
+                for_each_pair::<K, _>(
+                    &gsrc,
+                    ghost_lists.of(i),
+                    p.x[i],
+                    domain,
+                    h,
+                    |k, r, _, fr| {
+                        let (mut term, _) = stress_term(&gsrc, k, &me, r, fr);
+                        if c_hg > 0.0 {
+                            term += hourglass(&gsrc, k, &me, r, fr, c_hg);
+                        }
+                        // Force on particle i from the ghost; the wall takes the opposite.
+                        f[ghosts.wall[k] as usize] -= term * p.m[i];
+                    },
+                );
+            });
+    }
+    let wf = &*wall_force;
+    acc.par_iter_mut().enumerate().for_each(|(i, a)| {
+        let me = own(i);
+        let mut sum = DVec3::ZERO;
+        for_each_pair::<K, _>(&fluid, lists.of(i), p.x[i], domain, h, |j, r, r2, fr| {
+            let (term, gt) = stress_term(&fluid, j, &me, r, fr);
+            sum += term;
+            if c_hg > 0.0 {
+                sum += hourglass(&fluid, j, &me, r, fr, c_hg);
+            }
+            if alpha > 0.0 {
+                let vr = (me.v - fluid.v(j)).dot(r);
+                if vr < 0.0 {
+                    let mu = h * vr / (r2 + eps);
+                    let pi = -alpha * c * mu / (0.5 * (me.rho + fluid.rho(j)));
+                    sum -= gt * (fluid.mass(j) * pi);
+                }
+            }
+        });
+        if nw > 0 {
+            let wsum: DVec3 = wf[i * nw..(i + 1) * nw].iter().copied().sum();
+            sum -= wsum / p.m[i];
+        }
+        *a = sum * params.inv_s + params.gravity;
+    });
+    particles.a = acc;
+}

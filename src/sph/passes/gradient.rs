@@ -1,0 +1,154 @@
+//! The gradient pass: the corrected velocity gradient L_i = G_i M_i⁻¹ with
+//! G_i = Σ_j V_j (v_j − v_i) ⊗ ∇W_ij and M_i = Σ_j V_j (x_j − x_i) ⊗ ∇W_ij (Bonet & Lok 1999,
+//! first-order consistent: exact for linear velocity fields); B_i = M_i⁻ᵀ corrects kernel
+//! gradients; the optional δ-SPH density diffusion (Molteni & Colagrossi 2009; Antuono et al.
+//! 2010, δ ≈ 0.1); the shifting direction ([`super::shifting`]); and, for the sources of stick
+//! ghosts, the fluid-only M⁻ᵀ that their stress extension needs ([`crate::sph::boundary`]).
+
+use super::shifting::shift_direction;
+use super::{for_each_pair, outer, Fluid, GhostSource, NeighborSource};
+use crate::sph::boundary::Ghosts;
+use crate::sph::domain::Domain;
+use crate::sph::kernel::Kernel;
+use crate::sph::neighbors::NeighborList;
+use crate::sph::particles::Particles;
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+/// What the gradient pass writes beside L (kept between steps, reused).
+#[derive(Debug, Clone, Default)]
+pub struct GradientScratch {
+    /// Kernel-gradient correction B_i = M_i⁻ᵀ.
+    pub b: Vec<DMat3>,
+    /// δ-SPH density rate, kg/m³/s.
+    pub drho: Vec<f64>,
+    /// The shifting direction per unit diffusivity, 1/m (zero with shifting off).
+    pub shift: Vec<DVec3>,
+    /// M⁻ᵀ of the fluid neighbours alone, for the sources of stick (or Coulomb) ghosts whose
+    /// fluid neighbourhood can be inverted; zero otherwise.
+    pub stick_mt: Vec<DMat3>,
+    /// Whether each particle is the source of a stick (or Coulomb) ghost.
+    wanted: Vec<bool>,
+}
+
+impl GradientScratch {
+    /// Scratch for `n` particles, B = I.
+    pub fn new(n: usize) -> GradientScratch {
+        GradientScratch {
+            b: vec![DMat3::IDENTITY; n],
+            drho: vec![0.0; n],
+            shift: vec![DVec3::ZERO; n],
+            stick_mt: vec![DMat3::ZERO; n],
+            wanted: vec![false; n],
+        }
+    }
+}
+
+/// The pass's settings.
+#[derive(Debug, Clone, Copy)]
+pub struct GradientParams {
+    /// Smoothing length, m.
+    pub h: f64,
+    /// δ-SPH coefficient 2δ h c, m²/s (0 = off).
+    pub diffusion: f64,
+    /// Whether particle shifting is on.
+    pub shifting: bool,
+}
+
+/// The moments one neighbour adds: G, M and ∇C = Σ V ∇W.
+#[derive(Clone, Copy)]
+struct Moments {
+    g: DMat3,
+    mm: DMat3,
+    grad_c: DVec3,
+}
+
+impl Moments {
+    const ZERO: Moments = Moments {
+        g: DMat3::ZERO,
+        mm: DMat3::ZERO,
+        grad_c: DVec3::ZERO,
+    };
+
+    #[inline(always)]
+    fn add(&mut self, dv: DVec3, r: DVec3, grad: DVec3, vol: f64) {
+        self.g += outer(dv * vol, grad);
+        self.mm += outer(r * -vol, grad);
+        self.grad_c += grad * vol;
+    }
+}
+
+/// Writes L into the particles and B, the δ-SPH rate, the shifting direction and the stick
+/// sources' M⁻ᵀ into the scratch.
+#[allow(clippy::too_many_arguments)]
+pub fn gradient<K: Kernel>(
+    p: &mut Particles,
+    lists: &NeighborList,
+    domain: &Domain,
+    ghosts: &Ghosts,
+    ghost_lists: &NeighborList,
+    params: GradientParams,
+    scratch: &mut GradientScratch,
+) {
+    let h = params.h;
+    // L is written; everything else of the particles is read.
+    let mut l = std::mem::take(&mut p.l);
+    let (x, v, rho) = (&p.x, &p.v, &p.rho);
+    let fluid = Fluid {
+        p: &*p,
+        s: &[],
+        b: &[],
+    };
+    // The sources of stick (or Coulomb) ghosts, which need their fluid-only M.
+    scratch.wanted.clear();
+    scratch.wanted.resize(x.len(), false);
+    for (src, beta) in ghosts.src.iter().zip(&ghosts.beta) {
+        if *beta > 0.0 {
+            scratch.wanted[*src as usize] = true;
+        }
+    }
+    let wanted = &scratch.wanted;
+    let gsrc = GhostSource { g: ghosts, p: &*p };
+    l.par_iter_mut()
+        .zip(scratch.b.par_iter_mut())
+        .zip(scratch.drho.par_iter_mut())
+        .zip(scratch.shift.par_iter_mut())
+        .zip(scratch.stick_mt.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, ((((l, b), dr), sh), mt))| {
+            let (xi, vi, ri) = (x[i], v[i], rho[i]);
+            let mut mo = Moments::ZERO;
+            let mut diff = 0.0;
+            for_each_pair::<K, _>(&fluid, lists.of(i), xi, domain, h, |j, r, _, f| {
+                let vol = fluid.vol(j);
+                mo.add(fluid.v(j) - vi, r, r * f, vol);
+                // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
+                diff -= vol * (rho[j] - ri) * f;
+            });
+            *mt = if wanted[i] && mo.mm.determinant() >= 0.125 {
+                mo.mm.inverse().transpose()
+            } else {
+                DMat3::ZERO
+            };
+            if !ghosts.is_empty() {
+                for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), xi, domain, h, |k, r, _, f| {
+                    mo.add(gsrc.v(k) - vi, r, r * f, gsrc.vol(k));
+                });
+            }
+            let det = mo.mm.determinant();
+            let minv = if det > 1e-2 {
+                mo.mm.inverse()
+            } else {
+                DMat3::IDENTITY
+            };
+            *l = mo.g * minv;
+            *b = minv.transpose();
+            *dr = params.diffusion * diff;
+            *sh = if params.shifting {
+                shift_direction(mo.mm, mo.grad_c)
+            } else {
+                DVec3::ZERO
+            };
+        });
+    p.l = l;
+}

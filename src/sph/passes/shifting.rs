@@ -1,0 +1,58 @@
+//! Particle shifting: after each step a particle moves by δr = −D ∇C, ∇C = Σ_j V_j ∇W_ij, the
+//! Fickian shifting of Lind et al. 2012 (Skillen et al. 2013, Eq. 23), with the diffusivity
+//! D = A h² × rate × Δt, at most [`SHIFT_MAX_STEP`] h² per step; at a free surface only along
+//! the directions in which the neighbourhood is complete ([`shift_direction`]).
+
+use crate::material::Sym3;
+use crate::sph::config::{ShiftingRate, SolverConfig};
+use glam::{DMat3, DVec3};
+
+/// tr M above which a particle's neighbourhood counts as complete (3 when full): it shifts
+/// freely, and counts in the neighbour-count spread.
+pub const SHIFT_TRACE: f64 = 2.7;
+
+/// Below [`SHIFT_TRACE`] a particle shifts only along the eigenvectors of sym M whose eigenvalue
+/// exceeds this (1 in a complete neighbourhood, about ½ in every direction at a free surface).
+/// Measured on the stretching bar (A = 100): 0.5–0.7 keep it in one piece with 1.6–4.3% close
+/// pairs, 0.8 with 11%, 0.9 lets it tear.
+pub const SHIFT_SURFACE_EIGEN: f64 = 0.7;
+
+/// Largest shifting diffusivity of one step, × h². The explicit shift overshoots above about
+/// h² per step (the stretching bar breaks up at 1.8 h²; at 0.9 h² it pairs 10%).
+pub const SHIFT_MAX_STEP: f64 = 0.5;
+
+/// Direction and size of a particle's shift per unit diffusivity, 1/m: −∇C where the
+/// neighbourhood is complete; in an incomplete one (a free surface, tr M ≤ [`SHIFT_TRACE`])
+/// only its components along the directions in which M is still complete, so that shifting
+/// does not pull particles off the surface (Lind et al. 2012 shift free-surface particles only
+/// tangentially).
+pub fn shift_direction(mm: DMat3, grad_c: DVec3) -> DVec3 {
+    if complete(&mm) {
+        return -grad_c;
+    }
+    let (values, vectors) = Sym3::sym(&mm).eigen();
+    values
+        .iter()
+        .zip(vectors)
+        .filter(|(l, _)| **l > SHIFT_SURFACE_EIGEN)
+        .map(|(_, e)| e * -e.dot(grad_c))
+        .sum()
+}
+
+/// Whether a neighbourhood with the matrix M is complete: tr M > [`SHIFT_TRACE`].
+pub fn complete(mm: &DMat3) -> bool {
+    mm.x_axis.x + mm.y_axis.y + mm.z_axis.z > SHIFT_TRACE
+}
+
+/// The shift of one particle in a step `dt` (s), m: its direction `dir` (1/m, from the gradient
+/// pass) times the step's diffusivity A h² × rate × Δt (at most [`SHIFT_MAX_STEP`] h²), the rate
+/// (1/s) from the velocity gradient `l` or the velocity `v` ([`SolverConfig::shifting_rate`]).
+#[inline(always)]
+pub fn shift(dir: DVec3, l: &DMat3, v: DVec3, config: &SolverConfig, dt: f64) -> DVec3 {
+    let h = config.h;
+    let rate = match config.shifting_rate {
+        ShiftingRate::Strain => Sym3::sym(l).norm(),
+        ShiftingRate::Speed => v.length() / h,
+    };
+    dir * ((config.shifting * rate * dt).min(SHIFT_MAX_STEP) * h * h)
+}

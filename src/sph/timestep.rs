@@ -1,0 +1,135 @@
+//! The explicit time-step limits (DESIGN §6): acoustic Δt ≤ C_a h/(c + |v|), viscous
+//! Δt ≤ C_v ρ h²/μ_eq with μ_eq = λ_max/2 of the particle's Mandel stiffness (× S with mass
+//! scaling), force Δt ≤ C_f √(h/|a|). The step is the safety factor times the smallest, or a
+//! fixed step the scene gives.
+
+use super::config::SolverConfig;
+use super::particles::Particles;
+use super::reduce::par_max;
+use rayon::prelude::*;
+
+/// Courant number of the acoustic limit.
+pub const C_ACOUSTIC: f64 = 0.25;
+/// Coefficient of the viscous limit Δt ≤ C_v ρ h²/μ_eq.
+pub const C_VISCOUS: f64 = 0.125;
+/// Coefficient of the force limit Δt ≤ C_f √(h/|a|).
+pub const C_FORCE: f64 = 0.25;
+
+/// The explicit time-step limits, s.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct DtLimits {
+    pub acoustic: f64,
+    pub viscous: f64,
+    pub force: f64,
+}
+
+/// What set a step: one of the limits, or the scene's fixed step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Binding {
+    Acoustic,
+    Viscous,
+    Force,
+    Fixed,
+}
+
+impl Binding {
+    /// Every binding, in the order of their codes in the snapshot history.
+    pub const ALL: [Binding; 4] = [
+        Binding::Acoustic,
+        Binding::Viscous,
+        Binding::Force,
+        Binding::Fixed,
+    ];
+
+    /// The name used in history.csv, summary.json and messages.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Binding::Acoustic => "acoustic",
+            Binding::Viscous => "viscous",
+            Binding::Force => "force",
+            Binding::Fixed => "fixed",
+        }
+    }
+
+    /// The numeric code stored in the snapshot history.
+    pub fn code(self) -> usize {
+        self as usize
+    }
+
+    /// The binding of a stored code (codes past the last read as the last).
+    pub fn from_code(code: usize) -> Binding {
+        Binding::ALL[code.min(Binding::ALL.len() - 1)]
+    }
+}
+
+impl std::fmt::Display for Binding {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl DtLimits {
+    /// The smallest limit and which it is.
+    pub fn binding(&self) -> (Binding, f64) {
+        let mut b = (Binding::Acoustic, self.acoustic);
+        if self.viscous < b.1 {
+            b = (Binding::Viscous, self.viscous);
+        }
+        if self.force < b.1 {
+            b = (Binding::Force, self.force);
+        }
+        b
+    }
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInfo {
+    /// The step taken, s.
+    pub dt: f64,
+    pub limits: DtLimits,
+    pub binding: Binding,
+}
+
+/// The explicit limits of the particles' current state; `sound_speed` is the penalty sound
+/// speed √(K/(Sρ0)), m/s.
+pub fn limits(p: &Particles, config: &SolverConfig, sound_speed: f64) -> DtLimits {
+    let h = config.h;
+    let vmax = par_max(&p.v, |v| v.length());
+    let amax = par_max(&p.a, |a| a.length());
+    let c = sound_speed * (1.0 + 1.2 * config.artificial_viscosity);
+    let acoustic = C_ACOUSTIC * h / (c + vmax);
+    let s = config.mass_scaling;
+    let viscous = (0..p.len())
+        .into_par_iter()
+        .map(|i| 2.0 * C_VISCOUS * s * p.rho[i] * h * h / p.lambda_max[i])
+        .reduce(|| f64::INFINITY, f64::min);
+    let force = if amax > 0.0 {
+        C_FORCE * (h / amax).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    DtLimits {
+        acoustic,
+        viscous,
+        force,
+    }
+}
+
+/// The step to take: the safety factor times the binding limit, or the fixed step.
+pub fn choose(limits: DtLimits, config: &SolverConfig) -> StepInfo {
+    let (binding, lim) = limits.binding();
+    match config.fixed_dt {
+        Some(dt) => StepInfo {
+            dt,
+            limits,
+            binding: Binding::Fixed,
+        },
+        None => StepInfo {
+            dt: config.safety * lim,
+            limits,
+            binding,
+        },
+    }
+}
