@@ -196,6 +196,56 @@ fn a_jittered_box_at_rest_stays_at_rest() {
     assert!(metric(&o, "max_speed_over_sound_speed") <= 1e-10);
 }
 
+/// Kinetic energy relative to the mean motion, ½ Σ m |v − v̄|², J.
+fn relative_kinetic_energy(p: &fibersph::sph::particles::Particles) -> f64 {
+    let mass: f64 = p.m.iter().sum();
+    let mean =
+        p.v.iter()
+            .zip(&p.m)
+            .map(|(v, m)| *v * *m)
+            .sum::<glam::DVec3>()
+            / mass;
+    p.v.iter()
+        .zip(&p.m)
+        .map(|(v, m)| 0.5 * m * (*v - mean).length_squared())
+        .sum()
+}
+
+/// The same jittered anisotropic box, disturbed by a Taylor–Green velocity field, must come to
+/// rest (relative to its mean motion, which momentum conservation keeps). No orientation
+/// dissipates less than the smallest deviatoric Mandel eigenvalue 2μ_min of the stiffness
+/// allows (τ:D ≥ 2μ_min D:D), here μ_min = B = η11η22/(4η11 − η22) = 7.56 Pa·s; and no
+/// zero-mean field in the periodic box varies more slowly than its longest wave, k1 = 2π/L
+/// (the jittered samples of the vortex hold some energy there). For the nearly incompressible
+/// flow (Mach 4e-5) the energy therefore decays at least as exp(−2μ_min k1² t/ρ), with k1
+/// replaced by the lattice operator's symbol ĝ(k1) at 8 particles per wavelength (the kernel's
+/// smoothing: the continuum k1 is stricter than the discretisation can be).
+#[test]
+fn a_disturbed_jittered_box_comes_to_rest_at_least_as_fast_as_its_least_viscous_direction() {
+    let sets = ["initial.velocity=taylor-green", "initial.amplitude=1e-3"].map(String::from);
+    let s = scene::load("at-rest", &sets).unwrap();
+    let start = fibersph::sim::setup::solver(&s).unwrap();
+    let e0 = relative_kinetic_energy(start.particles());
+    let o = run::run(&s, &opts(0)).unwrap();
+    let e1 = relative_kinetic_energy(o.solver.particles());
+    let (eta11, eta22, rho) = (1000.0, 30.0, 1500.0);
+    let mu_min = eta11 * eta22 / (4.0 * eta11 - eta22);
+    let cfg = &o.solver.config;
+    let k = 2.0 * std::f64::consts::PI / 0.008;
+    let g = fibersph::analysis::gradient_symbol(cfg.kernel, cfg.h, cfg.dx, k);
+    let t = o.solver.time();
+    let bound = (-2.0 * mu_min * g * g * t / rho).exp();
+    eprintln!(
+        "relative kinetic energy {e0:e} -> {e1:e}: ratio {:e}, bound {bound:e}",
+        e1 / e0
+    );
+    assert!(
+        e1 / e0 < bound,
+        "ratio {:e} above the bound {bound:e}",
+        e1 / e0
+    );
+}
+
 /// Overrides for a short, non-trivial shear-wave run: jittered particles, two affine
 /// anisotropic fibers, δ-SPH on, plus `extra`.
 fn jittered_anisotropic_shear_wave(extra: &[&str]) -> Vec<String> {
@@ -465,14 +515,15 @@ fn run_writes_history_and_summary_with_the_documented_keys() {
     }
     assert_eq!(check["particles"], 48 * 48 * 6);
     // The box starts at rest with no acceleration: the force limit is infinite, which JSON
-    // writes as null; the two finite limits are positive and the step is the smaller.
+    // writes as null; the two finite limits are positive, the smaller binds, and the step is
+    // the scene's safety factor (time.safety = 0.5) times it.
     assert!(check["dt_limits"]["force"].is_null());
     let (ac, vi) = (
         check["dt_limits"]["acoustic"].as_f64().unwrap(),
         check["dt_limits"]["viscous"].as_f64().unwrap(),
     );
     assert!(ac > 0.0 && vi > 0.0);
-    assert_eq!(check["dt"].as_f64().unwrap(), ac.min(vi));
+    assert_eq!(check["dt"].as_f64().unwrap(), 0.5 * ac.min(vi));
     assert_eq!(
         check["binding_limit"],
         if ac < vi { "acoustic" } else { "viscous" }

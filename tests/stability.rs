@@ -191,6 +191,7 @@ fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
 }
 
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
     // The isotropic disk fill to 40% (t = 0.4 s): the radially stretching flow behind the front
     // pulls particles into pairs and clumps (tensile instability). Measured as the fraction of
@@ -235,6 +236,7 @@ fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
 /// `limits.close_pairs` (0.15) of the particles have a neighbour closer than dx/2 and the closest
 /// pair is below 0.1 dx; no shipped scene meets both.
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apart() {
     let base = [
         "material.model=\"newtonian\"",

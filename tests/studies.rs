@@ -23,26 +23,77 @@ fn the_pareto_front_keeps_the_points_no_other_point_beats_on_both() {
     assert_eq!(study::pareto(&pts), vec![0, 2, 4]);
 }
 
+/// The metric of one run of `scene` with `sets`, from the library directly (not the study).
+fn direct(scene: &str, sets: &[&str], metric: &str) -> f64 {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let s = fibersph::scene::load(scene, &sets).unwrap();
+    let o = fibersph::sim::run(&s, &fibersph::sim::RunOptions::default()).unwrap();
+    o.summary["metrics"][metric].as_f64().unwrap()
+}
+
+/// The shipped studies' first two points. Each point's error is the metric of a direct run of
+/// the same scene with the same overrides, to the bit (the study applies its axes' overrides and
+/// reads the named metric), except the disk's, whose runs take minutes: those are held to the
+/// isotropic front's 2% of the disk test (measured +0.8% and +1.9%).
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn shipped_studies_run_their_quick_versions() {
-    for (file, metric_is_relative) in [
-        ("scenes/studies/shear-wave.toml", true),
-        ("scenes/studies/squeeze.toml", true),
-        ("scenes/studies/disk.toml", true),
+    let shear = |hf: &str| {
+        direct(
+            "shear-wave",
+            &[
+                "particles.dx=0.002",
+                "geometry.max=[0.016, 0.016, 0.02]",
+                "sph.kernel=wendland-c2",
+                hf,
+            ],
+            "decay_rate_error",
+        )
+    };
+    let squeeze = |dx: &str| {
+        direct(
+            "squeeze-flow",
+            &[
+                "squeeze.h0_over_h=1.5",
+                "time.max_steps=500000",
+                "material.eta11=100.0",
+                "time.mass_scaling=1000.0",
+                dx,
+            ],
+            "d1_over_d2_error",
+        )
+    };
+    for (file, expected) in [
+        (
+            "scenes/studies/shear-wave.toml",
+            Some([shear("sph.h_factor=1.3"), shear("sph.h_factor=1.6")]),
+        ),
+        (
+            "scenes/studies/squeeze.toml",
+            Some([
+                squeeze("particles.dx=0.001"),
+                squeeze("particles.dx=0.000666666666666667"),
+            ]),
+        ),
+        ("scenes/studies/disk.toml", None),
     ] {
         let (dir, o) = run_quick(file, 2);
         assert_eq!(o.points.len(), 2, "{file}");
-        for p in &o.points {
+        for (k, p) in o.points.iter().enumerate() {
             let (e, wall, psteps, steps) = p
                 .outcome
                 .clone()
                 .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
-            assert!(
-                e.is_finite() && wall > 0.0 && psteps > 0.0 && steps > 0,
-                "{file}"
-            );
-            // A relative error of a converged scene is small but not zero.
-            assert!(metric_is_relative && e.abs() < 0.5, "{file}: error {e}");
+            assert!(wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
+            match expected {
+                Some(direct) => assert_eq!(
+                    e.to_bits(),
+                    direct[k].to_bits(),
+                    "{file}: {e} vs {}",
+                    direct[k]
+                ),
+                None => assert!(e.abs() < 0.02, "{file}: front error {e}"),
+            }
         }
         let r = rows(dir.path());
         assert_eq!(r.len(), 2);

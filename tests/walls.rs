@@ -233,6 +233,7 @@ fn couette_start_up_follows_the_series_solution() {
 /// (measured: closest pair 7e-4 dx) and the press force drifts to −15%. With the default
 /// control the closest pair stays at 0.43 dx and the force within 5% (+3.6%).
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn without_hourglass_control_particles_collapse_in_the_squeeze() {
     let newtonian = ["material.model=newtonian", "material.viscosity=10"];
     let off = squeeze(&[newtonian[0], newtonian[1], "sph.hourglass=0"]);
@@ -278,8 +279,11 @@ fn hydrostatic_column_keeps_the_pressure_profile_and_stays_at_rest() {
         }
     }
     assert!(n > p.len() / 2, "{n} of {} particles compared", p.len());
-    // The penalty law's own compression (ρgH/K = 3e-4) bounds how far the lattice may settle.
-    assert!(worst < 3e-3, "largest pressure error {worst:e} of rho g H");
+    eprintln!("largest pressure error {worst:e} of rho g H over {n} particles");
+    // The particles start on the uncompressed lattice with the equilibrium density, so the
+    // column settles by the penalty law's own compression ρgH/K = 2.9e-4 (measured: 2.9e-4);
+    // the limit allows three times that.
+    assert!(worst < 1e-3, "largest pressure error {worst:e} of rho g H");
     assert!(metric(&o, "max_speed_over_sqrt_gh") <= 1e-3);
     assert_eq!(o.summary["leaks"], 0);
 }
@@ -297,6 +301,7 @@ fn squeeze(sets: &[&str]) -> RunOutcome {
 /// (measured +6.3% for both; the Newtonian squeeze below is +3.6% at the same 4 particles
 /// across, with transients of up to +14% as the layers are compressed).
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
     for sets in [
         vec![],
@@ -321,6 +326,23 @@ fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
         assert!(ferr.abs() < 0.1, "{sets:?}: press force error {ferr}");
         assert_eq!(o.summary["leaks"], 0);
     }
+}
+
+/// The fast tier's squeeze: the lubricated squeeze with planar fibers within ±30° to
+/// h0/h = 1.25, D1/D2 within the same 3% of the exact homogeneous solution as the full squeeze
+/// to h0/h = 2 (the long tier), and no leaks.
+#[test]
+fn a_short_lubricated_squeeze_follows_the_homogeneous_solution() {
+    let o = squeeze(&["squeeze.h0_over_h=1.25"]);
+    assert!((metric(&o, "h0_over_h") - 1.25).abs() < 1e-9);
+    let (got, exact) = (metric(&o, "d1_over_d2"), metric(&o, "d1_over_d2_exact"));
+    assert!(
+        exact < 0.9,
+        "the fibers must make the shape eccentric: {exact}"
+    );
+    eprintln!("D1/D2 {got} vs exact {exact}");
+    assert!((got / exact - 1.0).abs() < 0.03, "D1/D2 {got} vs {exact}");
+    assert_eq!(o.summary["leaks"], 0);
 }
 
 /// The exact homogeneous squeeze's plate stress per unit closing rate is 3μ for a Newtonian
@@ -388,6 +410,7 @@ fn newtonian_press_force_deviation(o: &RunOutcome) -> Vec<f64> {
 ///   limit; the end-state resolution (four particles across h) sets the +3.6% bias of the
 ///   regular lattice, which the disorder removes.
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
     let newtonian = ["material.model=newtonian", "material.viscosity=10"];
     let o = squeeze(&newtonian);
@@ -523,8 +546,10 @@ fn a_force_controlled_plunger_moves_as_the_lubrication_law_says() {
         "travel {} vs exact {travel_exact}, speed {} vs {v_expected}",
         w.force_state.travel, w.force_state.speed
     );
+    // The lubrication force is reproduced to about 4% here (the speed check below), so the
+    // travel, its time integral, is off by as much (measured −3.3%).
     assert!(
-        (w.force_state.travel / travel_exact - 1.0).abs() < TRAVEL_TOLERANCE,
+        (w.force_state.travel / travel_exact - 1.0).abs() < 0.08,
         "travel {} vs the lubrication law's {travel_exact}",
         w.force_state.travel
     );
@@ -543,6 +568,7 @@ fn a_force_controlled_plunger_moves_as_the_lubrication_law_says() {
 /// (the stick profile), and friction 0.02 slides at the limit, the plate's tangential force at
 /// most μ × its normal force and at least 85% of it (the stick fraction relaxes over steps).
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn coulomb_friction_limits_the_wall_shear() {
     let ratio = |mu: f64| -> (f64, f64) {
         let o = run_scene(
@@ -581,6 +607,7 @@ fn disk_to_17_percent(extra: &[&str]) -> RunOutcome {
 }
 
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isotropic() {
     let newt = disk_to_17_percent(&["material.model=\"newtonian\""]);
     assert!(metric(&newt, "fill_fraction") > 0.17);
@@ -612,6 +639,7 @@ fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isot
 }
 
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn center_gated_disk_isotropic_front_follows_volume_conservation() {
     // The whole isotropic fill (73%): the front radius at 63% fill within 2% of
     // √(r_g² + V_in/(πb)). The front is the outermost particle centre near each axis, so at
@@ -675,6 +703,7 @@ fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {
 /// −0.3%). A missing image at a corner, or a wrong share of the
 /// expected force, moves the ratio by more.
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn the_one_eighth_stefan_model_matches_the_half_model() {
     let sets: Vec<String> = ["geometry.radius=0.004", "squeeze.h0_over_h=1.6"]
         .iter()
@@ -722,6 +751,7 @@ fn the_one_eighth_stefan_model_matches_the_half_model() {
 /// The comparison starts at h0/h = 1.1: to h0/h ≈ 1.04 the impulsive start rings acoustically
 /// (single rows ±270%); the rows from 1.05 to 1.1 read +1.7…+3.8%.
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
     let o = run_scene("stefan-squeeze", &[]);
     assert_eq!(o.summary["leaks"], 0);
