@@ -5,6 +5,7 @@
 //! - [`config`]: the solver's settings; [`state`]: particles, lists and the clock;
 //! - [`particles`], [`kernel`], [`neighbors`], [`domain`]: storage, kernels, Verlet lists, the
 //!   periodic box; [`timestep`]: the explicit limits; [`reduce`]: deterministic sums;
+//! - [`pairs`]: the one pair loop, generic over the neighbour source;
 //! - [`passes`]: gradient, material, forces, shifting, integration;
 //! - [`boundary`]: ghosts, contact, friction;
 //! - [`solver`]: the step; [`diagnostics`]: what a run reports of the state.
@@ -15,6 +16,7 @@ pub mod diagnostics;
 pub mod domain;
 pub mod kernel;
 pub mod neighbors;
+pub mod pairs;
 pub mod particles;
 pub mod passes;
 pub mod reduce;

@@ -10,8 +10,10 @@ use crate::material::Sym3;
 use crate::sph::domain::Domain;
 use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
+use crate::sph::pairs::{
+    for_each_pair, outer, stress_over_rho2, Fluid, ForceSource, NeighborSource,
+};
 use crate::sph::particles::Particles;
-use crate::sph::passes::{for_each_pair, outer, stress_over_rho2, Fluid};
 use crate::sph::reduce::REDUCE_CHUNK;
 use crate::walls::Wall;
 use glam::{DMat3, DVec3};
@@ -317,5 +319,49 @@ impl StickScratch {
             });
             *out = Some(sums.map(|s| mt[i] * s));
         });
+    }
+}
+
+/// The wall ghosts as neighbours (their sources' particles give density, mass and λ_max).
+pub struct GhostSource<'a> {
+    pub g: &'a Ghosts,
+    pub p: &'a Particles,
+}
+
+impl NeighborSource for GhostSource<'_> {
+    #[inline(always)]
+    fn x(&self, k: usize) -> DVec3 {
+        self.g.x[k]
+    }
+    #[inline(always)]
+    fn v(&self, k: usize) -> DVec3 {
+        self.g.v[k]
+    }
+    #[inline(always)]
+    fn mass(&self, k: usize) -> f64 {
+        self.p.m[self.g.src[k] as usize] * self.g.jac[k]
+    }
+    #[inline(always)]
+    fn rho(&self, k: usize) -> f64 {
+        self.p.rho[self.g.src[k] as usize]
+    }
+}
+
+impl ForceSource for GhostSource<'_> {
+    #[inline(always)]
+    fn s(&self, k: usize) -> Sym3 {
+        self.g.s[k]
+    }
+    #[inline(always)]
+    fn b(&self, k: usize) -> DMat3 {
+        self.g.b[k]
+    }
+    #[inline(always)]
+    fn l(&self, k: usize) -> DMat3 {
+        self.g.l[k]
+    }
+    #[inline(always)]
+    fn lam(&self, k: usize) -> f64 {
+        self.p.lambda_max[self.g.src[k] as usize]
     }
 }

@@ -8,7 +8,7 @@ pub mod contact;
 pub mod friction;
 pub mod ghosts;
 
-pub use ghosts::{Ghosts, StickScratch};
+pub use ghosts::{GhostSource, Ghosts, StickScratch};
 
 use super::config::SolverConfig;
 use super::domain::Domain;

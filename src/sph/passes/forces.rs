@@ -4,12 +4,13 @@
 //! artificial viscosity; S is the mass-scaling factor. Wall ghosts enter through the same pair
 //! terms, and the opposite of their force on each particle is that wall's reaction.
 
-use super::{for_each_pair, Fluid, ForceSource, GhostSource, NeighborSource};
 use crate::material::Sym3;
+use crate::sph::boundary::GhostSource;
 use crate::sph::boundary::Ghosts;
 use crate::sph::domain::Domain;
 use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
+use crate::sph::pairs::{for_each_pair, Fluid, ForceSource, NeighborSource};
 use crate::sph::particles::Particles;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;

@@ -6,11 +6,12 @@
 //! ghosts, the fluid-only M⁻ᵀ that their stress extension needs ([`crate::sph::boundary`]).
 
 use super::shifting::shift_direction;
-use super::{for_each_pair, outer, Fluid, GhostSource, NeighborSource};
+use crate::sph::boundary::GhostSource;
 use crate::sph::boundary::Ghosts;
 use crate::sph::domain::Domain;
 use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
+use crate::sph::pairs::{for_each_pair, outer, Fluid, NeighborSource};
 use crate::sph::particles::Particles;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
