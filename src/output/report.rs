@@ -17,7 +17,7 @@ pub struct History {
 }
 
 impl History {
-    /// Reads `DIR/history.csv` (see `sph::run::write_history`).
+    /// Reads `DIR/history.csv` (see `crate::sim::history::write_history`).
     pub fn read(path: &Path) -> Result<History> {
         let bad = |m: String| Error::Usage(format!("{}: {m}", path.display()));
         let mut rd = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;

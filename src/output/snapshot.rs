@@ -54,7 +54,7 @@ pub struct Snapshot {
     pub leaks: u64,
     pub wall_corrections: u64,
     pub rebuilds: u64,
-    /// History rows so far (numeric columns, see `sph::run`), row-major, `history_width` wide.
+    /// History rows so far (numeric columns, see `crate::sim::history`), row-major, `history_width` wide.
     pub history: Vec<f64>,
     pub history_width: usize,
 }

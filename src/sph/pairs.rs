@@ -41,29 +41,51 @@ pub trait ForceSource: NeighborSource {
     fn lam(&self, k: usize) -> f64;
 }
 
-/// The fluid particles as neighbours, with the step's σ/ρ² and B.
+/// The fluid particles as neighbours, with the step's σ/ρ² and B (empty where a pass does not
+/// read them). Slices, so that the hot loop indexes them directly.
 pub struct Fluid<'a> {
-    pub p: &'a Particles,
-    pub s: &'a [Sym3],
-    pub b: &'a [DMat3],
+    x: &'a [DVec3],
+    v: &'a [DVec3],
+    m: &'a [f64],
+    rho: &'a [f64],
+    l: &'a [DMat3],
+    lam: &'a [f64],
+    s: &'a [Sym3],
+    b: &'a [DMat3],
+}
+
+impl<'a> Fluid<'a> {
+    /// The particles `p` with σ/ρ² `s` and kernel corrections `b`.
+    pub fn new(p: &'a Particles, s: &'a [Sym3], b: &'a [DMat3]) -> Fluid<'a> {
+        Fluid {
+            x: &p.x,
+            v: &p.v,
+            m: &p.m,
+            rho: &p.rho,
+            l: &p.l,
+            lam: &p.lambda_max,
+            s,
+            b,
+        }
+    }
 }
 
 impl NeighborSource for Fluid<'_> {
     #[inline(always)]
     fn x(&self, k: usize) -> DVec3 {
-        self.p.x[k]
+        self.x[k]
     }
     #[inline(always)]
     fn v(&self, k: usize) -> DVec3 {
-        self.p.v[k]
+        self.v[k]
     }
     #[inline(always)]
     fn mass(&self, k: usize) -> f64 {
-        self.p.m[k]
+        self.m[k]
     }
     #[inline(always)]
     fn rho(&self, k: usize) -> f64 {
-        self.p.rho[k]
+        self.rho[k]
     }
 }
 
@@ -78,11 +100,11 @@ impl ForceSource for Fluid<'_> {
     }
     #[inline(always)]
     fn l(&self, k: usize) -> DMat3 {
-        self.p.l[k]
+        self.l[k]
     }
     #[inline(always)]
     fn lam(&self, k: usize) -> f64 {
-        self.p.lambda_max[k]
+        self.lam[k]
     }
 }
 

@@ -299,7 +299,7 @@ impl StickScratch {
             .par_extend(p.m.par_iter().zip(&p.rho).map(|(m, r)| m / r));
         self.grad.resize(p.len(), None);
         let vol = &self.vol;
-        let fluid = Fluid { p, s: &[], b: &[] };
+        let fluid = Fluid::new(p, &[], &[]);
         self.grad.par_iter_mut().enumerate().for_each(|(i, out)| {
             if mt[i] == DMat3::ZERO {
                 *out = None;
@@ -324,8 +324,22 @@ impl StickScratch {
 
 /// The wall ghosts as neighbours (their sources' particles give density, mass and λ_max).
 pub struct GhostSource<'a> {
-    pub g: &'a Ghosts,
-    pub p: &'a Particles,
+    g: &'a Ghosts,
+    m: &'a [f64],
+    rho: &'a [f64],
+    lam: &'a [f64],
+}
+
+impl<'a> GhostSource<'a> {
+    /// The ghosts `g` of the particles `p`.
+    pub fn new(g: &'a Ghosts, p: &'a Particles) -> GhostSource<'a> {
+        GhostSource {
+            g,
+            m: &p.m,
+            rho: &p.rho,
+            lam: &p.lambda_max,
+        }
+    }
 }
 
 impl NeighborSource for GhostSource<'_> {
@@ -339,11 +353,11 @@ impl NeighborSource for GhostSource<'_> {
     }
     #[inline(always)]
     fn mass(&self, k: usize) -> f64 {
-        self.p.m[self.g.src[k] as usize] * self.g.jac[k]
+        self.m[self.g.src[k] as usize] * self.g.jac[k]
     }
     #[inline(always)]
     fn rho(&self, k: usize) -> f64 {
-        self.p.rho[self.g.src[k] as usize]
+        self.rho[self.g.src[k] as usize]
     }
 }
 
@@ -362,6 +376,6 @@ impl ForceSource for GhostSource<'_> {
     }
     #[inline(always)]
     fn lam(&self, k: usize) -> f64 {
-        self.p.lambda_max[self.g.src[k] as usize]
+        self.lam[self.g.src[k] as usize]
     }
 }

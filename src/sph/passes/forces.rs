@@ -95,8 +95,8 @@ pub fn forces<K: Kernel>(
     // The acceleration is written; everything else of the particles is read.
     let mut acc = std::mem::take(&mut particles.a);
     let p = &*particles;
-    let fluid = Fluid { p, s, b };
-    let gsrc = GhostSource { g: ghosts, p };
+    let fluid = Fluid::new(p, s, b);
+    let gsrc = GhostSource::new(ghosts, p);
     let own = |i: usize| Own {
         v: p.v[i],
         s: s[i],

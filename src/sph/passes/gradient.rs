@@ -95,11 +95,7 @@ pub fn gradient<K: Kernel>(
     // L is written; everything else of the particles is read.
     let mut l = std::mem::take(&mut p.l);
     let (x, v, rho) = (&p.x, &p.v, &p.rho);
-    let fluid = Fluid {
-        p: &*p,
-        s: &[],
-        b: &[],
-    };
+    let fluid = Fluid::new(p, &[], &[]);
     // The sources of stick (or Coulomb) ghosts, which need their fluid-only M.
     scratch.wanted.clear();
     scratch.wanted.resize(x.len(), false);
@@ -109,7 +105,7 @@ pub fn gradient<K: Kernel>(
         }
     }
     let wanted = &scratch.wanted;
-    let gsrc = GhostSource { g: ghosts, p: &*p };
+    let gsrc = GhostSource::new(ghosts, p);
     l.par_iter_mut()
         .zip(scratch.b.par_iter_mut())
         .zip(scratch.drho.par_iter_mut())
