@@ -45,7 +45,10 @@ for c in "${cases[@]}"; do
   if ! "$bin" run "$scene" ${args[@]+"${args[@]}"} --quiet --out "$out" >"$work/$name.log" 2>&1; then
     echo "$name: the run failed"; cat "$work/$name.log"; status=1; continue
   fi
-  last=$(ls "$out"/snapshots/*.h5 | tail -1)
+  last=$(ls "$out"/snapshots/*.h5 2>/dev/null | tail -1 || true)
+  if [ -z "$last" ]; then
+    echo "$name: the run wrote no snapshot"; status=1; continue
+  fi
   python3 - "$out/summary.json" "$last" "$work/$name.json" <<'PY'
 import hashlib, json, sys
 summary, snapshot, dest = sys.argv[1:]

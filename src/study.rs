@@ -363,7 +363,9 @@ fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
         .map(String::from),
     );
     header.extend(o.record.iter().cloned());
-    let io = |e: csv::Error| Error::Usage(format!("{}: {e}", path.display()));
+    // The CSV is encoded in memory, then written atomically: an encoding failure is a failure of
+    // the run (exit status 1), not bad input.
+    let io = |e: csv::Error| Error::io(path, e.into());
     w.write_record(&header).map_err(io)?;
     for p in &o.points {
         let mut rec = p.labels.clone();
@@ -396,7 +398,7 @@ fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
     }
     let bytes = w
         .into_inner()
-        .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
+        .map_err(|e| Error::io(path, e.into_error()))?;
     write_atomic(path, |f| f.write_all(&bytes))
 }
 

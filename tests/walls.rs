@@ -599,6 +599,27 @@ fn coulomb_friction_limits_the_wall_shear() {
     );
 }
 
+/// The fast tier's Coulomb wall: at friction 0.02 the Couette cell's bottom plate slides at the
+/// limit, its tangential force at most μ × its normal force and at least 85% of it (the same
+/// bounds as the long tier's three frictions).
+#[test]
+fn a_coulomb_wall_slides_at_the_friction_limit() {
+    let o = run_scene(
+        "couette",
+        &[
+            "walls[0].contact=coulomb".into(),
+            "walls[0].friction=0.02".into(),
+            "sph.gravity=[0,-9.81,0]".into(),
+        ],
+    );
+    let f = o.solver.wall_forces()[0];
+    let r = f.x / f.y.abs();
+    assert!(
+        (0.85 * 0.02..=0.02 * 1.0001).contains(&r),
+        "friction 0.02 slides at the limit: {r}"
+    );
+}
+
 /// The center-gated disk to 17% fill (t = 0.18 s of the built-in scene's 0.72 s).
 fn disk_to_17_percent(extra: &[&str]) -> RunOutcome {
     let mut sets = vec!["time.end=0.19".to_string()];

@@ -20,17 +20,25 @@ impl History {
     /// Reads `DIR/history.csv` (see `crate::sim::history::write_history`).
     pub fn read(path: &Path) -> Result<History> {
         let bad = |m: String| Error::Usage(format!("{}: {m}", path.display()));
-        let mut rd = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+        // A file that cannot be read is an I/O failure; one that is not a history is bad input.
+        let csv_err = |e: csv::Error| {
+            if e.is_io_error() {
+                Error::io(path, e.into())
+            } else {
+                bad(e.to_string())
+            }
+        };
+        let mut rd = csv::Reader::from_path(path).map_err(csv_err)?;
         let names: Vec<String> = rd
             .headers()
-            .map_err(|e| bad(e.to_string()))?
+            .map_err(csv_err)?
             .iter()
             .map(str::to_string)
             .collect();
         let mut columns = vec![Vec::new(); names.len()];
         let mut binding = Vec::new();
         for (row, rec) in rd.records().enumerate() {
-            let rec = rec.map_err(|e| bad(e.to_string()))?;
+            let rec = rec.map_err(csv_err)?;
             for (k, field) in rec.iter().enumerate() {
                 if names[k] == "binding_limit" {
                     binding.push(field.to_string());

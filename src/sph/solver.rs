@@ -183,7 +183,7 @@ impl Solver {
         let p = &mut self.state.particles;
         for i in 0..p.len() {
             p.p[i] = crate::material::penalty_pressure(k, p.j(i));
-            self.s[i] = passes::stress_over_rho2(p.tau[i], p.p[i], p.rho[i]);
+            self.s[i] = super::pairs::stress_over_rho2(p.tau[i], p.p[i], p.rho[i]);
         }
     }
 

@@ -3,7 +3,9 @@
 //! the Taylor–Green vortex, whose kinetic energy decays as exp(−4νk²t).
 
 use super::{to_map, Columns, Reference};
-use crate::analysis::{effective_shear_viscosity, gradient_symbol, hourglass_symbol, log_slope};
+use crate::analysis::exact::{
+    effective_shear_viscosity, gradient_symbol, hourglass_symbol, log_slope,
+};
 use crate::scene::{Scene, SphSetup};
 use crate::sph::config::SolverConfig;
 use crate::sph::reduce::det_sum;

@@ -3,7 +3,7 @@
 //! no-slip (Stefan's press force).
 
 use super::{last, to_map, Columns, Reference};
-use crate::analysis::squeeze_exact;
+use crate::analysis::exact::squeeze_exact;
 use crate::material::{FiberPopulation, Viscosity};
 use crate::scene::{Scene, SphSetup};
 use crate::sph::solver::Solver;

@@ -3,8 +3,8 @@
 //! [`crate::material`], the affine fiber update p ← FΔp/|FΔp|, continuity ρ ← ρ/det FΔ (plus the
 //! δ-SPH rate) and the penalty pressure P = −K(ρ0/ρ − 1); then σ/ρ² for the force pass.
 
-use super::stress_over_rho2;
 use crate::material::{Material, StressUpdate, Sym3};
+use crate::sph::pairs::stress_over_rho2;
 use crate::sph::particles::Particles;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;

@@ -12,5 +12,3 @@ pub mod material;
 pub mod shifting;
 
 pub use gradient::GradientScratch;
-
-pub use super::pairs::{outer, stress_over_rho2};
