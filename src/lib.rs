@@ -5,6 +5,7 @@
 //! [`element`] (material-point driver), [`output`] (CSV, PNG; every writer returns `Result`).
 
 pub mod analysis;
+pub mod config;
 pub mod element;
 pub mod error;
 pub mod material;

@@ -2,7 +2,7 @@
 //! planes) and the initial velocity field. Geometry only; the engine is not involved.
 
 use super::{Fill, Initial};
-use crate::sph::domain::Domain;
+use crate::config::Domain;
 use glam::DVec3;
 use std::f64::consts::PI;
 

@@ -278,7 +278,7 @@ pub struct ParticlesFile {
 pub struct SphFile {
     /// `wendland-c2` (default) or `cubic-spline`.
     #[serde(default)]
-    pub kernel: Option<crate::sph::kernel::KernelName>,
+    pub kernel: Option<crate::config::KernelName>,
     /// h = h_factor × dx (default 1.3).
     #[serde(default)]
     pub h_factor: Option<f64>,
@@ -302,7 +302,7 @@ pub struct SphFile {
     pub shifting: Option<f64>,
     /// What sets the shifting rate: "strain" (|D|, default) or "speed" (|v|/h).
     #[serde(default)]
-    pub shifting_rate: Option<crate::sph::config::ShiftingRate>,
+    pub shifting_rate: Option<crate::config::ShiftingRate>,
     /// Body force per unit mass, m/s² (default [0, 0, 0]).
     #[serde(default)]
     pub gravity: Option<Vec<f64>>,

@@ -100,13 +100,7 @@ impl Kernel for CubicSpline {
     }
 }
 
-/// Kernel names accepted in scenes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum KernelName {
-    WendlandC2,
-    CubicSpline,
-}
+pub use crate::config::KernelName;
 
 impl KernelName {
     pub fn as_str(&self) -> &'static str {

@@ -3,13 +3,11 @@
 
 use super::schema::{self, ModelName, SceneFile, UpdateName};
 use super::SceneSource;
+use crate::config::{Domain, KernelName, ShiftingRate, SolverConfig};
 use crate::error::{Error, Result};
 use crate::material::{
     Anisotropic, FiberPopulation, FiberUpdate, Material, Newtonian, StressUpdate, Viscosity,
 };
-use crate::sph::config::{ShiftingRate, SolverConfig};
-use crate::sph::domain::Domain;
-use crate::sph::kernel::KernelName;
 use glam::{DMat3, DVec3};
 
 mod element;

@@ -1,9 +1,21 @@
-//! Numerical settings of the particle solver, validated from the scene. Plain data: the scene
-//! fills it in, the passes read it.
+//! The settings the scene fills in and the engine reads: the particle solver's numerical
+//! settings, the kernel's name and the periodic box ([`domain`]). Plain data (the box's minimum
+//! image included); it imports nothing of the scene or the engine, so neither imports the other.
 
-use super::kernel::KernelName;
+pub mod domain;
+
+pub use domain::Domain;
+
 use crate::material::FiberUpdate;
 use glam::DVec3;
+
+/// Kernel names accepted in scenes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum KernelName {
+    WendlandC2,
+    CubicSpline,
+}
 
 /// Numerical settings of the particle solver. Defaults are the scene defaults
 /// (`crate::scene`), which document each value.
@@ -23,14 +35,14 @@ pub struct SolverConfig {
     /// Monaghan artificial-viscosity α (0 = off), dimensionless.
     pub artificial_viscosity: f64,
     /// Hourglass-control coefficient c_hg (0 = off), dimensionless
-    /// ([`super::passes::forces::hourglass_term`]).
+    /// ([`crate::sph::passes::forces::hourglass_term`]).
     pub hourglass: f64,
     /// Particle-shifting coefficient A (0 = off), dimensionless: after each step, particles
     /// move by δr = −D ∇C, ∇C = Σ_j V_j ∇W_ij, the Fickian shifting of Lind et al. 2012
     /// (Skillen et al. 2013, Eq. 23), with the diffusivity D = A h² × rate × Δt (at most
-    /// [`super::passes::shifting::SHIFT_MAX_STEP`] h²), the rate given by
+    /// [`crate::sph::passes::shifting::SHIFT_MAX_STEP`] h²), the rate given by
     /// [`SolverConfig::shifting_rate`]. At a free surface only along the complete directions
-    /// ([`super::passes::shifting::shift_direction`]). It keeps the particles of a stretching
+    /// ([`crate::sph::passes::shifting::shift_direction`]). It keeps the particles of a stretching
     /// flow from pulling into pairs and tearing apart.
     pub shifting: f64,
     /// What sets the shifting rate: the strain rate |D| = (D:D)^½ (Galilean invariant, zero in
