@@ -1,5 +1,9 @@
 //! Mold walls: geometry queries, motion tables, bad wall definitions, and the channel flows
 //! against their series solutions (Couette, Poiseuille) and a column at rest (hydrostatic).
+//!
+//! Over 600 lines on purpose: every wall-bounded flow (channels, squeezes, Stefan, the disk)
+//! shares the run and metric helpers at the top, and each flow keeps its fast-tier test next to
+//! its long-tier one.
 
 use fibersph::scene;
 use fibersph::sim::run::{self, RunOptions, RunOutcome};
