@@ -491,16 +491,15 @@ impl fibersph::sim::Reporter for Console {
                 None => eprintln!("warning: {w}"),
             },
             Event::Progress(p) => match bar {
-                Some(b) => {
-                    if last.elapsed().as_secs_f64() > 0.2 {
-                        *last = std::time::Instant::now();
-                        b.set_position((p.time / p.end * 1e4) as u64);
-                        b.set_message(format!(
-                            "t = {:.4e} s, step {}, dt = {:.3e} s ({})",
-                            p.time, p.step, p.dt, p.binding
-                        ));
-                    }
+                Some(b) if last.elapsed().as_secs_f64() > 0.2 => {
+                    *last = std::time::Instant::now();
+                    b.set_position((p.time / p.end * 1e4) as u64);
+                    b.set_message(format!(
+                        "t = {:.4e} s, step {}, dt = {:.3e} s ({})",
+                        p.time, p.step, p.dt, p.binding
+                    ));
                 }
+                Some(_) => {}
                 None if !self.quiet && last.elapsed().as_secs_f64() > 5.0 => {
                     // Not a terminal (a log file): one line every 5 s.
                     *last = std::time::Instant::now();

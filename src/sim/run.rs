@@ -239,7 +239,7 @@ impl<'a> Run<'a> {
         let end = setup.end;
         let every = (self.predicted_steps / setup.history_rows as u64).max(1);
         let interval = setup.snapshot_interval;
-        let limits = setup.limits.clone();
+        let limits = setup.limits;
         let max_steps = setup.max_steps;
         let mut volume_warned = false;
         let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
