@@ -7,30 +7,31 @@ use rayon::prelude::*;
 /// Chunk size of the deterministic reductions (and of chunked parallel scans).
 pub const REDUCE_CHUNK: usize = 4096;
 
-/// Σ f(i) for i < n, with rounding that does not depend on the thread count.
-pub fn det_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
-    let parts: Vec<f64> = (0..n.div_ceil(REDUCE_CHUNK))
+/// Σ f(i) for i < n, with rounding that does not depend on the thread count: fixed chunks,
+/// each summed in order, then the chunk sums in order.
+pub fn det_sum_of<T>(n: usize, f: impl Fn(usize) -> T + Sync) -> T
+where
+    T: Send + Copy + std::iter::Sum<T>,
+{
+    let parts: Vec<T> = (0..n.div_ceil(REDUCE_CHUNK))
         .into_par_iter()
         .map(|c| {
             (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n))
                 .map(&f)
-                .sum::<f64>()
+                .sum::<T>()
         })
         .collect();
-    parts.iter().sum()
+    parts.into_iter().sum()
 }
 
-/// The vector version of [`det_sum`].
+/// [`det_sum_of`] for numbers.
+pub fn det_sum(n: usize, f: impl Fn(usize) -> f64 + Sync) -> f64 {
+    det_sum_of(n, f)
+}
+
+/// [`det_sum_of`] for vectors.
 pub fn det_sum_vec(n: usize, f: impl Fn(usize) -> DVec3 + Sync) -> DVec3 {
-    let parts: Vec<DVec3> = (0..n.div_ceil(REDUCE_CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            (c * REDUCE_CHUNK..((c + 1) * REDUCE_CHUNK).min(n))
-                .map(&f)
-                .sum::<DVec3>()
-        })
-        .collect();
-    parts.iter().copied().sum()
+    det_sum_of(n, f)
 }
 
 /// The largest f(x) over a slice (0 for an empty one); max is exact, so any order gives the

@@ -224,13 +224,16 @@ impl Solver {
         self.stage_material(dt);
         let t0 = Instant::now();
         let st = &self.state;
-        with_kernel!(self.config.kernel, K => self.boundary.update_stress::<K>(
+        let b = &mut self.boundary;
+        with_kernel!(self.config.kernel, K => b.ghosts.update_stress::<K>(
             &st.particles,
             &st.lists,
             &self.domain,
-            &self.config,
+            self.config.h,
+            self.config.gravity,
             &self.grad.b,
             &self.grad.stick_mt,
+            &mut b.stick,
         ));
         self.stage.walls += t0.elapsed().as_secs_f64();
         self.stage_forces();

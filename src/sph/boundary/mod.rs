@@ -12,12 +12,11 @@ pub use ghosts::{GhostSource, Ghosts, StickScratch};
 
 use super::config::SolverConfig;
 use super::domain::Domain;
-use super::kernel::Kernel;
 use super::neighbors::{self, NeighborList};
 use super::particles::Particles;
 use super::reduce::det_sum_vec;
 use crate::walls::{ContactLaw, Wall};
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 
 /// Walls, their ghosts and the counters of the contact.
 pub struct Boundary {
@@ -41,7 +40,8 @@ pub struct Boundary {
     disp_start: Vec<DVec3>,
     /// How far each wall moved in the step, m.
     moved: Vec<f64>,
-    stick: StickScratch,
+    /// The stick sources' stress gradients ([`Ghosts::update_stress`]).
+    pub stick: StickScratch,
     contact: contact::ContactScratch,
 }
 
@@ -113,29 +113,6 @@ impl Boundary {
     /// Ghost positions and velocities from their sources at time `t` (s).
     pub fn update_kinematics(&mut self, p: &Particles, domain: &Domain, dx: f64, t: f64) {
         self.ghosts.update_kinematics(p, &self.walls, domain, dx, t);
-    }
-
-    /// Ghost stresses after the material pass ([`Ghosts::update_stress`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn update_stress<K: Kernel>(
-        &mut self,
-        p: &Particles,
-        lists: &NeighborList,
-        domain: &Domain,
-        config: &SolverConfig,
-        b: &[DMat3],
-        stick_mt: &[DMat3],
-    ) {
-        self.ghosts.update_stress::<K>(
-            p,
-            lists,
-            domain,
-            config.h,
-            config.gravity,
-            b,
-            stick_mt,
-            &mut self.stick,
-        );
     }
 
     /// Total reaction force on each wall from the last force pass, N.
