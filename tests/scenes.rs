@@ -211,3 +211,78 @@ fn corrupted_scenes_never_panic() {
         "the corruption must actually produce errors ({errors})"
     );
 }
+
+/// A particle scene without a bulk modulus or a mass scaling gets both from its own physics
+/// (`scene::defaults`), worked out here by hand for the lubricated squeeze with both lines
+/// removed: the plunger's 1 mm/s (U) across the disk's smallest extent, its 4 mm height (L),
+/// over its 2 s run (h0/h = 2); the stiffest viscosity over every orientation
+/// μ_max = η11/3 = 33.3 Pa·s and the softest μ_min = B = η11η22/(4η11 − η22) = 2.564 Pa·s
+/// (DESIGN §2). K = 1e3 × μ_max U/L (the viscous stress beats ρ|g|H = 0 and ρU² = 1.5e-3 Pa);
+/// S is the smaller of 0.1/Re, Re = ρUL/μ_min, and 0.1 × 2 s over ρL²/μ_min. A scene that
+/// gives them keeps them, and a start-up flow keeps S = 1.
+#[test]
+fn bulk_modulus_and_mass_scaling_default_to_the_scene_s_physics_and_given_values_are_kept() {
+    let b = fibersph::scene::builtin::find("squeeze-flow").unwrap();
+    let text: String = b
+        .text
+        .lines()
+        .filter(|l| !l.starts_with("bulk_modulus") && !l.starts_with("mass_scaling"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(!text.contains("bulk_modulus =") && !text.contains("mass_scaling ="));
+    let load = |sets: &[String]| {
+        fibersph::scene::from_str(
+            &text,
+            "squeeze-flow without K and S",
+            fibersph::scene::SceneSource::Builtin("squeeze-flow"),
+            sets,
+        )
+        .unwrap()
+    };
+    let sph = |s: &fibersph::scene::Scene| match &s.setup {
+        fibersph::scene::SceneSetup::Sph(x) => (**x).clone(),
+        _ => panic!("a particle scene"),
+    };
+    let s = load(&[]);
+    let setup = sph(&s);
+    assert_eq!(setup.end, 2.0);
+    let (u, l, rho, end): (f64, f64, f64, f64) = (0.001, 0.004, 1500.0, 2.0);
+    let (mu_max, mu_min): (f64, f64) = (100.0 / 3.0, 100.0 * 10.0 / (400.0 - 10.0));
+    let k = 1e3 * mu_max * u / l;
+    let re = rho * u * l / mu_min;
+    let sc = (0.1 / re).min(0.1 * end / (rho * l * l / mu_min));
+    let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-12;
+    assert!(
+        close(s.material.bulk_modulus, k),
+        "K = {}, by hand {k}",
+        s.material.bulk_modulus
+    );
+    assert!(
+        close(setup.solver.mass_scaling, sc),
+        "S = {}, by hand {sc}",
+        setup.solver.mass_scaling
+    );
+    let n = &setup.numerics;
+    assert!(n
+        .bulk_modulus
+        .derived
+        .as_deref()
+        .unwrap()
+        .contains("viscous stress scale"));
+    assert!(n.mass_scaling.derived.is_some());
+    // Given values are kept.
+    let g = load(&[
+        "material.bulk_modulus=7e4".into(),
+        "time.mass_scaling=3".into(),
+    ]);
+    let gs = sph(&g);
+    assert_eq!(g.material.bulk_modulus, 7e4);
+    assert_eq!(gs.solver.mass_scaling, 3.0);
+    assert!(
+        gs.numerics.bulk_modulus.derived.is_none() && gs.numerics.mass_scaling.derived.is_none()
+    );
+    // A start-up flow, whose physics is its inertia, keeps S = 1: Couette's relaxation time
+    // ρH²/μ = 6 ms, as long as the run.
+    let c = fibersph::scene::load("couette", &[]).unwrap();
+    assert_eq!(sph(&c).solver.mass_scaling, 1.0);
+}

@@ -147,6 +147,88 @@ fn shear_wave_with_frozen_fibers_at_45_degrees_decays_with_a() {
     assert!((rate / discrete - 1.0).abs() < 3e-3, "{rate} vs {discrete}");
 }
 
+/// The η12 shear wave v1 = U sin(k x3) through fibers frozen along x1 (η22 = 50 η12, or 2η11
+/// where that bound is lower), run with and without hourglass control.
+fn eta12_shear_wave(ratio: f64, n: usize, hourglass: f64) -> run::RunOutcome {
+    let eta12 = 100.0;
+    let mut sets = resolution(n);
+    // About 400 steps at every anisotropy (the viscous step ∝ h²/η11): the wave on a perfect
+    // lattice is an eigenmode of the discrete operator, so its log-amplitude is a straight line
+    // from the first step on and a short run measures its rate to round-off.
+    let end = 1e-6 * (1e3 / ratio).min(10.0) * (20.0 / n as f64).powi(2);
+    sets.extend([
+        "material.model=anisotropic".to_string(),
+        format!("material.eta11={:e}", ratio * eta12),
+        format!("material.eta22={:e}", (50.0f64).min(2.0 * ratio) * eta12),
+        format!("material.eta12={eta12:e}"),
+        "fibers.directions=[[1,0,0]]".into(),
+        "fibers.update=frozen".into(),
+        format!("sph.hourglass={hourglass}"),
+        format!("time.end={end:e}"),
+    ]);
+    run_scene("shear-wave", &sets)
+}
+
+/// Hourglass control leaves the η12 shear wave alone at every anisotropy: with fibers along x1
+/// the wave is governed by η12 alone, and the stabiliser (scaled by the smallest modulus, 2η12
+/// here) adds at most 1% to its decay at 20 and 40 particles per wavelength, at η11/η12 = 10,
+/// 1e3 and 1e4 (the bound; scaled by λ_max it added +100% at 1e3 and 20 per wavelength,
+/// ×11 at 1e4). The stabiliser-free run is the reference: it matches the lattice operator's
+/// own decay η12 ĝ(k)²/ρ within the forward-Euler time error (λΔt/2 below 0.2%), which the
+/// stabilised run is not compared with.
+#[test]
+fn hourglass_control_adds_under_one_percent_to_the_eta12_shear_wave_at_any_anisotropy() {
+    for ratio in [10.0, 1e3, 1e4] {
+        for n in [20, 40] {
+            let on = eta12_shear_wave(ratio, n, fibersph::scene::DEFAULT_HOURGLASS);
+            let off = eta12_shear_wave(ratio, n, 0.0);
+            let (r_on, r_off) = (metric(&on, "decay_rate"), metric(&off, "decay_rate"));
+            let eta12 = metric(&off, "effective_viscosity");
+            assert!((eta12 / 100.0 - 1.0).abs() < 1e-12, "η* = {eta12}");
+            let discrete = metric(&off, "decay_rate_discrete");
+            eprintln!(
+                "η11/η12 = {ratio:e}, {n} per wavelength: {r_on:.2}/s with hourglass control, {r_off:.2}/s without ({:+.3}%); lattice operator {discrete:.2}/s",
+                100.0 * (r_on / r_off - 1.0)
+            );
+            assert!(
+                (r_off / discrete - 1.0).abs() < 2e-3,
+                "{r_off} vs {discrete}"
+            );
+            assert!(
+                r_on >= r_off && r_on / r_off - 1.0 < 0.01,
+                "η11/η12 = {ratio:e}, {n} per wavelength: {r_on} vs {r_off}"
+            );
+        }
+    }
+}
+
+/// The viscous step limit counts the largest hourglass viscosity c_hg λ_max/2 (its sensor gives
+/// it to the unresolved modes): Δt_v = 2C_v ρh²/(λ_max (1 + c_hg)), with λ_max = 2η11/3 from the
+/// single-fiber spectrum {2η11/3, 2B, 2η12} of DESIGN §2.
+#[test]
+fn the_viscous_step_limit_includes_the_hourglass_viscosity() {
+    let mut sets = resolution(20);
+    sets.extend(
+        [
+            "material.model=anisotropic",
+            "material.eta11=1e5",
+            "material.eta22=5000",
+            "material.eta12=100",
+            "fibers.directions=[[1,0,0]]",
+            "sph.hourglass=0.5",
+        ]
+        .map(String::from),
+    );
+    let s = scene::load("shear-wave", &sets).unwrap();
+    let solver = fibersph::sim::setup::solver(&s).unwrap();
+    let cfg = &solver.config;
+    let lmax = 2.0 * 1e5 / 3.0;
+    let expected = 2.0 * fibersph::sph::timestep::C_VISCOUS * 1500.0 * cfg.h * cfg.h / (lmax * 1.5);
+    let got = solver.limits().viscous;
+    // The eigenvalues come from a 6×6 symmetric solve: accurate to ~1e-15 of λ_max.
+    assert!((got / expected - 1.0).abs() < 1e-12, "{got} vs {expected}");
+}
+
 #[test]
 fn shear_wave_accepts_any_material_and_fiber_override() {
     for sets in [

@@ -269,6 +269,12 @@ fn poiseuille_reaches_the_steady_centerline_velocity() {
 #[test]
 fn hydrostatic_column_keeps_the_pressure_profile_and_stays_at_rest() {
     let o = run_scene("hydrostatic", &[]);
+    check_hydrostatic_profile(&o);
+}
+
+/// The largest |p − ρg(H − y)| of the hydrostatic scene's column below the free surface's kernel
+/// truncation (2h from the top), relative to ρgH, asserted below 1e-3; and the column at rest.
+fn check_hydrostatic_profile(o: &RunOutcome) {
     let (rho, g, top) = (1500.0, 9.81, 0.02);
     let p = o.solver.particles();
     let h = o.solver.config.h;
@@ -288,7 +294,34 @@ fn hydrostatic_column_keeps_the_pressure_profile_and_stays_at_rest() {
     // column settles by the penalty law's own compression ρgH/K = 2.9e-4 (measured: 2.9e-4);
     // the limit allows three times that.
     assert!(worst < 1e-3, "largest pressure error {worst:e} of rho g H");
-    assert!(metric(&o, "max_speed_over_sqrt_gh") <= 1e-3);
+    assert!(metric(o, "max_speed_over_sqrt_gh") <= 1e-3);
+    assert_eq!(o.summary["leaks"], 0);
+}
+
+/// Mass scaling multiplies the inertia only: gravity acts on the physical mass, so with S = 4
+/// the column keeps the physical profile ρg(H − y) (a body force on the scaled mass would give
+/// Sρg(H − y), four times too steep, and set the column ringing against the wall ghosts, whose
+/// pressure extends ρg), and the Poiseuille flow reaches the physical centre-line velocity
+/// ρgH²/(8μ), independent of S (S sets only how fast it gets there: the run is S times longer,
+/// twice SρH²/μ, steady to 1e-4 as the unscaled scene).
+#[test]
+fn mass_scaling_leaves_the_hydrostatic_profile_and_the_poiseuille_centre_line_physical() {
+    // Two acoustic periods of the scaled column, which rings √S times slower.
+    let o = run_scene(
+        "hydrostatic",
+        &["time.mass_scaling=4".into(), "time.end=1e-2".into()],
+    );
+    check_hydrostatic_profile(&o);
+    let o = run_scene(
+        "poiseuille",
+        &["time.mass_scaling=4".into(), "time.end=4.8e-2".into()],
+    );
+    let (rho, g, h, mu) = (1500.0, 1.0, 0.02, 100.0);
+    let exact = rho * g * h * h / (8.0 * mu);
+    let got = metric(&o, "centerline_velocity");
+    eprintln!("centre line {got:e} m/s against {exact:e} m/s");
+    // As the unscaled scene's test: mirror ghosts extend the parabola to second order.
+    assert!((got / exact - 1.0).abs() < 0.02, "{got} vs {exact}");
     assert_eq!(o.summary["leaks"], 0);
 }
 

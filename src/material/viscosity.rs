@@ -174,12 +174,26 @@ impl Viscosity {
     /// Largest eigenvalue of the Mandel stiffness for this orientation state, Pa·s. The
     /// viscous time step uses μ_eq = λ_max/2 (DESIGN §6).
     pub fn lambda_max(&self, fibers: Fibers<'_>) -> f64 {
+        self.stiffness_range(fibers).1
+    }
+
+    /// The smallest and the largest eigenvalue of the Mandel stiffness on the deviatoric strain
+    /// rates (the trace mode I, which τ ignores, excluded), (λ_min, λ_max), Pa·s. Every
+    /// deviatoric mode's stiffness (its Rayleigh quotient D:C:D / D:D) lies between the two; for
+    /// one fiber λ_min = 2·min(η11/3, B, η12) (DESIGN §2), and a population's λ_min is at least
+    /// the smallest single-fiber one (λ_min is concave). Newtonian: both 2μ.
+    pub fn stiffness_range(&self, fibers: Fibers<'_>) -> (f64, f64) {
         match self {
-            Viscosity::Newtonian(n) => 2.0 * n.viscosity,
+            Viscosity::Newtonian(n) => (2.0 * n.viscosity, 2.0 * n.viscosity),
             Viscosity::Anisotropic(_) => {
                 let m = self.mandel_stiffness(fibers);
                 let mat = nalgebra::Matrix6::from_fn(|i, j| 0.5 * (m[i][j] + m[j][i]));
-                mat.symmetric_eigenvalues().max()
+                let mut eig: [f64; 6] = mat.symmetric_eigenvalues().into();
+                eig.sort_by(f64::total_cmp);
+                // C·I = 0 exactly (c1 + 3c2 + 4c3 = c2 + 3c4 + 2c5 = 0), and C is positive
+                // definite on the deviatoric space, so the smallest eigenvalue (round-off of
+                // λ_max) is the trace mode and the next is λ_min.
+                (eig[1], eig[5])
             }
         }
     }

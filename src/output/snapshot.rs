@@ -343,6 +343,8 @@ impl Snapshot {
             np,
             id,
             lambda_max: f64s("restart/lambda_max", &[n])?,
+            // Recomputed from the fibers by the rebuild that every resume starts with.
+            lambda_min: vec![0.0; n as usize],
             a: vec3(f64s("restart/acceleration", &[n, 3])?),
             l,
             wall_beta,

@@ -10,6 +10,7 @@ mod validate;
 use crate::error::{Error, Result};
 use std::path::Path;
 
+pub use validate::defaults::{self, Choice, Numerics};
 pub use validate::{
     planar_midpoints, ElementSetup, FiberSetup, Fill, Initial, Limits, Loading, RandomPlanar,
     Scene, SceneSetup, Segment, SphSetup, DEFAULT_HOURGLASS, DEFAULT_SHIFTING,

@@ -128,8 +128,10 @@ pub struct MaterialFile {
     pub viscosity: Option<f64>,
     /// Density, kg/m³.
     pub density: f64,
-    /// Penalty bulk modulus K, Pa.
-    pub bulk_modulus: f64,
+    /// Penalty bulk modulus K, Pa (particle scenes derive it from their stress scale when it is
+    /// absent; element scenes need it).
+    #[serde(default)]
+    pub bulk_modulus: Option<f64>,
 }
 
 /// `[fibers]`.
@@ -321,7 +323,7 @@ pub struct TimeFile {
     /// Safety factor on the automatic step, 0 < safety ≤ 1 (default 1).
     #[serde(default)]
     pub safety: Option<f64>,
-    /// Mass scaling S ≥ 1 (default 1).
+    /// Mass scaling S ≥ 1 (derived from the scene's Reynolds number when absent).
     #[serde(default)]
     pub mass_scaling: Option<f64>,
     /// A step budget: the run refuses to start when it predicts more steps, and stops when it

@@ -24,6 +24,8 @@ pub struct Preflight {
     pub h: f64,
     /// Penalty sound speed, m/s.
     pub sound_speed: f64,
+    /// How the penalty bulk modulus and the mass scaling were chosen.
+    pub numerics: crate::scene::defaults::Numerics,
     pub warnings: Vec<String>,
 }
 
@@ -31,7 +33,8 @@ pub struct Preflight {
 pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
     let s = setup::solver(scene)?;
     let info = s.next_dt();
-    let end = setup::sph_setup(scene)?.end;
+    let sph = setup::sph_setup(scene)?;
+    let end = sph.end;
     let mut warnings = Vec::new();
     if s.config.fixed_dt.is_some() {
         let (name, lim) = info.limits.binding();
@@ -56,13 +59,15 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
         memory_bytes: setup::memory_estimate(p.len(), p.np, s.state.lists.mean_len()),
         h: s.config.h,
         sound_speed: s.sound_speed(),
+        numerics: sph.numerics.clone(),
         warnings,
     };
     Ok((s, pf))
 }
 
 impl std::fmt::Display for Preflight {
-    /// The report as `fibersph check` and `fibersph run` print it, three lines.
+    /// The report as `fibersph check` and `fibersph run` print it: the cost in three lines, then
+    /// how K and S were chosen.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
@@ -81,6 +86,18 @@ impl std::fmt::Display for Preflight {
             self.binding_limit,
             self.predicted_steps,
             self.memory_bytes as f64 / 1e6
+        )?;
+        let why = |c: &crate::scene::defaults::Choice| match &c.derived {
+            Some(w) => format!("derived: {w}"),
+            None => "given by the scene".to_string(),
+        };
+        write!(
+            f,
+            "\nbulk modulus K = {:.4e} Pa ({})\nmass scaling S = {:.4e} ({})",
+            self.numerics.bulk_modulus.value,
+            why(&self.numerics.bulk_modulus),
+            self.numerics.mass_scaling.value,
+            why(&self.numerics.mass_scaling)
         )
     }
 }

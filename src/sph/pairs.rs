@@ -11,7 +11,7 @@ use glam::{DMat3, DVec3};
 
 /// What a pair term needs of a neighbour: the fluid's particles or the wall ghosts, each seen
 /// as particles with a position, velocity, mass, density and the per-particle fields of the
-/// step. Ghosts carry their source's density and λ_max and its mass times the mirror Jacobian.
+/// step. Ghosts carry their source's density and stiffness range and its mass times the mirror Jacobian.
 pub trait NeighborSource: Sync {
     /// Position, m.
     fn x(&self, k: usize) -> DVec3;
@@ -29,7 +29,7 @@ pub trait NeighborSource: Sync {
 }
 
 /// The fields of the force pass beyond kinematics: σ/ρ², the kernel-gradient correction, the
-/// velocity gradient and λ_max.
+/// velocity gradient and the stiffness range.
 pub trait ForceSource: NeighborSource {
     /// σ/ρ², Pa·m⁶/kg².
     fn s(&self, k: usize) -> Sym3;
@@ -37,8 +37,10 @@ pub trait ForceSource: NeighborSource {
     fn b(&self, k: usize) -> DMat3;
     /// Velocity gradient, 1/s.
     fn l(&self, k: usize) -> DMat3;
-    /// Largest Mandel stiffness eigenvalue, Pa·s.
-    fn lam(&self, k: usize) -> f64;
+    /// Smallest deviatoric Mandel stiffness eigenvalue λ_min, Pa·s.
+    fn lam_min(&self, k: usize) -> f64;
+    /// Largest Mandel stiffness eigenvalue λ_max, Pa·s.
+    fn lam_max(&self, k: usize) -> f64;
 }
 
 /// The fluid particles as neighbours, with the step's σ/ρ² and B (empty where a pass does not
@@ -49,7 +51,8 @@ pub struct Fluid<'a> {
     m: &'a [f64],
     rho: &'a [f64],
     l: &'a [DMat3],
-    lam: &'a [f64],
+    lam_min: &'a [f64],
+    lam_max: &'a [f64],
     s: &'a [Sym3],
     b: &'a [DMat3],
 }
@@ -63,7 +66,8 @@ impl<'a> Fluid<'a> {
             m: &p.m,
             rho: &p.rho,
             l: &p.l,
-            lam: &p.lambda_max,
+            lam_min: &p.lambda_min,
+            lam_max: &p.lambda_max,
             s,
             b,
         }
@@ -103,8 +107,12 @@ impl ForceSource for Fluid<'_> {
         self.l[k]
     }
     #[inline(always)]
-    fn lam(&self, k: usize) -> f64 {
-        self.lam[k]
+    fn lam_min(&self, k: usize) -> f64 {
+        self.lam_min[k]
+    }
+    #[inline(always)]
+    fn lam_max(&self, k: usize) -> f64 {
+        self.lam_max[k]
     }
 }
 

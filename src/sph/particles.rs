@@ -32,6 +32,9 @@ pub struct Particles {
     /// Largest Mandel stiffness eigenvalue of the particle's orientation state, Pa·s
     /// (refreshed at every neighbour-list rebuild).
     pub lambda_max: Vec<f64>,
+    /// Smallest Mandel stiffness eigenvalue on the deviatoric strain rates, Pa·s: the modulus
+    /// of the hourglass control (refreshed with `lambda_max`).
+    pub lambda_min: Vec<f64>,
     /// Acceleration of the last step, m/s².
     pub a: Vec<DVec3>,
     /// Velocity gradient L = ∂v/∂x of the last step, 1/s.
@@ -75,6 +78,7 @@ impl Particles {
             np,
             id: (0..n as u64).collect(),
             lambda_max: vec![0.0; n],
+            lambda_min: vec![0.0; n],
             a: vec![DVec3::ZERO; n],
             l: vec![DMat3::ZERO; n],
             wall_beta: Vec::new(),
@@ -140,6 +144,7 @@ impl Particles {
         apply(&mut self.p, perm);
         apply(&mut self.id, perm);
         apply(&mut self.lambda_max, perm);
+        apply(&mut self.lambda_min, perm);
         apply(&mut self.a, perm);
         apply(&mut self.l, perm);
         apply_blocks(&mut self.fiber_dir, perm, self.np);
@@ -149,6 +154,6 @@ impl Particles {
 
     /// Bytes of particle storage (for the memory estimate).
     pub fn bytes_per_particle(np: usize) -> usize {
-        3 * 24 + 4 * 8 + 48 + 8 + 8 + 72 + np * 32
+        3 * 24 + 5 * 8 + 48 + 8 + 8 + 72 + np * 32
     }
 }

@@ -145,7 +145,7 @@ impl Solver {
     }
 
     /// Rebuilds the Verlet lists (reordering particles by cell when `reorder`), the wall ghosts
-    /// and every particle's λ_max.
+    /// and every particle's λ_min and λ_max.
     fn rebuild(&mut self, reorder: bool) {
         let t0 = Instant::now();
         let radius = self.list_radius();
@@ -164,15 +164,25 @@ impl Solver {
             .rebuild(&st.particles, &self.domain, &self.config, st.time);
         let law = self.material.viscosity;
         let p = &mut st.particles;
+        let n = p.len();
         if law.uses_fibers() {
-            let lam: Vec<f64> = (0..p.len())
+            let (lo, hi): (Vec<f64>, Vec<f64>) = (0..n)
                 .into_par_iter()
-                .map(|i| law.lambda_max(p.fibers(i)))
-                .collect();
-            p.lambda_max = lam;
+                .map(|i| law.stiffness_range(p.fibers(i)))
+                .unzip();
+            p.lambda_min = lo;
+            p.lambda_max = hi;
         } else {
+            // A law without fibers has one stiffness for every state.
+            let none = crate::material::Fibers {
+                directions: &[],
+                weights: &[],
+            };
+            let (lo, hi) = law.stiffness_range(none);
+            p.lambda_min.clear();
+            p.lambda_min.resize(n, lo);
             p.lambda_max.clear();
-            p.lambda_max.resize(p.len(), law.lambda_max_bound());
+            p.lambda_max.resize(n, hi);
         }
         self.stage.neighbors += t0.elapsed().as_secs_f64();
     }

@@ -1,6 +1,6 @@
 //! The explicit time-step limits (DESIGN §6): acoustic Δt ≤ C_a h/(c + |v|), viscous
-//! Δt ≤ C_v ρ h²/μ_eq with μ_eq = λ_max/2 of the particle's Mandel stiffness (× S with mass
-//! scaling), force Δt ≤ C_f √(h/|a|). The step is the safety factor times the smallest, or a
+//! Δt ≤ C_v ρ h²/μ_eq with μ_eq = λ_max/2 of the particle's Mandel stiffness plus the largest
+//! hourglass viscosity c_hg λ_max/2 (× S with mass scaling), force Δt ≤ C_f √(h/|a|). The step is the safety factor times the smallest, or a
 //! fixed step the scene gives.
 
 use super::config::SolverConfig;
@@ -103,7 +103,13 @@ pub fn limits(p: &Particles, config: &SolverConfig, sound_speed: f64) -> DtLimit
     let s = config.mass_scaling;
     let viscous = (0..p.len())
         .into_par_iter()
-        .map(|i| 2.0 * C_VISCOUS * s * p.rho[i] * h * h / p.lambda_max[i])
+        .map(|i| {
+            // μ_eq = λ_max/2 plus the largest hourglass viscosity c_hg λ_max/2, which acts on top
+            // of the stress where the sensor sees an unresolved mode
+            // (`passes::forces::hourglass_viscosity`).
+            let lam = p.lambda_max[i] * (1.0 + config.hourglass);
+            2.0 * C_VISCOUS * s * p.rho[i] * h * h / lam
+        })
         .reduce(|| f64::INFINITY, f64::min);
     let force = if amax > 0.0 {
         C_FORCE * (h / amax).sqrt()

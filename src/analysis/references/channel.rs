@@ -17,7 +17,8 @@ pub struct Channel {
     pub nu: f64,
     /// Speed of the moving wall (Couette), m/s.
     pub u_wall: f64,
-    /// Body force along x (Poiseuille), m/s².
+    /// Acceleration of the body force on the scaled inertia, g/S (Poiseuille), m/s²: with
+    /// ν = μ/(Sρ) the steady profile g/(2ν)·y(H − y) is the unscaled one, ρg/(2μ)·y(H − y).
     pub g: DVec3,
     /// Area of the bottom wall, m².
     pub area: f64,
@@ -44,7 +45,7 @@ impl Channel {
             height: max.y - min.y,
             nu: mu / (rho * setup.solver.mass_scaling),
             u_wall,
-            g: setup.solver.gravity,
+            g: setup.solver.gravity / setup.solver.mass_scaling,
             area: (max.x - min.x) * (max.z - min.z),
             rho,
         }

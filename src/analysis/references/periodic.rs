@@ -84,10 +84,11 @@ impl Reference for ShearWave {
         let discrete = self.regular.then(|| {
             let cfg = &self.config;
             let g = gradient_symbol(cfg.kernel, cfg.h, self.dx, k);
-            // Hourglass control adds c_hg·μ_eq·(its symbol)/ρ, μ_eq = λ_max/2.
+            // Hourglass control adds μ_hg·(its symbol)/ρ, μ_hg = c_hg λ_min/2 (its sensor adds a
+            // fraction (q/ε)⁴ of that for a resolved wave, `passes::forces::hourglass_viscosity`).
             let lam = solver
                 .particles()
-                .lambda_max
+                .lambda_min
                 .first()
                 .copied()
                 .unwrap_or(0.0);

@@ -10,6 +10,7 @@ use crate::material::{
 };
 use glam::{DMat3, DVec3};
 
+pub mod defaults;
 mod element;
 mod sph;
 mod walls;
@@ -177,6 +178,8 @@ pub struct SphSetup {
     pub max_steps: Option<u64>,
     pub walls: Vec<crate::walls::Wall>,
     pub reference: Option<schema::ReferenceName>,
+    /// How K and S were chosen (given, or derived from the scene's physics).
+    pub numerics: defaults::Numerics,
 }
 
 #[derive(Debug, Clone)]
@@ -204,7 +207,7 @@ pub enum Loading {
 
 pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -> Result<Scene> {
     let mut warnings = Vec::new();
-    let material = material(&file.material, &mut warnings)?;
+    let mut material = material(&file.material, &mut warnings)?;
     let fibers = fibers(file.fibers.as_ref(), &material.viscosity, &mut warnings)?;
     let setup = match file.kind {
         schema::SceneKind::Element => {
@@ -225,6 +228,12 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                     return Err(Error::invalid(key, "is only for kind = \"sph\" scenes"));
                 }
             }
+            if file.material.bulk_modulus.is_none() {
+                return Err(Error::MissingKey {
+                    path: "material.bulk_modulus".into(),
+                    why: " (required by kind = \"element\", Pa)".into(),
+                });
+            }
             let e = file.element.as_ref().ok_or_else(|| Error::MissingKey {
                 path: "element".into(),
                 why: " (a table with at least one [[element.segment]], required by kind = \"element\")".into(),
@@ -243,7 +252,15 @@ pub(super) fn validate(file: SceneFile, resolved: String, source: SceneSource) -
                 SceneSource::File(p) => p.parent().map(|d| d.to_path_buf()).unwrap_or_default(),
                 SceneSource::Builtin(_) => std::path::PathBuf::from("."),
             };
-            SceneSetup::Sph(Box::new(sph(&file, fiber_update, &base)?))
+            let mut setup = sph(&file, fiber_update, &base)?;
+            let given_s = file.time.as_ref().and_then(|t| t.mass_scaling);
+            setup.numerics = defaults::derive(
+                &mut setup,
+                &mut material,
+                file.material.bulk_modulus,
+                given_s,
+            );
+            SceneSetup::Sph(Box::new(setup))
         }
     };
     let name = match &source {
@@ -272,7 +289,12 @@ fn positive(path: &str, v: f64, unit: &str) -> Result<f64> {
 
 fn material(m: &schema::MaterialFile, warnings: &mut Vec<String>) -> Result<Material> {
     let density = positive("material.density", m.density, "kg/m^3")?;
-    let bulk_modulus = positive("material.bulk_modulus", m.bulk_modulus, "Pa")?;
+    // Absent: derived from the particle scene's stress scale after its setup
+    // ([`defaults::derive`]); element scenes require it.
+    let bulk_modulus = match m.bulk_modulus {
+        Some(k) => positive("material.bulk_modulus", k, "Pa")?,
+        None => f64::NAN,
+    };
     let need = |v: Option<f64>, key: &str, model: &str| -> Result<f64> {
         v.ok_or_else(|| Error::MissingKey {
             path: format!("material.{key}"),

@@ -308,6 +308,7 @@ pub(super) fn sph(
     if !(safety > 0.0 && safety <= 1.0) {
         return Err(Error::range("time.safety", safety, "0 < safety <= 1"));
     }
+    // Absent: derived from the scene's Reynolds number once the setup is complete.
     let mass_scaling = tf.mass_scaling.unwrap_or(1.0);
     if !(1.0..=1e12).contains(&mass_scaling) {
         return Err(Error::range(
@@ -487,6 +488,16 @@ pub(super) fn sph(
         return Err(Error::invalid("reference.kind", message));
     }
     Ok(SphSetup {
+        numerics: super::defaults::Numerics {
+            bulk_modulus: super::defaults::Choice {
+                value: f64::NAN,
+                derived: None,
+            },
+            mass_scaling: super::defaults::Choice {
+                value: mass_scaling,
+                derived: None,
+            },
+        },
         reference,
         walls,
         fill,

@@ -322,12 +322,13 @@ impl StickScratch {
     }
 }
 
-/// The wall ghosts as neighbours (their sources' particles give density, mass and λ_max).
+/// The wall ghosts as neighbours (their sources' particles give density, mass and stiffness range).
 pub struct GhostSource<'a> {
     g: &'a Ghosts,
     m: &'a [f64],
     rho: &'a [f64],
-    lam: &'a [f64],
+    lam_min: &'a [f64],
+    lam_max: &'a [f64],
 }
 
 impl<'a> GhostSource<'a> {
@@ -337,7 +338,8 @@ impl<'a> GhostSource<'a> {
             g,
             m: &p.m,
             rho: &p.rho,
-            lam: &p.lambda_max,
+            lam_min: &p.lambda_min,
+            lam_max: &p.lambda_max,
         }
     }
 }
@@ -375,7 +377,11 @@ impl ForceSource for GhostSource<'_> {
         self.g.l[k]
     }
     #[inline(always)]
-    fn lam(&self, k: usize) -> f64 {
-        self.lam[self.g.src[k] as usize]
+    fn lam_min(&self, k: usize) -> f64 {
+        self.lam_min[self.g.src[k] as usize]
+    }
+    #[inline(always)]
+    fn lam_max(&self, k: usize) -> f64 {
+        self.lam_max[self.g.src[k] as usize]
     }
 }

@@ -1,7 +1,9 @@
-//! The force pass: dv_i/dt = (1/S) Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j²)·∇̃W_ij + g with the
+//! The force pass: dv_i/dt = (1/S) [Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j²)·∇̃W_ij + g] with the
 //! antisymmetric corrected gradient ∇̃W_ij = ½(B_i + B_j)∇W_ij (linear momentum is conserved to
 //! round-off), hourglass control ([`hourglass_term`]) and the optional Monaghan (1992)
-//! artificial viscosity; S is the mass-scaling factor. Wall ghosts enter through the same pair
+//! artificial viscosity; S is the mass-scaling factor, which multiplies the inertia only: the
+//! body force acts on the physical mass (S m a = F + m g), so a column at rest keeps ∇p = ρg
+//! whatever S (as the wall ghosts' pressure assumes). Wall ghosts enter through the same pair
 //! terms, and the opposite of their force on each particle is that wall's reaction.
 
 use crate::material::Sym3;
@@ -36,6 +38,10 @@ pub struct ForceParams {
 /// on the part of the velocity difference that the pair's mean gradient does not explain,
 /// `resid` = (v_j − v_i) + ½(L_i + L_j)(x_i − x_j). Zero for linear fields, it damps the modes
 /// the corrected gradient cannot see; antisymmetric in i ↔ j. `fr` = (dW/dr)/r.
+///
+/// The viscosity is scaled to the mode it meets ([`hourglass_viscosity`]): the smallest
+/// deviatoric stiffness for the resolved modes of the flow, up to the largest for the
+/// unresolved (odd–even) ones.
 #[inline(always)]
 pub fn hourglass_term(
     resid: DVec3,
@@ -48,6 +54,51 @@ pub fn hourglass_term(
     resid * (-2.0 * mu_hg * m_j / (rho_i * rho_j) * fr)
 }
 
+/// The residual-to-resolved ratio q of a pair at which [`hourglass_viscosity`] starts to use the
+/// stiff part of the stiffness: the trapezoid residual q = (kr)²/12 of a sine wave of 8
+/// particles per wavelength across a pair at the support 2h = 2.6 dx (kr = 2.04). Resolved modes
+/// (the kernel's smoothing error is already −15% at 10 per wavelength) stay below it.
+pub const HOURGLASS_SENSOR: f64 = 0.35;
+
+/// The hourglass viscosity of a pair, Pa·s:
+///
+/// μ_hg = (c_hg/4) [(λ_min,i + λ_min,j) + (Δ_i + Δ_j) φ],  Δ = λ_max − λ_min,
+/// φ = q⁴ / (q⁴ + ε⁴ R),  q = |resid| / |½(L_i + L_j) r|,  R = Σλ_max / Σλ_min, ε = [`HOURGLASS_SENSOR`].
+///
+/// λ_min and λ_max are the extreme deviatoric Mandel stiffness eigenvalues
+/// ([`crate::material::Viscosity::stiffness_range`]). Every physical mode is at least as stiff as
+/// λ_min, so the λ_min part adds at most c_hg × (its lattice symbol, O((kh)²)) to the decay of
+/// any mode at any anisotropy. The sensor q measures how much of the pair's velocity difference
+/// the resolved gradient does not explain: (kr)²/12 for a smooth mode of wavenumber k, of order
+/// one or more for the odd–even mode that the corrected gradient cannot see. For a resolved mode
+/// the stiff part adds (Δ/2) q⁴/(ε⁴R) ≤ (λ_min/2)(q/ε)⁴, a fraction (q/ε)⁴ of the λ_min part
+/// whatever the anisotropy (1e-3 at 20 per wavelength); for a pair whose residual exceeds
+/// ε R^¼ times its resolved difference it acts with the full λ_max, as the control did before
+/// it was scaled (an η11-sized viscosity in every direction, which doubled the decay of an η12
+/// shear wave at η11/η12 = 1e3, DESIGN §5). Isotropic (R = 1): μ_hg = c_hg μ for every mode.
+/// The switch follows the idea of Balsara's (1995, JCP 121) limiter of artificial viscosity:
+/// dissipation where a sensor sees unresolved motion only.
+#[inline(always)]
+pub fn hourglass_viscosity(
+    c_hg: f64,
+    resid: DVec3,
+    resolved: DVec3,
+    lam_min: (f64, f64),
+    lam_max: (f64, f64),
+) -> f64 {
+    let lo = lam_min.0 + lam_min.1;
+    let stiff = lam_max.0 + lam_max.1 - lo;
+    let mut mu = lo;
+    if stiff > 0.0 {
+        let q4 = resid.length_squared().powi(2);
+        if q4 > 0.0 {
+            let e4 = HOURGLASS_SENSOR.powi(4) * (lam_max.0 + lam_max.1) / lo;
+            mu += stiff * q4 / (q4 + e4 * resolved.length_squared().powi(2));
+        }
+    }
+    0.25 * c_hg * mu
+}
+
 /// What the pair terms need of particle i.
 #[derive(Clone, Copy)]
 struct Own {
@@ -55,7 +106,8 @@ struct Own {
     s: Sym3,
     b: DMat3,
     l: DMat3,
-    lam: f64,
+    lam_min: f64,
+    lam_max: f64,
     rho: f64,
 }
 
@@ -69,8 +121,15 @@ fn stress_term<S: ForceSource>(src: &S, k: usize, me: &Own, r: DVec3, fr: f64) -
 /// The hourglass term of the pair (i, k) with the coefficient `c_hg`.
 #[inline(always)]
 fn hourglass<S: ForceSource>(src: &S, k: usize, me: &Own, r: DVec3, fr: f64, c_hg: f64) -> DVec3 {
-    let resid = (src.v(k) - me.v) + (me.l + src.l(k)) * (r * 0.5);
-    let mu = 0.25 * c_hg * (me.lam + src.lam(k));
+    let resolved = (me.l + src.l(k)) * (r * 0.5);
+    let resid = (src.v(k) - me.v) + resolved;
+    let mu = hourglass_viscosity(
+        c_hg,
+        resid,
+        resolved,
+        (me.lam_min, src.lam_min(k)),
+        (me.lam_max, src.lam_max(k)),
+    );
     hourglass_term(resid, mu, src.mass(k), me.rho, src.rho(k), fr)
 }
 
@@ -102,7 +161,8 @@ pub fn forces<K: Kernel>(
         s: s[i],
         b: b[i],
         l: p.l[i],
-        lam: p.lambda_max[i],
+        lam_min: p.lambda_min[i],
+        lam_max: p.lambda_max[i],
         rho: p.rho[i],
     };
     if nw > 0 {
@@ -152,7 +212,7 @@ pub fn forces<K: Kernel>(
             let wsum: DVec3 = wf[i * nw..(i + 1) * nw].iter().copied().sum();
             sum -= wsum / p.m[i];
         }
-        *a = sum * params.inv_s + params.gravity;
+        *a = (sum + params.gravity) * params.inv_s;
     });
     particles.a = acc;
 }
