@@ -312,6 +312,10 @@ fn mass_scaling_leaves_the_hydrostatic_profile_and_the_poiseuille_centre_line_ph
         &["time.mass_scaling=4".into(), "time.end=1e-2".into()],
     );
     check_hydrostatic_profile(&o);
+    // The bottom wall carries the physical weight ρgH (by global balance: a force on the scaled
+    // mass would make it SρgH), within the profile's own 1e-3 of ρgH.
+    let err = metric(&o, "bottom_pressure_error");
+    assert!(err.abs() < 1e-3, "bottom pressure error {err}");
     let o = run_scene(
         "poiseuille",
         &["time.mass_scaling=4".into(), "time.end=4.8e-2".into()],
@@ -333,10 +337,11 @@ fn squeeze(sets: &[&str]) -> RunOutcome {
 }
 
 /// Lubricated squeeze to h0/h = 2 with planar fibers within ±30°: D1/D2 within 3% of the
-/// exact homogeneous solution for η11/η12 = 10 and 100 (measured 0.7% and 1.7%), and the press
-/// force within 10% of the exact homogeneous plate stress (τ11 − τ33)|ḣ|/h over the area V/h
-/// (measured +6.3% for both; the Newtonian squeeze below is +3.6% at the same 4 particles
-/// across, with transients of up to +14% as the layers are compressed).
+/// exact homogeneous solution for η11/η12 = 10 and 100 (measured +0.63% and +2.1% with the
+/// mode-scaled hourglass control; +0.7% and +1.7% with the earlier λ_max-scaled one), and the
+/// press force within 10% of the exact homogeneous plate stress (τ11 − τ33)|ḣ|/h over the area
+/// V/h (measured +5.8% and +3.8%; earlier +6.3% for both; the Newtonian squeeze below is +3.6%
+/// at the same 4 particles across, with transients of up to +14% as the layers are compressed).
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {

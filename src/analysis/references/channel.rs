@@ -20,6 +20,8 @@ pub struct Channel {
     /// Acceleration of the body force on the scaled inertia, g/S (Poiseuille), m/s²: with
     /// ν = μ/(Sρ) the steady profile g/(2ν)·y(H − y) is the unscaled one, ρg/(2μ)·y(H − y).
     pub g: DVec3,
+    /// The body force per unit (physical) mass, m/s² (the hydrostatic column's ρg).
+    pub gravity: DVec3,
     /// Area of the bottom wall, m².
     pub area: f64,
     pub rho: f64,
@@ -46,6 +48,7 @@ impl Channel {
             nu: mu / (rho * setup.solver.mass_scaling),
             u_wall,
             g: setup.solver.gravity / setup.solver.mass_scaling,
+            gravity: setup.solver.gravity,
             area: (max.x - min.x) * (max.z - min.z),
             rho,
         }
@@ -224,7 +227,8 @@ impl Reference for Hydrostatic {
 
     fn metrics(&self, _: &Solver, c: &Columns<'_>) -> Map<String, Value> {
         let ch = &self.0;
-        let g = -ch.g.y;
+        // The column's weight is on its physical mass whatever the mass scaling.
+        let g = -ch.gravity.y;
         let expected = ch.rho * g * ch.height;
         let got = last(&c.own[0]);
         let vmax_run = c.max_speed.iter().copied().fold(0.0, f64::max);

@@ -197,21 +197,20 @@ pub fn derive(
         },
         None if sc.stress.0 > 0.0 => Choice {
             value: sc.stress.0 / VOLUME_ERROR_TARGET,
-            derived: Some(format!(
-                "{:e} x {}",
-                1.0 / VOLUME_ERROR_TARGET,
-                describe()
-            )),
+            derived: Some(format!("{:e} x {}", 1.0 / VOLUME_ERROR_TARGET, describe())),
         },
-        None => Choice {
-            // Nothing moves and nothing weighs: any K holds the fluid at rest; this one keeps
-            // the acoustic step of the viscous scale.
-            value: 1e3 * sc.viscosity.0,
-            derived: Some(format!(
-                "the scene has no stress scale (nothing moves, no gravity): 1e3 x the largest viscosity {:.4e} Pa s, per second",
-                sc.viscosity.0
-            )),
-        },
+        None => {
+            // Nothing moves and nothing weighs: any K holds the fluid at rest. This one makes
+            // the acoustic step 0.25 h/c equal to the viscous 0.125 ρh²/μ_max: c = 2μ_max/(ρh).
+            let (mu, rho, h) = (sc.viscosity.0, material.density, setup.solver.h);
+            let c = 2.0 * mu / (rho * h);
+            Choice {
+                value: rho * c * c,
+                derived: Some(format!(
+                    "the scene has no stress scale (nothing moves, no gravity): the K whose acoustic step equals the viscous one, rho (2 mu_max/(rho h))^2 with mu_max = {mu:.4e} Pa s"
+                )),
+            }
+        }
     };
     material.bulk_modulus = bulk_modulus.value;
     let rho = material.density;

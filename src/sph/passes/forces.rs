@@ -89,7 +89,7 @@ pub fn hourglass_viscosity(
     let lo = lam_min.0 + lam_min.1;
     let stiff = lam_max.0 + lam_max.1 - lo;
     let mut mu = lo;
-    if stiff > 0.0 {
+    if stiff > 0.0 && lo > 0.0 {
         let q4 = resid.length_squared().powi(2);
         if q4 > 0.0 {
             let e4 = HOURGLASS_SENSOR.powi(4) * (lam_max.0 + lam_max.1) / lo;
