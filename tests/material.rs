@@ -144,6 +144,16 @@ fn single_fiber_spectrum_and_lambda_max() {
         // A population's stiffness is a convex combination: λ_max never exceeds the bound.
         let pop = population(&mut r, 7);
         assert!(law.lambda_max(pop.view()) <= law.lambda_max_bound() * (1.0 + 1e-12));
+        // λ_min is the smallest deviatoric eigenvalue (expected[1]: expected[0] is the trace
+        // mode), attained by one fiber; a population is never softer (λ_min is concave), to the
+        // round-off of the 6×6 solve (~1e-15 λ_max, up to 1e-9 λ_min at these ratios).
+        let (lmin, _) = law.stiffness_range(fiber.view());
+        assert!(
+            (lmin - expected[1]).abs() < 1e-12 * scale,
+            "{lmin} vs {expected:?}"
+        );
+        assert!((law.lambda_min_bound() - expected[1]).abs() < 1e-12 * scale);
+        assert!(law.stiffness_range(pop.view()).0 >= law.lambda_min_bound() * (1.0 - 1e-9));
     }
 }
 

@@ -109,6 +109,13 @@ impl Anisotropic {
     pub fn lambda_max_bound(&self) -> f64 {
         2.0 * (self.eta11 / 3.0).max(self.b).max(self.eta12)
     }
+
+    /// Lower bound of the smallest deviatoric Mandel stiffness eigenvalue over every
+    /// orientation state: 2·min(η11/3, B, η12), Pa·s. A population's stiffness is a convex
+    /// combination of single-fiber ones and λ_min is concave, so no state is softer.
+    pub fn lambda_min_bound(&self) -> f64 {
+        2.0 * (self.eta11 / 3.0).min(self.b).min(self.eta12)
+    }
 }
 
 /// Isotropic Newtonian fluid, τ = 2μ dev D (Pa), viscosity μ in Pa·s.
@@ -203,6 +210,14 @@ impl Viscosity {
         match self {
             Viscosity::Newtonian(n) => 2.0 * n.viscosity,
             Viscosity::Anisotropic(a) => a.lambda_max_bound(),
+        }
+    }
+
+    /// Lower bound of λ_min over every orientation state, Pa·s.
+    pub fn lambda_min_bound(&self) -> f64 {
+        match self {
+            Viscosity::Newtonian(n) => 2.0 * n.viscosity,
+            Viscosity::Anisotropic(a) => a.lambda_min_bound(),
         }
     }
 }

@@ -174,11 +174,7 @@ impl Solver {
             p.lambda_max = hi;
         } else {
             // A law without fibers has one stiffness for every state.
-            let none = crate::material::Fibers {
-                directions: &[],
-                weights: &[],
-            };
-            let (lo, hi) = law.stiffness_range(none);
+            let (lo, hi) = (law.lambda_min_bound(), law.lambda_max_bound());
             p.lambda_min.clear();
             p.lambda_min.resize(n, lo);
             p.lambda_max.clear();

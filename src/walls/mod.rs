@@ -206,6 +206,20 @@ impl Motion {
         }
     }
 
+    /// The fastest speed of the prescribed motion, m/s (a force-controlled wall's top speed).
+    pub fn max_speed(&self) -> f64 {
+        match self {
+            Motion::Static => 0.0,
+            Motion::Velocity(v) => v.length(),
+            Motion::Force { max_speed, .. } => max_speed.abs(),
+            Motion::Table(rows) => rows
+                .windows(2)
+                .filter(|r| r[1].0 > r[0].0)
+                .map(|r| (r[1].1 - r[0].1).length() / (r[1].0 - r[0].0))
+                .fold(0.0, f64::max),
+        }
+    }
+
     /// Velocity, m/s (the slope of the table segment holding t).
     pub fn velocity(&self, t: f64) -> DVec3 {
         match self {

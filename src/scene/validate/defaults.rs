@@ -24,8 +24,7 @@
 //! S = 1 whatever its duration. A value the scene gives is kept.
 
 use super::SphSetup;
-use crate::material::{Material, Viscosity};
-use crate::walls::{Motion, Wall};
+use crate::material::Material;
 use glam::DVec3;
 
 /// The relative compression the derived bulk modulus allows at the stress scale, ε_V.
@@ -70,26 +69,6 @@ pub struct Scales {
     pub stress: (f64, &'static str),
 }
 
-/// The fastest speed of a wall's prescribed motion, m/s.
-fn wall_speed(w: &Wall) -> f64 {
-    match &w.motion {
-        Motion::Static => 0.0,
-        Motion::Velocity(v) => v.length(),
-        Motion::Force { max_speed, .. } => max_speed.abs(),
-        Motion::Table(rows) => rows
-            .windows(2)
-            .map(|r| {
-                let dt = r[1].0 - r[0].0;
-                if dt > 0.0 {
-                    (r[1].1 - r[0].1).length() / dt
-                } else {
-                    0.0
-                }
-            })
-            .fold(0.0, f64::max),
-    }
-}
-
 /// The scene's scales ([`Scales`]).
 pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
     let (lo, hi) = setup.fill.bounds();
@@ -118,7 +97,7 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
     }
     let mut speed = (0.0, "nothing moves".to_string());
     for w in &setup.walls {
-        let s = wall_speed(w);
+        let s = w.motion.max_speed();
         if s > speed.0 {
             speed = (s, format!("wall {}", w.name));
         }
@@ -133,8 +112,8 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
     if initial > speed.0 {
         speed = (initial, "the initial velocity".to_string());
     }
-    let (lam_min, lam_max) = stiffness_bounds(&material.viscosity);
-    let viscosity = (0.5 * lam_max, 0.5 * lam_min);
+    let law = &material.viscosity;
+    let viscosity = (0.5 * law.lambda_max_bound(), 0.5 * law.lambda_min_bound());
     let rho = material.density;
     let g = setup.solver.gravity;
     let height = if g == DVec3::ZERO {
@@ -156,22 +135,6 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         length,
         viscosity,
         stress,
-    }
-}
-
-/// Bounds of the deviatoric Mandel eigenvalues over every orientation state, (λ_min, λ_max),
-/// Pa·s: for one fiber 2·min and 2·max of (η11/3, B, η12) (DESIGN §2); a population's stiffness
-/// is a convex combination, so its λ_min is at least and its λ_max at most these.
-pub fn stiffness_bounds(v: &Viscosity) -> (f64, f64) {
-    match v {
-        Viscosity::Newtonian(n) => (2.0 * n.viscosity, 2.0 * n.viscosity),
-        Viscosity::Anisotropic(a) => {
-            let m = [a.eta11 / 3.0, a.b(), a.eta12];
-            (
-                2.0 * m.iter().copied().fold(f64::INFINITY, f64::min),
-                2.0 * m.iter().copied().fold(0.0, f64::max),
-            )
-        }
     }
 }
 
@@ -221,7 +184,7 @@ pub fn derive(
             value: s,
             derived: None,
         },
-        None if !setup.walls.iter().any(|w| wall_speed(w) > 0.0)
+        None if !setup.walls.iter().any(|w| w.motion.max_speed() > 0.0)
             || !matches!(setup.initial, super::Initial::Rest) =>
         {
             Choice {
