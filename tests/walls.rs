@@ -182,6 +182,196 @@ fn closed_stl_meshes_load_and_open_ones_are_named_errors() {
     assert!(e.contains("`walls[0].file`"), "{e}");
 }
 
+/// The kernel sums Σ_j V_j W(z − x_j) at each of `at` over the lattice sites `fluid` (volume
+/// dx³ each) and over their mirror ghosts at the wall `w` as the solver makes them
+/// (`Ghosts::find`, `Ghosts::update_kinematics`), each ghost of volume dx³ × its `jac`; with
+/// `share` false, the ghosts of convex creases keep their whole volume and the concave ones'
+/// extra images are dropped (the closest-point mirror alone).
+fn fluid_and_ghost_sums(
+    w: &Wall,
+    fluid: &[DVec3],
+    at: &[DVec3],
+    dx: f64,
+    h: f64,
+    share: bool,
+) -> Vec<f64> {
+    use fibersph::sph::boundary::Ghosts;
+    use fibersph::sph::domain::Domain;
+    use fibersph::sph::kernel::{Kernel, WendlandC2};
+    use fibersph::sph::particles::Particles;
+    let reach = 2.0 * h + 0.2 * dx;
+    let n = fluid.len();
+    let p = Particles {
+        x: fluid.to_vec(),
+        v: vec![DVec3::ZERO; n],
+        m: vec![dx.powi(3); n],
+        rho: vec![1.0; n],
+        l: vec![glam::DMat3::ZERO; n],
+        wall_beta: vec![1.0; n],
+        walls: 1,
+        ..Particles::default()
+    };
+    let domain = Domain {
+        min: DVec3::splat(-1.0),
+        max: DVec3::splat(1.0),
+        periodic: [false; 3],
+    };
+    let walls = vec![w.clone()];
+    let creases = if share {
+        vec![w.creases()]
+    } else {
+        vec![walls::Creases::default()]
+    };
+    let mut g = Ghosts::find(&p.x, &walls, &creases, reach, 0.0);
+    g.update_kinematics(&p, &walls, &creases, &domain, dx, 0.0);
+    at.iter()
+        .map(|&z| {
+            let f: f64 = fluid
+                .iter()
+                .map(|x| dx.powi(3) * WendlandC2::w((z - *x).length(), h))
+                .sum();
+            let gh: f64 = (0..g.len())
+                .map(|k| dx.powi(3) * g.jac[k] * WendlandC2::w((z - g.x[k]).length(), h))
+                .sum();
+            f + gh
+        })
+        .collect()
+}
+
+/// The largest relative deviation of `sums` from `reference`.
+fn worst_deviation(sums: &[f64], reference: f64) -> f64 {
+    sums.iter()
+        .map(|s| (s / reference - 1.0).abs())
+        .fold(0.0, f64::max)
+}
+
+/// Behind a sharp convex solid edge the mirror ghosts of both faces' slabs and of the edge's
+/// normal fan land in the same solid wedge (three times the mass), at a corner of a box tool
+/// those of seven regions; sharing each ghost's volume among the preimages of its position
+/// (`Wall::mirror_preimages`) fills the solid once. Behind a concave right-angle crease
+/// closest-point mirroring leaves three quarters of the solid's share empty; the images in
+/// both faces and the half-turn (`Wall::crease_ghosts`) fill it. With the faces half a spacing
+/// off a cubic lattice every one of these maps takes the lattice onto itself, so the kernel
+/// sum over the fluid and its ghosts at a fluid site must equal the sum over the unbounded
+/// lattice (independent of the walls) to round-off, and at the STL plate mold's step to the
+/// single precision of its vertices. Without the correction it is off by a large fraction.
+#[test]
+fn mirror_ghosts_fill_the_solid_once_at_sharp_convex_and_concave_edges() {
+    use fibersph::sph::kernel::{Kernel, WendlandC2};
+    let (dx, h) = (1e-3, 1.2e-3);
+    let mut lattice_sum = 0.0;
+    for i in -3..=3 {
+        for j in -3..=3 {
+            for k in -3..=3 {
+                let r = DVec3::new(i as f64, j as f64, k as f64) * dx;
+                lattice_sum += dx.powi(3) * WendlandC2::w(r.length(), h);
+            }
+        }
+    }
+    let grid = |lo: [i32; 3], hi: [i32; 3], off: f64| -> Vec<DVec3> {
+        let mut v = Vec::new();
+        for i in lo[0]..hi[0] {
+            for j in lo[1]..hi[1] {
+                for k in lo[2]..hi[2] {
+                    v.push(DVec3::new(i as f64 + off, j as f64 + off, k as f64 + off) * dx);
+                }
+            }
+        }
+        v
+    };
+    let check = |name: &str, w: &Wall, fluid: &[DVec3], at: &[DVec3], tol: f64, off_by: f64| {
+        assert!(!at.is_empty(), "{name}: no site");
+        let shared = worst_deviation(
+            &fluid_and_ghost_sums(w, fluid, at, dx, h, true),
+            lattice_sum,
+        );
+        let plain = worst_deviation(
+            &fluid_and_ghost_sums(w, fluid, at, dx, h, false),
+            lattice_sum,
+        );
+        eprintln!("{name}: {} sites, worst relative error {shared:.2e}, without the correction {plain:.2}", at.len());
+        assert!(shared < tol, "{name}: {shared}");
+        assert!(plain > off_by, "{name} without the correction: {plain}");
+    };
+
+    // A box tool of half width 3.5 dx, the fluid all around it: convex edges and corners.
+    let tool = wall(
+        walls::cuboid(DVec3::splat(3.5 * dx)),
+        false,
+        DVec3::ZERO,
+        DQuat::IDENTITY,
+    );
+    assert_eq!(tool.creases().count(), (12, 0, 0));
+    let fluid: Vec<DVec3> = grid([-9; 3], [10; 3], 0.0)
+        .into_iter()
+        .filter(|x| x.abs().max_element() > 3.5 * dx)
+        .collect();
+    let at: Vec<DVec3> = fluid
+        .iter()
+        .copied()
+        .filter(|x| x.abs().max_element() < 6.0 * dx && tool.probe(*x, 0.0).distance < 2.0 * h)
+        .collect();
+    check("box tool", &tool, &fluid, &at, 1e-12, 0.5);
+
+    // The fluid inside a box of half width 5.5 dx: concave right-angle edges, sites at least
+    // 2h from its corners (three faces: not corrected).
+    let cavity = wall(
+        walls::cuboid(DVec3::splat(5.5 * dx)),
+        true,
+        DVec3::ZERO,
+        DQuat::IDENTITY,
+    );
+    assert_eq!(cavity.creases().count(), (0, 0, 12));
+    let fluid = grid([-5; 3], [6; 3], 0.0);
+    let corner = 5.5 * dx;
+    let at: Vec<DVec3> = fluid
+        .iter()
+        .copied()
+        .filter(|x| {
+            let near_faces = x
+                .abs()
+                .to_array()
+                .iter()
+                .filter(|c| corner - **c < 2.0 * h)
+                .count();
+            near_faces == 2
+                && (x.abs() - DVec3::splat(corner)).length() > 2.0 * h
+                && x.abs().min_element() < corner - 2.0 * h
+        })
+        .collect();
+    check("box cavity", &cavity, &fluid, &at, 1e-12, 0.1);
+
+    // The STL plate mold (fluid inside): the step's convex edge (x = 5 mm, z = 2 mm) and the
+    // concave one at its foot (x = 5 mm, z = 0), sites within 2h of either and far from the
+    // mold's other edges.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/molds/plate-step.stl");
+    let g = walls::mesh_from_stl(
+        std::path::Path::new(path),
+        "walls[0].file",
+        "plate-step.stl",
+    )
+    .unwrap();
+    let mold = wall(g, true, DVec3::ZERO, DQuat::IDENTITY);
+    let (convex, _, concave) = mold.creases().count();
+    assert!(convex >= 1 && concave >= 1, "{:?}", mold.creases().count());
+    let fluid: Vec<DVec3> = grid([-4, -7, 0], [14, 7, 8], 0.5)
+        .into_iter()
+        .filter(|x| mold.probe(*x, 0.0).distance > 0.0)
+        .collect();
+    let at: Vec<DVec3> = fluid
+        .iter()
+        .copied()
+        .filter(|x| {
+            let top = (x.x - 5e-3).hypot(x.z - 2e-3);
+            let foot = (x.x - 5e-3).hypot(x.z);
+            x.y.abs() < 2e-3 && x.x > 1e-3 && x.x < 9e-3 && top.min(foot) < 2.0 * h
+        })
+        .collect();
+    // Single-precision vertices (about 1e-10 m off the millimetre grid) move the mirror sites
+    // by that much: the kernel sum changes by |∇W| × 1e-10 m ≈ 1e-7 of itself.
+    check("plate mold step", &mold, &fluid, &at, 1e-5, 0.1);
+}
+
 #[test]
 fn bad_wall_definitions_are_named_errors() {
     let cases: [(&[&str], &str); 5] = [

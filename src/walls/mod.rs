@@ -16,6 +16,9 @@ use parry3d_f64::math::Pose;
 use parry3d_f64::query::{PointQuery, Ray, RayCast};
 use parry3d_f64::shape::{Cuboid, Cylinder, HalfSpace, TriMesh, TriMeshFlags};
 
+mod creases;
+pub use creases::{Creases, PreimageScratch, NO_PLANE};
+
 /// Contact law of a wall.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]

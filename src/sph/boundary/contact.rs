@@ -14,7 +14,8 @@ pub const CONTACT_GAP: f64 = 0.1;
 /// A ghost's contact test in a step.
 #[derive(Debug, Clone, Copy)]
 enum Probed {
-    /// An image in a symmetry plane: its source's plain ghost is tested.
+    /// An image (in a symmetry plane, a concave crease or corner): its source's plain ghost
+    /// is tested.
     Image,
     /// Too far from its wall to reach it in the step.
     Far,
@@ -62,7 +63,7 @@ impl Boundary {
             .par_extend((0..g.len()).into_par_iter().map(|k| {
                 let i = g.src[k] as usize;
                 let w = g.wall[k] as usize;
-                if g.images[k] != 0 {
+                if !g.is_plain(k) {
                     Probed::Image
                 } else if g.dist[k] - step_move[i] - wall_move[w] > gap {
                     Probed::Far

@@ -17,7 +17,7 @@ impl Boundary {
         let g = &self.ghosts;
         for k in 0..g.len() {
             let w = &self.walls[g.wall[k] as usize];
-            if w.contact != ContactLaw::Coulomb || g.images[k] != 0 {
+            if w.contact != ContactLaw::Coulomb || !g.is_plain(k) {
                 continue;
             }
             let i = g.src[k] as usize;

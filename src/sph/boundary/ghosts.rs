@@ -15,7 +15,7 @@ use crate::sph::pairs::{
 };
 use crate::sph::particles::Particles;
 use crate::sph::reduce::REDUCE_CHUNK;
-use crate::walls::Wall;
+use crate::walls::{Creases, PreimageScratch, Probe, Wall, NO_PLANE};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
@@ -58,9 +58,35 @@ pub struct Ghosts {
     pub reflect: Vec<DMat3>,
     /// The source's distance from the ghost's wall, m (the primary ghost is 2d behind it).
     pub dist: Vec<f64>,
+    /// The ghost was near one of its wall's creases at the list build: its volume is shared
+    /// with the other ghosts that land there ([`Wall::mirror_preimages`]).
+    pub crease: Vec<bool>,
+    /// The reach the ghosts were found with (2h + skin), m.
+    pub reach: f64,
+    /// The concave-crease planes a ghost is reflected in ([`Wall::crease_ghosts`]): the first
+    /// instead of its source's closest point, the second after it; [`NO_PLANE`] for none.
+    pub via: Vec<[u32; 2]>,
+    /// The second wall of a two-wall concave corner whose tangent plane the ghost is imaged
+    /// in after its own wall's mirror ([`NO_WALL`] for none).
+    pub other: Vec<u16>,
+    /// Stick fraction of a corner image's second reflection.
+    pub beta2: Vec<f64>,
 }
 
+/// No second wall.
+pub const NO_WALL: u16 = u16::MAX;
+
+/// Walls (or faces of a crease) meet at a right angle when their normals' dot product is
+/// below this; only then do the quadrants' images tile the solid.
+const SQUARE: f64 = 1e-3;
+
 impl Ghosts {
+    /// Whether ghost `k` is its source's plain mirror at its wall (not an image): the one the
+    /// contact and the friction law use.
+    pub fn is_plain(&self, k: usize) -> bool {
+        self.images[k] == 0 && self.via[k][0] == NO_PLANE && self.other[k] == NO_WALL
+    }
+
     pub fn len(&self) -> usize {
         self.src.len()
     }
@@ -72,8 +98,11 @@ impl Ghosts {
     /// The ghosts of every particle within `reach` (m) of a wall at time `t` (s), with their
     /// symmetry images; positions and fields are set by [`Ghosts::update_kinematics`] and
     /// [`Ghosts::update_stress`].
-    pub fn find(x: &[DVec3], walls: &[Wall], reach: f64, t: f64) -> Ghosts {
-        let mut g = Ghosts::default();
+    pub fn find(x: &[DVec3], walls: &[Wall], creases: &[Creases], reach: f64, t: f64) -> Ghosts {
+        let mut g = Ghosts {
+            reach,
+            ..Ghosts::default()
+        };
         if walls.is_empty() {
             return g;
         }
@@ -93,16 +122,61 @@ impl Ghosts {
             })
             .collect();
         let sym: Vec<usize> = (0..walls.len()).filter(|&w| walls[w].symmetry).collect();
-        for (i, w) in found.into_iter().flatten() {
+        let mut extra = Vec::new();
+        let found: Vec<(u32, u16)> = found.into_iter().flatten().collect();
+        for (f, &(i, w)) in found.iter().enumerate() {
             g.src.push(i);
             g.wall.push(w);
             g.images.push(0);
+            g.via.push([NO_PLANE; 2]);
+            g.other.push(NO_WALL);
+            let wall = &walls[w as usize];
+            // The image in each later wall that meets this one at a concave right angle here
+            // (a plunger in its reservoir): the two walls' ghosts leave the quadrant opposite
+            // the fluid empty, and the image in the second wall's tangent plane fills it.
+            let xi = x[i as usize];
+            for &(j, b) in found[f + 1..].iter().take_while(|(j, _)| *j == i) {
+                debug_assert_eq!(j, i);
+                let wb = &walls[b as usize];
+                if wall.symmetry || wb.symmetry {
+                    continue;
+                }
+                let (pa, pb) = (wall.probe(xi, t), wb.probe(xi, t));
+                let y = xi - pa.normal * (2.0 * pa.distance);
+                let db = (y - pb.point).dot(pb.normal);
+                if pa.normal.dot(pb.normal).abs() < SQUARE && db > 0.0 && pb.distance > 0.0 {
+                    g.src.push(i);
+                    g.wall.push(w);
+                    g.images.push(0);
+                    g.via.push([NO_PLANE; 2]);
+                    g.other.push(b);
+                }
+            }
+            if creases[w as usize].has_inner() {
+                // The images behind the wall's concave right-angle creases.
+                let pr = wall.probe(x[i as usize], t);
+                extra.clear();
+                wall.crease_ghosts(
+                    &creases[w as usize],
+                    x[i as usize],
+                    &pr,
+                    reach,
+                    t,
+                    &mut extra,
+                );
+                for via in &extra {
+                    g.src.push(i);
+                    g.wall.push(w);
+                    g.images.push(0);
+                    g.via.push(*via);
+                    g.other.push(NO_WALL);
+                }
+            }
             if sym.is_empty() {
                 continue;
             }
             // Images in the symmetry planes that the ghost is near, each set once: a ghost
             // of symmetry plane k only takes the planes after k.
-            let wall = &walls[w as usize];
             let pr = wall.probe(x[i as usize], t);
             let first = sym
                 .iter()
@@ -117,6 +191,8 @@ impl Ghosts {
                         g.src.push(i);
                         g.wall.push(w);
                         g.images.push(next);
+                        g.via.push([NO_PLANE; 2]);
+                        g.other.push(NO_WALL);
                         stack.push((xg - ps.normal * (2.0 * ps.distance), next, k + 1));
                     }
                 }
@@ -130,9 +206,23 @@ impl Ghosts {
         g.b = vec![DMat3::IDENTITY; n];
         g.l = vec![DMat3::ZERO; n];
         g.beta = vec![1.0; n];
+        g.beta2 = vec![1.0; n];
         g.jac = vec![1.0; n];
         g.reflect = vec![DMat3::IDENTITY; n];
         g.dist = vec![0.0; n];
+        // A ghost moves by at most twice its source's displacement (under skin/2 < reach)
+        // between builds, and its preimages' creases are within 2 × reach of it.
+        g.crease = (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let (i, w) = (g.src[k] as usize, g.wall[k] as usize);
+                let c = &creases[w];
+                (!c.is_empty() || c.has_inner()) && {
+                    let pr = walls[w].probe(x[i], t);
+                    walls[w].near_crease(c, x[i] - pr.normal * (2.0 * pr.distance), 3.0 * reach, t)
+                }
+            })
+            .collect();
         g
     }
 
@@ -142,6 +232,7 @@ impl Ghosts {
         &mut self,
         p: &Particles,
         walls: &[Wall],
+        creases: &[Creases],
         domain: &Domain,
         dx: f64,
         t: f64,
@@ -150,7 +241,9 @@ impl Ghosts {
             return;
         }
         let g = self;
-        let (src, wall, images) = (&g.src, &g.wall, &g.images);
+        let (src, wall, images, crease, via, other, reach) = (
+            &g.src, &g.wall, &g.images, &g.crease, &g.via, &g.other, g.reach,
+        );
         let nw = walls.len();
         let sym: Vec<&Wall> = walls.iter().filter(|w| w.symmetry).collect();
         let first_layer = STICK_QUADRATIC_DISTANCE * dx;
@@ -161,48 +254,93 @@ impl Ghosts {
             .zip(g.jac.par_iter_mut())
             .zip(g.reflect.par_iter_mut())
             .zip(g.dist.par_iter_mut())
+            .zip(g.beta2.par_iter_mut())
             .enumerate()
-            .for_each(|(k, ((((((x, v), normal), beta), jac), reflect), dist))| {
-                let i = src[k] as usize;
-                let w = &walls[wall[k] as usize];
-                let pr = w.probe(p.x[i], t);
-                *jac = w.ghost_volume_ratio(p.x[i], &pr, t);
-                let n = pr.normal;
-                *x = domain.wrap(p.x[i] - n * (2.0 * pr.distance));
-                let vw = w.velocity(t);
-                // Stick: the mirror extension 2v_w − v_i, exact for a linear profile. For the
-                // first layer, the quadratic through the wall velocity, v_i and the particle's
-                // normal derivative L_i n adds 2(d L_i n − (v_i − v_w)); that term is capped at
-                // half of |v_i − v_w| (uncapped it diverges where L_i is poor, at contact lines).
-                let w_rel = p.v[i] - vw;
-                let mut stick = vw - w_rel;
-                if pr.distance < first_layer {
-                    let c = (p.l[i] * n * pr.distance - w_rel) * 2.0;
-                    let cap = STICK_QUADRATIC_CAP * w_rel.length();
-                    let cl = c.length();
-                    stick += if cl > cap { c * (cap / cl) } else { c };
-                }
-                let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
-                *beta = p.wall_beta[i * nw + wall[k] as usize];
-                *v = stick * *beta + slip * (1.0 - *beta);
-                *normal = n;
-                *dist = pr.distance;
-                *reflect = DMat3::IDENTITY;
-                if images[k] != 0 {
-                    // The ghost's images in the (static) symmetry planes, in their order.
-                    let mut xg = p.x[i] - n * (2.0 * pr.distance);
-                    for (b, s) in sym.iter().enumerate() {
-                        if images[k] & (1 << b) != 0 {
-                            let ps = s.probe(xg, t);
-                            xg -= ps.normal * (2.0 * ps.distance);
-                            *v -= ps.normal * (2.0 * v.dot(ps.normal));
-                            *reflect =
-                                (DMat3::IDENTITY - outer(ps.normal, ps.normal) * 2.0) * *reflect;
+            .for_each_init(
+                PreimageScratch::default,
+                |scratch, (k, (((((((x, v), normal), beta), jac), reflect), dist), beta2))| {
+                    let i = src[k] as usize;
+                    let w = &walls[wall[k] as usize];
+                    let c = &creases[wall[k] as usize];
+                    let pr = if via[k][0] == NO_PLANE {
+                        let pr = w.probe(p.x[i], t);
+                        *jac = w.ghost_volume_ratio(p.x[i], &pr, t);
+                        pr
+                    } else {
+                        // Reflected in a face plane of a concave crease (flat: volume kept).
+                        let (o, n) = w.crease_plane(c, via[k][0], t);
+                        let d = (p.x[i] - o).dot(n);
+                        *jac = 1.0;
+                        Probe {
+                            distance: d,
+                            normal: n,
+                            point: p.x[i] - n * d,
                         }
+                    };
+                    let n = pr.normal;
+                    let mut y = p.x[i] - n * (2.0 * pr.distance);
+                    let vw = w.velocity(t);
+                    // Stick: the mirror extension 2v_w − v_i, exact for a linear profile. For the
+                    // first layer, the quadratic through the wall velocity, v_i and the particle's
+                    // normal derivative L_i n adds 2(d L_i n − (v_i − v_w)); that term is capped at
+                    // half of |v_i − v_w| (uncapped it diverges where L_i is poor, at contact lines).
+                    let w_rel = p.v[i] - vw;
+                    let mut stick = vw - w_rel;
+                    if pr.distance < first_layer {
+                        let c = (p.l[i] * n * pr.distance - w_rel) * 2.0;
+                        let cap = STICK_QUADRATIC_CAP * w_rel.length();
+                        let cl = c.length();
+                        stick += if cl > cap { c * (cap / cl) } else { c };
                     }
-                    *x = domain.wrap(xg);
-                }
-            });
+                    let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
+                    *beta = p.wall_beta[i * nw + wall[k] as usize];
+                    *v = stick * *beta + slip * (1.0 - *beta);
+                    *normal = n;
+                    *dist = pr.distance;
+                    *reflect = DMat3::IDENTITY;
+                    if via[k][1] != NO_PLANE {
+                        // The image in the crease's second face: the same wall's extension again.
+                        let (o, n2) = w.crease_plane(c, via[k][1], t);
+                        y -= n2 * (2.0 * (y - o).dot(n2));
+                        let slip2 = *v - n2 * (2.0 * (*v - vw).dot(n2));
+                        *v = (vw * 2.0 - *v) * *beta + slip2 * (1.0 - *beta);
+                        *reflect = DMat3::IDENTITY - outer(n2, n2) * 2.0;
+                        *beta2 = *beta;
+                    }
+                    if other[k] != NO_WALL {
+                        // The image in the second wall's tangent plane, with that wall's extension.
+                        let b = other[k] as usize;
+                        let wb = &walls[b];
+                        let pb = wb.probe(p.x[i], t);
+                        let n2 = pb.normal;
+                        y -= n2 * (2.0 * (y - pb.point).dot(n2));
+                        let vb = wb.velocity(t);
+                        *beta2 = p.wall_beta[i * nw + b];
+                        let slip2 = *v - n2 * (2.0 * (*v - vb).dot(n2));
+                        *v = (vb * 2.0 - *v) * *beta2 + slip2 * (1.0 - *beta2);
+                        *reflect = DMat3::IDENTITY - outer(n2, n2) * 2.0;
+                    }
+                    if crease[k] {
+                        // Shared with the other ghosts of this wall at the same place.
+                        *jac /= w.mirror_preimages(c, p.x[i], y, reach, t, scratch) as f64;
+                    }
+                    *x = domain.wrap(y);
+                    if images[k] != 0 {
+                        // The ghost's images in the (static) symmetry planes, in their order.
+                        let mut xg = p.x[i] - n * (2.0 * pr.distance);
+                        for (b, s) in sym.iter().enumerate() {
+                            if images[k] & (1 << b) != 0 {
+                                let ps = s.probe(xg, t);
+                                xg -= ps.normal * (2.0 * ps.distance);
+                                *v -= ps.normal * (2.0 * v.dot(ps.normal));
+                                *reflect = (DMat3::IDENTITY - outer(ps.normal, ps.normal) * 2.0)
+                                    * *reflect;
+                            }
+                        }
+                        *x = domain.wrap(xg);
+                    }
+                },
+            );
     }
 
     /// Ghost stresses from their sources after the material pass.
@@ -262,14 +400,25 @@ impl Ghosts {
                 let pg = p.p[i] + p.rho[i] * gravity.dot(dxg);
                 let rs = g.reflect[k];
                 let rt = rs.transpose();
+                // A concave crease's image is the wall's extension applied twice: the second
+                // reflection is odd (stick) or even (slip) again; a symmetry image is even.
+                let double = g.via[k][1] != NO_PLANE || g.other[k] != NO_WALL;
+                let beta2 = g.beta2[k];
                 let tau = if g.images[k] != 0 {
                     Sym3::sym(&(rs * tau.to_mat3() * rt))
+                } else if double {
+                    Sym3::sym(&(rs * tau.to_mat3() * rt)) * (1.0 - 2.0 * beta2)
                 } else {
                     tau
                 };
                 *s = stress_over_rho2(tau, pg, p.rho[i]);
                 *bg = rs * rk * b[i] * rk * rt;
-                *lg = rs * ((p.l[i] * rk) * (-beta) + (rk * p.l[i] * rk) * (1.0 - beta)) * rt;
+                let la = (p.l[i] * rk) * (-beta) + (rk * p.l[i] * rk) * (1.0 - beta);
+                *lg = if double {
+                    (la * rs) * (-beta2) + (rs * la * rt) * (1.0 - beta2)
+                } else {
+                    rs * la * rt
+                };
             });
     }
 }

@@ -8,20 +8,22 @@ pub mod contact;
 pub mod friction;
 pub mod ghosts;
 
-pub use ghosts::{GhostSource, Ghosts, StickScratch};
+pub use ghosts::{GhostSource, Ghosts, StickScratch, NO_WALL};
 
 use super::config::SolverConfig;
 use super::domain::Domain;
 use super::neighbors::{self, NeighborList};
 use super::particles::Particles;
 use super::reduce::det_sum_vec;
-use crate::walls::{ContactLaw, Wall};
+use crate::walls::{ContactLaw, Creases, Wall};
 use glam::DVec3;
 
 /// Walls, their ghosts and the counters of the contact.
 pub struct Boundary {
     /// Mold walls and tools.
     pub walls: Vec<Wall>,
+    /// Each wall's sharp convex edges, where its ghosts overlap.
+    pub creases: Vec<Creases>,
     /// Mirror ghosts of the particles near walls.
     pub ghosts: Ghosts,
     /// Fluid particle → ghost neighbour lists.
@@ -67,6 +69,7 @@ impl Boundary {
             disp_start: vec![DVec3::ZERO; nw],
             moved: vec![0.0; nw],
             wall_force: vec![DVec3::ZERO; n * nw],
+            creases: walls.iter().map(Wall::creases).collect(),
             walls,
             ghosts: Ghosts::default(),
             ghost_lists: NeighborList::default(),
@@ -88,9 +91,9 @@ impl Boundary {
     /// fluid → ghost lists.
     pub fn rebuild(&mut self, p: &Particles, domain: &Domain, config: &SolverConfig, t: f64) {
         let reach = config.list_radius();
-        self.ghosts = Ghosts::find(&p.x, &self.walls, reach, t);
+        self.ghosts = Ghosts::find(&p.x, &self.walls, &self.creases, reach, t);
         self.ghosts
-            .update_kinematics(p, &self.walls, domain, config.dx, t);
+            .update_kinematics(p, &self.walls, &self.creases, domain, config.dx, t);
         self.ghost_lists = neighbors::build_cross_lists(&p.x, &self.ghosts.x, domain, reach);
         for (w, wall) in self.walls.iter().enumerate() {
             self.disp_build[w] = wall.displacement(t);
@@ -112,7 +115,8 @@ impl Boundary {
 
     /// Ghost positions and velocities from their sources at time `t` (s).
     pub fn update_kinematics(&mut self, p: &Particles, domain: &Domain, dx: f64, t: f64) {
-        self.ghosts.update_kinematics(p, &self.walls, domain, dx, t);
+        self.ghosts
+            .update_kinematics(p, &self.walls, &self.creases, domain, dx, t);
     }
 
     /// Total reaction force on each wall from the last force pass, N.
