@@ -34,6 +34,7 @@ cases=(
   "stefan-half-short|tests/scenes/stefan-half.toml|squeeze.h0_over_h=1.05"
   "center-gated-disk-short|center-gated-disk|time.end=0.03"
   "bar-extension-short|tests/scenes/bar-extension.toml|time.end=0.05"
+  "plate-step-short|scenes/molds/plate-step.toml|time.end=0.02"
 )
 
 status=0

@@ -3,9 +3,9 @@
 floor, as a closed, outward-oriented ascii STL of the fluid region (the scene reads it with
 fluid = "inside").
 
-The cavity is 40 x 40 mm (x, y) and 10 mm high (z, open to the plunger, which closes it from
+The cavity is 40 x 12 mm (x, y) and 10 mm high (z, open to the plunger, which closes it from
 above); the step insert fills x > 5 mm to a height of 2 mm. Its cross-section in x-z is the
-L-shaped polygon (-20,0) (5,0) (5,2) (20,2) (20,10) (-20,10) mm, extruded over -20 <= y <= 20 mm.
+L-shaped polygon (-20,0) (5,0) (5,2) (20,2) (20,10) (-20,10) mm, extruded over -6 <= y <= 6 mm.
 The step's top edge (x = 5 mm, z = 2 mm) is a sharp convex edge of the solid: a 270-degree
 fluid wedge around a 90-degree solid one.
 
@@ -16,7 +16,7 @@ import sys
 MM = 1e-3
 # The L-shaped cross-section, counter-clockwise in the (x, z) plane, mm.
 SECTION = [(-20, 0), (5, 0), (5, 2), (20, 2), (20, 10), (-20, 10)]
-Y0, Y1 = -20, 20
+Y0, Y1 = -6, 6
 
 
 def sub(a, b):

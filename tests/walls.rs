@@ -891,6 +891,36 @@ fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isot
     assert!(ecc[0] > 1.2, "{ecc:?}");
 }
 
+/// The disk with a sharp gate edge (`walls[0].gate_fillet = 0`): the fluid turns round a
+/// sharp convex rim of the mold from the reservoir into the cavity. It must fill past 63% with
+/// no particle inside the mold or crossing it, in one piece, within the volume-error limit,
+/// with the planar fibers' front as eccentric as the seed's Fig. 7 says (measured 1.39 at 63%,
+/// 1.33 with the fillet; before the crease correction 1.45, and 970,920 wall corrections
+/// against 732,027 now).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn center_gated_disk_without_its_gate_fillet_fills_past_63_percent() {
+    let o = run_scene(
+        "center-gated-disk",
+        &[
+            "walls[0].gate_fillet=0".to_string(),
+            "output.snapshot_interval=0".to_string(),
+        ],
+    );
+    assert_eq!(o.summary["leaks"], 0);
+    assert!(metric(&o, "fill_fraction") > 0.63);
+    assert_eq!(metric(&o, "fragments"), 1.0);
+    let ve = o.summary["volume_error_max"].as_f64().unwrap();
+    // The scene sets no [limits]: limits.volume_error is its default, 5%.
+    assert!(ve < 0.05, "volume error {ve}");
+    let e63 = metric(&o, "eccentricity_63");
+    eprintln!(
+        "disk without fillet: eccentricity {e63}, volume error {ve}, {} wall corrections",
+        o.summary["wall_corrections"]
+    );
+    assert!(e63 > 1.2, "eccentricity at 63% fill: {e63}");
+}
+
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn center_gated_disk_isotropic_front_follows_volume_conservation() {
@@ -1020,4 +1050,74 @@ fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
             1.1 + 0.05 * *k as f64
         );
     }
+}
+
+/// The plate mold read from an STL file (`scenes/molds/plate-step.toml`, its bulk modulus and
+/// mass scaling derived): the plunger presses the charge from 8 mm towards 6 mm and it flows
+/// over the step's sharp convex edge, where the mirror ghosts of both faces and of the edge
+/// land in the same solid wedge, along the concave corners of the floor, the step's face and
+/// the side walls, and the plunger's corners with the side walls. Before the crease
+/// corrections a wider version of this scene diverged at t = 1.37 s (J = 0.01 at the edge). The run must
+/// complete with no particle inside the mold's solid or crossing its surface, the charge in one
+/// piece, no pair closer than a third of the spacing (particles piling at an edge come closer),
+/// and its volume error within the scene's limit. Returns the fraction of the particles carried
+/// above the step.
+fn plate_mold(extra: &[&str]) -> f64 {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/molds/plate-step.toml");
+    let sets: Vec<String> = ["output.snapshot_interval=0"]
+        .iter()
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect();
+    let o = run_scene(path, &sets);
+    assert_eq!(o.summary["leaks"], 0, "{extra:?}");
+    assert_eq!(metric(&o, "fragments"), 1.0, "{extra:?}");
+    let closest = metric(&o, "min_pair_distance_over_dx");
+    assert!(closest > 1.0 / 3.0, "{extra:?}: closest pair {closest} dx");
+    let ve = o.summary["volume_error_max"].as_f64().unwrap();
+    // The scene sets no [limits]: limits.volume_error is its default, 5%.
+    assert!(
+        ve < 0.05,
+        "{extra:?}: volume error {ve} over limits.volume_error"
+    );
+    let p = o.solver.particles();
+    let dx = o.solver.config.dx;
+    let over = (0..p.len())
+        .filter(|&i| p.x[i].x > 0.005 + dx && p.x[i].z > 0.002)
+        .count() as f64
+        / p.len() as f64;
+    eprintln!(
+        "{extra:?}: {:.1}% of {} particles over the step, volume error {ve:.2e}, closest pair {closest:.2} dx, {} wall corrections",
+        100.0 * over,
+        p.len(),
+        o.summary["wall_corrections"]
+    );
+    over
+}
+
+#[test]
+fn the_stl_plate_mold_presses_the_charge_towards_a_sharp_step() {
+    // The first quarter of the stroke (the fast tier), with the mass scaling the whole stroke
+    // derives (a shorter run would derive a smaller one): the start of the long-tier run.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/molds/plate-step.toml");
+    let full = scene::load(path, &[]).unwrap();
+    let fibersph::scene::SceneSetup::Sph(setup) = &full.setup else {
+        panic!("a particle scene")
+    };
+    assert!(setup.numerics.mass_scaling.derived.is_some());
+    let s = format!("time.mass_scaling={:e}", setup.solver.mass_scaling);
+    plate_mold(&["time.end=0.25", &s]);
+}
+
+/// The whole stroke with stick, slip and Coulomb mold walls. With stick walls the floor resists
+/// the charge's spreading away from the step and part of it is carried over the step (8.2%
+/// measured). With slip walls the charge spreads as a plug away from the step's face (the flow
+/// divides at the face; 0% over the step measured), so only the run's soundness is checked.
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_slip_and_coulomb_walls() {
+    let over = plate_mold(&[]);
+    assert!(over > 0.05, "stick: {over} of the particles over the step");
+    plate_mold(&["walls[0].contact=\"slip\""]);
+    plate_mold(&["walls[0].contact=\"coulomb\"", "walls[0].friction=0.3"]);
 }

@@ -47,9 +47,9 @@ struct Rim {
 /// No crease plane: a ghost reflected through its source's closest point.
 pub const NO_PLANE: u32 = u32::MAX;
 
-/// Faces meeting at a concave crease count as perpendicular (the images tile) when their
-/// normals' dot product is below this.
-const SQUARE: f64 = 1e-3;
+/// Faces (or walls) meeting at a concave crease count as perpendicular, so that the images of
+/// the quadrants tile the solid, when their normals' dot product is below this.
+pub const SQUARE: f64 = 1e-3;
 
 /// A candidate preimage found by reflecting in the closest point.
 const CLOSEST: u32 = u32::MAX;

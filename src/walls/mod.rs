@@ -8,7 +8,8 @@
 //! has v_g = v_i − 2((v_i − v_w)·n)n and τ_g = Rτ_iR, with R = I − 2nn. In both cases
 //! P_g = P_i + ρ_i(g − a_w)·(x_g − x_i). The extension is exact for linear velocity fields at
 //! plane walls, so Couette flow is reproduced exactly. The wall's reaction is minus the sum of
-//! the pair forces between the fluid and its ghosts.
+//! the pair forces between the fluid and its ghosts. At sharp edges the closest-point mirror
+//! crowds ghosts (convex) or leaves gaps (concave): [`creases`] corrects both.
 
 use crate::error::{Error, Result};
 use glam::{DQuat, DVec3};
@@ -16,8 +17,8 @@ use parry3d_f64::math::Pose;
 use parry3d_f64::query::{PointQuery, Ray, RayCast};
 use parry3d_f64::shape::{Cuboid, Cylinder, HalfSpace, TriMesh, TriMeshFlags};
 
-mod creases;
-pub use creases::{Creases, PreimageScratch, NO_PLANE};
+pub mod creases;
+pub use creases::{Creases, PreimageScratch, NO_PLANE, SQUARE};
 
 /// Contact law of a wall.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -373,7 +374,8 @@ impl Wall {
     /// the surface's principal curvatures κ_k (positive where the solid is convex), clipped at
     /// 0. Without it, mirror ghosts crowd into a convex solid and thin out in a concave one.
     /// Revolved profiles use the exact hoop ratio r_ghost/r_particle and the fillet's
-    /// curvature; other shapes return 1 (flat faces are exact).
+    /// curvature; other shapes return 1 (flat faces are exact). Sharp edges are corrected on top
+    /// ([`Wall::mirror_preimages`], [`Wall::crease_ghosts`]).
     pub fn ghost_volume_ratio(&self, x: DVec3, pr: &Probe, t: f64) -> f64 {
         let Geometry::Revolved { fillet, .. } = &self.geometry else {
             return 1.0;

@@ -15,7 +15,7 @@ use crate::sph::pairs::{
 };
 use crate::sph::particles::Particles;
 use crate::sph::reduce::REDUCE_CHUNK;
-use crate::walls::{Creases, PreimageScratch, Probe, Wall, NO_PLANE};
+use crate::walls::{Creases, PreimageScratch, Probe, Wall, NO_PLANE, SQUARE};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
@@ -75,10 +75,6 @@ pub struct Ghosts {
 
 /// No second wall.
 pub const NO_WALL: u16 = u16::MAX;
-
-/// Walls (or faces of a crease) meet at a right angle when their normals' dot product is
-/// below this; only then do the quadrants' images tile the solid.
-const SQUARE: f64 = 1e-3;
 
 impl Ghosts {
     /// Whether ghost `k` is its source's plain mirror at its wall (not an image): the one the
