@@ -372,6 +372,88 @@ fn mirror_ghosts_fill_the_solid_once_at_sharp_convex_and_concave_edges() {
     check("plate mold step", &mold, &fluid, &at, 1e-5, 0.1);
 }
 
+/// The ghosts' velocities at a stick cavity's concave edge (faces x = a and y = a): the field
+/// u = c (x − a)(y − a) ẑ vanishes on both faces, so its odd extension across each face is the
+/// same polynomial, and every ghost (the face mirror, the other face's image and the half-turn
+/// image) must carry u at its own position, given the exact gradient at the source (the first
+/// layer's quadratic correction is then zero). Checked for the sources near that edge only.
+#[test]
+fn stick_ghosts_at_a_concave_edge_continue_the_corner_flow() {
+    use fibersph::sph::boundary::Ghosts;
+    use fibersph::sph::domain::Domain;
+    use fibersph::sph::particles::Particles;
+    let (dx, h, c) = (1e-3, 1.2e-3, 3.0e3);
+    let a = 5.5 * dx;
+    let reach = 2.0 * h + 0.2 * dx;
+    let cavity = wall(
+        walls::cuboid(DVec3::splat(a)),
+        true,
+        DVec3::ZERO,
+        DQuat::IDENTITY,
+    );
+    let mut x = Vec::new();
+    for i in -5..6 {
+        for j in -5..6 {
+            for k in -1..2 {
+                x.push(DVec3::new(i as f64, j as f64, k as f64) * dx);
+            }
+        }
+    }
+    let u = |p: DVec3| DVec3::Z * (c * (p.x - a) * (p.y - a));
+    let n = x.len();
+    let l: Vec<glam::DMat3> = x
+        .iter()
+        .map(|p| {
+            // L_zx = ∂u_z/∂x, L_zy = ∂u_z/∂y (column-major: column j holds ∂u/∂x_j).
+            glam::DMat3::from_cols(
+                DVec3::Z * (c * (p.y - a)),
+                DVec3::Z * (c * (p.x - a)),
+                DVec3::ZERO,
+            )
+        })
+        .collect();
+    let p = Particles {
+        v: x.iter().map(|p| u(*p)).collect(),
+        x,
+        m: vec![dx.powi(3); n],
+        rho: vec![1.0; n],
+        l,
+        wall_beta: vec![1.0; n],
+        walls: 1,
+        ..Particles::default()
+    };
+    let domain = Domain {
+        min: DVec3::splat(-1.0),
+        max: DVec3::splat(1.0),
+        periodic: [false; 3],
+    };
+    let walls = vec![cavity.clone()];
+    let creases = vec![cavity.creases()];
+    let mut g = Ghosts::find(&p.x, &walls, &creases, reach, 0.0);
+    g.update_kinematics(&p, &walls, &creases, &domain, dx, 0.0);
+    let (mut checked, mut images) = (0, 0);
+    for k in 0..g.len() {
+        let s = p.x[g.src[k] as usize];
+        // Sources near the faces x = a and y = a only (the other faces' fields differ).
+        if s.x < 0.0 || s.y < 0.0 || s.z.abs() > 1.5 * dx {
+            continue;
+        }
+        let want = u(g.x[k]);
+        assert!(
+            (g.v[k] - want).length() < 1e-9 * c * dx * dx,
+            "ghost {k} of {s:?} at {:?}: {:?} against {want:?}",
+            g.x[k],
+            g.v[k]
+        );
+        checked += 1;
+        images += usize::from(!g.is_plain(k));
+    }
+    assert!(
+        checked > 100 && images > 20,
+        "{checked} ghosts, {images} images"
+    );
+}
+
 #[test]
 fn bad_wall_definitions_are_named_errors() {
     let cases: [(&[&str], &str); 5] = [

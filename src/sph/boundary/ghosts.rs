@@ -316,8 +316,10 @@ impl Ghosts {
                         *v = (vb * 2.0 - *v) * *beta2 + slip2 * (1.0 - *beta2);
                         *reflect = DMat3::IDENTITY - outer(n2, n2) * 2.0;
                     }
-                    if crease[k] {
-                        // Shared with the other ghosts of this wall at the same place.
+                    if crease[k] && other[k] == NO_WALL {
+                        // Shared with the other ghosts of this wall at the same place (a
+                        // two-wall corner image is counted by neither wall's creases: it fills
+                        // its quadrant once by construction).
                         *jac /= w.mirror_preimages(c, p.x[i], y, reach, t, scratch) as f64;
                     }
                     *x = domain.wrap(y);
