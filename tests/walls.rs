@@ -1192,7 +1192,7 @@ fn the_stl_plate_mold_presses_the_charge_towards_a_sharp_step() {
 }
 
 /// The whole stroke with stick, slip and Coulomb mold walls. With stick walls the floor resists
-/// the charge's spreading away from the step and part of it is carried over the step (8.2%
+/// the charge's spreading away from the step and part of it is carried over the step (8.5%
 /// measured). With slip walls the charge spreads as a plug away from the step's face (the flow
 /// divides at the face; 0% over the step measured), so only the run's soundness is checked.
 #[test]
