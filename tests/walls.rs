@@ -182,6 +182,46 @@ fn closed_stl_meshes_load_and_open_ones_are_named_errors() {
     assert!(e.contains("`walls[0].file`"), "{e}");
 }
 
+/// Stick particles at `x` (velocity `v`, velocity gradient `l`, volume dx³, ρ = 1) and their
+/// ghosts at the wall `w` with the creases `creases`, as the solver makes them
+/// (`Ghosts::find`, `Ghosts::update_kinematics`) within `reach` (m) at t = 0.
+fn ghosts_at(
+    w: &Wall,
+    creases: walls::Creases,
+    x: Vec<DVec3>,
+    v: Vec<DVec3>,
+    l: Vec<glam::DMat3>,
+    dx: f64,
+    reach: f64,
+) -> (
+    fibersph::sph::particles::Particles,
+    fibersph::sph::boundary::Ghosts,
+) {
+    use fibersph::sph::boundary::Ghosts;
+    use fibersph::sph::domain::Domain;
+    let n = x.len();
+    let p = fibersph::sph::particles::Particles {
+        x,
+        v,
+        m: vec![dx.powi(3); n],
+        rho: vec![1.0; n],
+        l,
+        wall_beta: vec![1.0; n],
+        walls: 1,
+        ..Default::default()
+    };
+    let domain = Domain {
+        min: DVec3::splat(-1.0),
+        max: DVec3::splat(1.0),
+        periodic: [false; 3],
+    };
+    let walls = vec![w.clone()];
+    let creases = vec![creases];
+    let mut g = Ghosts::find(&p.x, &walls, &creases, reach, 0.0);
+    g.update_kinematics(&p, &walls, &creases, &domain, dx, 0.0);
+    (p, g)
+}
+
 /// The kernel sums Σ_j V_j W(z − x_j) at each of `at` over the lattice sites `fluid` (volume
 /// dx³ each) and over their mirror ghosts at the wall `w` as the solver makes them
 /// (`Ghosts::find`, `Ghosts::update_kinematics`), each ghost of volume dx³ × its `jac`; with
@@ -195,35 +235,23 @@ fn fluid_and_ghost_sums(
     h: f64,
     share: bool,
 ) -> Vec<f64> {
-    use fibersph::sph::boundary::Ghosts;
-    use fibersph::sph::domain::Domain;
     use fibersph::sph::kernel::{Kernel, WendlandC2};
-    use fibersph::sph::particles::Particles;
     let reach = 2.0 * h + 0.2 * dx;
     let n = fluid.len();
-    let p = Particles {
-        x: fluid.to_vec(),
-        v: vec![DVec3::ZERO; n],
-        m: vec![dx.powi(3); n],
-        rho: vec![1.0; n],
-        l: vec![glam::DMat3::ZERO; n],
-        wall_beta: vec![1.0; n],
-        walls: 1,
-        ..Particles::default()
-    };
-    let domain = Domain {
-        min: DVec3::splat(-1.0),
-        max: DVec3::splat(1.0),
-        periodic: [false; 3],
-    };
-    let walls = vec![w.clone()];
     let creases = if share {
-        vec![w.creases()]
+        w.creases()
     } else {
-        vec![walls::Creases::default()]
+        walls::Creases::default()
     };
-    let mut g = Ghosts::find(&p.x, &walls, &creases, reach, 0.0);
-    g.update_kinematics(&p, &walls, &creases, &domain, dx, 0.0);
+    let (_, g) = ghosts_at(
+        w,
+        creases,
+        fluid.to_vec(),
+        vec![DVec3::ZERO; n],
+        vec![glam::DMat3::ZERO; n],
+        dx,
+        reach,
+    );
     at.iter()
         .map(|&z| {
             let f: f64 = fluid
@@ -379,9 +407,6 @@ fn mirror_ghosts_fill_the_solid_once_at_sharp_convex_and_concave_edges() {
 /// layer's quadratic correction is then zero). Checked for the sources near that edge only.
 #[test]
 fn stick_ghosts_at_a_concave_edge_continue_the_corner_flow() {
-    use fibersph::sph::boundary::Ghosts;
-    use fibersph::sph::domain::Domain;
-    use fibersph::sph::particles::Particles;
     let (dx, h, c) = (1e-3, 1.2e-3, 3.0e3);
     let a = 5.5 * dx;
     let reach = 2.0 * h + 0.2 * dx;
@@ -400,7 +425,6 @@ fn stick_ghosts_at_a_concave_edge_continue_the_corner_flow() {
         }
     }
     let u = |p: DVec3| DVec3::Z * (c * (p.x - a) * (p.y - a));
-    let n = x.len();
     let l: Vec<glam::DMat3> = x
         .iter()
         .map(|p| {
@@ -412,25 +436,8 @@ fn stick_ghosts_at_a_concave_edge_continue_the_corner_flow() {
             )
         })
         .collect();
-    let p = Particles {
-        v: x.iter().map(|p| u(*p)).collect(),
-        x,
-        m: vec![dx.powi(3); n],
-        rho: vec![1.0; n],
-        l,
-        wall_beta: vec![1.0; n],
-        walls: 1,
-        ..Particles::default()
-    };
-    let domain = Domain {
-        min: DVec3::splat(-1.0),
-        max: DVec3::splat(1.0),
-        periodic: [false; 3],
-    };
-    let walls = vec![cavity.clone()];
-    let creases = vec![cavity.creases()];
-    let mut g = Ghosts::find(&p.x, &walls, &creases, reach, 0.0);
-    g.update_kinematics(&p, &walls, &creases, &domain, dx, 0.0);
+    let v = x.iter().map(|p| u(*p)).collect();
+    let (p, g) = ghosts_at(&cavity, cavity.creases(), x, v, l, dx, reach);
     let (mut checked, mut images) = (0, 0);
     for k in 0..g.len() {
         let s = p.x[g.src[k] as usize];
