@@ -316,13 +316,17 @@ impl Wall {
     pub fn near_crease(&self, creases: &Creases, y: DVec3, radius: f64, t: f64) -> bool {
         let y = self.pose(t).inverse_transform_point(y);
         let q = Aabb::new(y - DVec3::splat(radius), y + DVec3::splat(radius));
-        let mut cand = Vec::new();
-        creases.candidates(y, radius, &mut cand);
-        !cand.is_empty()
-            || creases
-                .inner_bvh
-                .as_ref()
+        let hit = |b: &Option<Bvh>| {
+            b.as_ref()
                 .is_some_and(|b| b.intersect_aabb(&q).next().is_some())
+        };
+        let r = y.truncate().length();
+        hit(&creases.bvh)
+            || hit(&creases.inner_bvh)
+            || creases
+                .rims
+                .iter()
+                .any(|rim| (r - rim.v[0]).hypot(y.z - rim.v[1]) <= radius)
     }
 
     /// The number N ≥ 1 of fluid points within `reach` (m) of the wall that have a ghost at
