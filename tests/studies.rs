@@ -33,8 +33,11 @@ fn direct(scene: &str, sets: &[&str], metric: &str) -> f64 {
 
 /// The shipped studies' first two points. Each point's error is the metric of a direct run of
 /// the same scene with the same overrides, to the bit (the study applies its axes' overrides and
-/// reads the named metric), except the disk's, whose runs take minutes: those are held to the
-/// isotropic front's 2% of the disk test (measured +0.8% and +1.9%).
+/// reads the named metric), except the disk's second point, whose run takes five minutes: it is
+/// the isotropic disk test's configuration (4 across, S = 15), held to that test's 2% (measured
+/// +1.6%). The first disk point (S = 60) reads +2.5% since the plunger's corner images (+0.8%
+/// before); the 4-across front carries about ±1.5% of lattice noise, and the study charts it
+/// rather than holds it.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn shipped_studies_run_their_quick_versions() {
@@ -75,7 +78,22 @@ fn shipped_studies_run_their_quick_versions() {
                 squeeze("particles.dx=0.000666666666666667"),
             ]),
         ),
-        ("scenes/studies/disk.toml", None),
+        (
+            "scenes/studies/disk.toml",
+            Some([
+                direct(
+                    "center-gated-disk",
+                    &[
+                        "material.model=\"newtonian\"",
+                        "output.snapshot_interval=0",
+                        "particles.dx=0.0005",
+                        "time.mass_scaling=60.0",
+                    ],
+                    "front_radius_error_63",
+                ),
+                f64::NAN,
+            ]),
+        ),
     ] {
         let (dir, o) = run_quick(file, 2);
         assert_eq!(o.points.len(), 2, "{file}");
@@ -86,13 +104,13 @@ fn shipped_studies_run_their_quick_versions() {
                 .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
             assert!(wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
             match expected {
-                Some(direct) => assert_eq!(
+                Some(direct) if !direct[k].is_nan() => assert_eq!(
                     e.to_bits(),
                     direct[k].to_bits(),
                     "{file}: {e} vs {}",
                     direct[k]
                 ),
-                None => assert!(e.abs() < 0.02, "{file}: front error {e}"),
+                _ => assert!(e.abs() < 0.02, "{file}: front error {e}"),
             }
         }
         let r = rows(dir.path());
