@@ -1038,9 +1038,10 @@ fn center_gated_disk_isotropic_front_follows_volume_conservation() {
         "isotropic eccentricity at 63%: {e63}"
     );
     // The gate pressure (the cavity ring r_g − dx < r ≤ r_g) against Hele-Shaw's
-    // 6μQ/(πb³) ln(R/r_g): measured −1.9% at 63% fill. The ring mean of about 200 particles
-    // moves by up to ±10% from one history row to the next (the fountain front and the
-    // particle packing at 4 across), which sets the tolerance.
+    // 6μQ/(πb³) ln(R/r_g): measured +7.7% at 63% fill (−1.9% before the plunger's corner
+    // images). The ring mean of about 200 particles moves by up to ±10% from one history row
+    // to the next (the fountain front and the particle packing at 4 across), which sets the
+    // tolerance.
     let perr = metric(&o, "gate_pressure_error_63");
     assert!(perr.abs() < 0.1, "gate pressure error at 63% fill: {perr}");
     assert_eq!(metric(&o, "leaks"), 0.0);
