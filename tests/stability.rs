@@ -200,7 +200,7 @@ fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
     // scene's shifting (A = 10 at the speed rate) 1.0%, closest 0.41 dx. The same shifting
     // without its free-surface rule (no shift where tr M <= 2.7) left 7.2% and coincident
     // pairs. With shifting the fraction is a count of a few pairs behind the front, in groups of
-    // eight (the charge lattice's eight-fold symmetry about the gate axis), and it comes and goes:
+    // eight (the charge lattice's symmetry about the gate axis), and it comes and goes:
     // sampled every 0.02 s from 0.2 to 0.44 s it is 0.4% to 1.2% (16 to 48 particles).
     let run = |shifting: Option<&str>| {
         let mut sets = vec![
