@@ -69,19 +69,22 @@ fn shipped_studies_run_their_quick_versions() {
     for (file, expected) in [
         (
             "scenes/studies/shear-wave.toml",
-            Some([shear("sph.h_factor=1.3"), shear("sph.h_factor=1.6")]),
+            [
+                Some(shear("sph.h_factor=1.3")),
+                Some(shear("sph.h_factor=1.6")),
+            ],
         ),
         (
             "scenes/studies/squeeze.toml",
-            Some([
-                squeeze("particles.dx=0.001"),
-                squeeze("particles.dx=0.000666666666666667"),
-            ]),
+            [
+                Some(squeeze("particles.dx=0.001")),
+                Some(squeeze("particles.dx=0.000666666666666667")),
+            ],
         ),
         (
             "scenes/studies/disk.toml",
-            Some([
-                direct(
+            [
+                Some(direct(
                     "center-gated-disk",
                     &[
                         "material.model=\"newtonian\"",
@@ -90,9 +93,9 @@ fn shipped_studies_run_their_quick_versions() {
                         "time.mass_scaling=60.0",
                     ],
                     "front_radius_error_63",
-                ),
-                f64::NAN,
-            ]),
+                )),
+                None,
+            ],
         ),
     ] {
         let (dir, o) = run_quick(file, 2);
@@ -103,14 +106,11 @@ fn shipped_studies_run_their_quick_versions() {
                 .clone()
                 .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
             assert!(wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
-            match expected {
-                Some(direct) if !direct[k].is_nan() => assert_eq!(
-                    e.to_bits(),
-                    direct[k].to_bits(),
-                    "{file}: {e} vs {}",
-                    direct[k]
-                ),
-                _ => assert!(e.abs() < 0.02, "{file}: front error {e}"),
+            match expected[k] {
+                Some(direct) => {
+                    assert_eq!(e.to_bits(), direct.to_bits(), "{file}: {e} vs {direct}")
+                }
+                None => assert!(e.abs() < 0.02, "{file}: front error {e}"),
             }
         }
         let r = rows(dir.path());
