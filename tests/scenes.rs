@@ -286,3 +286,79 @@ fn bulk_modulus_and_mass_scaling_default_to_the_scene_s_physics_and_given_values
     let c = fibersph::scene::load("couette", &[]).unwrap();
     assert_eq!(sph(&c).solver.mass_scaling, 1.0);
 }
+
+/// A built-in scene's text with its `bulk_modulus` and `mass_scaling` lines removed, loaded.
+fn without_k_and_s(name: &'static str) -> (fibersph::scene::Scene, fibersph::scene::SphSetup) {
+    let b = fibersph::scene::builtin::find(name).unwrap();
+    let text: String = b
+        .text
+        .lines()
+        .filter(|l| !l.starts_with("bulk_modulus") && !l.starts_with("mass_scaling"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let s = fibersph::scene::from_str(&text, name, SceneSource::Builtin(name), &[]).unwrap();
+    let setup = match &s.setup {
+        fibersph::scene::SceneSetup::Sph(x) => (**x).clone(),
+        _ => panic!("a particle scene"),
+    };
+    (s, setup)
+}
+
+/// A film that the walls squeeze or feed builds a lubrication pressure (ℓ/L)² above the
+/// viscous scale μU/L, and the derived bulk modulus holds the fluid against it. Worked out by
+/// hand from the physical problems each scene models, not from the modelled part:
+/// - `stefan-squeeze` without K and S: the whole disk, R0 = 8 mm, gap h0 = 2 mm, closing at
+///   1 mm/s to h0/h = 2, where R² = R0²h0/h; Stefan's centre pressure 3μ|ḣ|R²/h³ = 3.84 kPa
+///   (μ = 10 Pa·s), so K = 1e3 × 3.84 kPa. Its film speed at the edge, |ḣ|R/(2h) by volume
+///   conservation, sets Re over the modelled half gap, 1 mm.
+/// - `center-gated-disk` without K and S: Hele-Shaw 6μQ ln(R/r_g)/(πb³) with the plunger's
+///   Q = 10 mm/s × π(4 mm)², b = 2 mm, filled to R = 10 mm, with the stiffest viscosity over
+///   orientations μ_max = η11/3 (an upper bound: the derivation does not know the fibers' state).
+/// - The lubricated `squeeze-flow` (slip plates: nothing to shear against) and `couette` (its
+///   wall moves along the film) build none: their K stays at the viscous scale (the test above).
+#[test]
+fn the_derived_bulk_modulus_holds_the_lubrication_pressure_of_a_squeezed_or_fed_film() {
+    let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-12;
+    let (s, setup) = without_k_and_s("stefan-squeeze");
+    let (mu, closing, r0, h0, rho): (f64, f64, f64, f64, f64) = (10.0, 1e-3, 8e-3, 2e-3, 1500.0);
+    let h = 0.5 * h0;
+    let r2 = r0 * r0 * h0 / h;
+    let p_centre = 3.0 * mu * closing * r2 / h.powi(3);
+    assert!((p_centre - 3840.0).abs() < 1e-9, "{p_centre}");
+    assert!(
+        close(s.material.bulk_modulus, 1e3 * p_centre),
+        "Stefan: K = {}, by hand {}",
+        s.material.bulk_modulus,
+        1e3 * p_centre
+    );
+    let why = setup.numerics.bulk_modulus.derived.as_deref().unwrap();
+    assert!(
+        why.contains("lubrication") && why.contains("Stefan"),
+        "{why}"
+    );
+    let edge_speed = closing * r2.sqrt() / (2.0 * h);
+    let re = rho * edge_speed * 1e-3 / mu;
+    let by_time = 0.1 * 1.0 / (rho * 1e-6 / mu);
+    assert!(
+        close(setup.solver.mass_scaling, (0.1 / re).min(by_time)),
+        "Stefan: S = {}, by hand {}",
+        setup.solver.mass_scaling,
+        (0.1 / re).min(by_time)
+    );
+
+    let (d, _) = without_k_and_s("center-gated-disk");
+    let (mu_max, q, b, gate, radius) = (
+        100.0 / 3.0,
+        0.01 * std::f64::consts::PI * 0.004f64.powi(2),
+        0.002f64,
+        0.004f64,
+        0.010f64,
+    );
+    let p_gate = 6.0 * mu_max * q * (radius / gate).ln() / (std::f64::consts::PI * b.powi(3));
+    assert!(
+        close(d.material.bulk_modulus, 1e3 * p_gate),
+        "disk: K = {}, by hand {}",
+        d.material.bulk_modulus,
+        1e3 * p_gate
+    );
+}

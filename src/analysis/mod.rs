@@ -2,6 +2,7 @@
 //! to `metrics` in summary.json.
 
 pub mod exact;
+pub mod lubrication;
 pub mod references;
 
 pub use exact::{

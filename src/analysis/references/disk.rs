@@ -2,6 +2,7 @@
 //! R = √(r_g² + V_in/(πb)), the front's eccentricity, and the gate pressure against Hele-Shaw.
 
 use super::{to_map, Columns, Reference};
+use crate::analysis::lubrication::hele_shaw_gate_pressure;
 use crate::scene::Scene;
 use crate::sph::solver::Solver;
 use glam::DVec3;
@@ -97,7 +98,7 @@ impl DiskFill {
                     .map(|w| w.velocity(solver.state.time).length())
                     .fold(0.0, f64::max);
                 let q = speed * PI * self.gate * self.gate;
-                6.0 * nw.viscosity * q / (PI * self.gap.powi(3)) * (front / self.gate).ln()
+                hele_shaw_gate_pressure(nw.viscosity, q, self.gap, self.gate, front)
             }
             crate::material::Viscosity::Anisotropic(_) => f64::NAN,
         };

@@ -4,6 +4,7 @@
 
 use super::{last, to_map, Columns, Reference};
 use crate::analysis::exact::squeeze_exact;
+use crate::analysis::lubrication::stefan_force;
 use crate::material::{FiberPopulation, Viscosity};
 use crate::scene::{Scene, SphSetup};
 use crate::sph::solver::Solver;
@@ -129,7 +130,7 @@ impl Squeeze {
         Some(
             self.share
                 * match self.kind {
-                    Kind::Stefan => 3.0 * PI * mu * r2 * r2 * self.speed / (2.0 * h * h * h),
+                    Kind::Stefan => stefan_force(mu, self.speed, r2, h),
                     Kind::Lubricated => 3.0 * mu * self.speed / h * PI * r2,
                 },
         )

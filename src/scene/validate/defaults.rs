@@ -9,13 +9,14 @@
 //!   is a repeat, not a size: across a fully periodic box, its longest period), or a disk
 //!   cavity's gap where it is smaller.
 //! - Stress σ*: the largest of the viscous stress μ_max U/L (μ_max = λ_max/2, the stiffest
-//!   mode of the law over every orientation, DESIGN §2), the hydrostatic ρ|g|H (H the fill's
-//!   extent along g) and the dynamic ρU².
+//!   mode of the law over every orientation, DESIGN §2), the lubrication pressure of a film
+//!   the walls feed or squeeze ([`film`]), the hydrostatic ρ|g|H (H the fill's extent along g)
+//!   and the dynamic ρu² (u the flow speed: U, or the film's speed where faster).
 //!
 //! K = σ*/ε_V with ε_V = [`VOLUME_ERROR_TARGET`]: the penalty law's compression P/K stays at
 //! ε_V of the stress scale (the seed's rule of thumb, K about ten times the stress, would allow
 //! 10%). S is the largest factor that keeps inertia negligible in two ways (DESIGN §6: mass
-//! scaling is free while S·Re ≪ 1): the scaled Reynolds number S·ρUL/μ_min at most
+//! scaling is free while S·Re ≪ 1): the scaled Reynolds number S·ρuL/μ_min at most
 //! [`REYNOLDS_TARGET`] (μ_min = λ_min/2, the softest mode, bound over every orientation), and the
 //! scaled viscous relaxation time S·ρL²/μ_min at most [`RELAXATION_TARGET`] of the run's
 //! duration, so that a start-up transient (Couette, Poiseuille: flows whose physics is their
@@ -24,8 +25,11 @@
 //! S = 1 whatever its duration. A value the scene gives is kept.
 
 use super::SphSetup;
+use crate::analysis::lubrication::{hele_shaw_gate_pressure, stefan_centre_pressure};
 use crate::material::Material;
+use crate::walls::{ContactLaw, Motion, Wall};
 use glam::DVec3;
+use std::f64::consts::PI;
 
 /// The relative compression the derived bulk modulus allows at the stress scale, ε_V.
 pub const VOLUME_ERROR_TARGET: f64 = 1e-3;
@@ -67,6 +71,144 @@ pub struct Scales {
     pub viscosity: (f64, f64),
     /// Pa, and which term sets it.
     pub stress: (f64, &'static str),
+    /// The fastest flow speed the scene's scales show, m/s: U, or the film's speed where faster.
+    pub flow_speed: f64,
+    /// The lubrication film the walls feed or squeeze, if any.
+    pub film: Option<Film>,
+}
+
+/// A thin film of the fill that the walls feed or squeeze, and the pressure it builds: the
+/// lubrication flows whose pressure exceeds the viscous scale μU/L by (ℓ/L)², ℓ the film's
+/// flow length and L its thickness.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Film {
+    /// Its pressure scale, Pa.
+    pub pressure: f64,
+    /// Its mean speed where it leaves (the gate, or the film's free edge), m/s.
+    pub speed: f64,
+    /// How both were estimated, for `fibersph check`.
+    pub what: String,
+}
+
+/// The speed at which a wall's prescribed motion moves along `axis` (unit), at its fastest,
+/// m/s, and how far it has moved along it at `end` (s), m (a force-controlled wall: at its top
+/// speed throughout).
+fn along(w: &Wall, axis: DVec3, end: f64) -> (f64, f64) {
+    match &w.motion {
+        Motion::Static => (0.0, 0.0),
+        Motion::Velocity(v) => (v.dot(axis).abs(), (v.dot(axis) * end).abs()),
+        Motion::Force {
+            axis: a, max_speed, ..
+        } => {
+            let u = a.dot(axis).abs() * max_speed.abs();
+            (u, u * end)
+        }
+        Motion::Table(rows) => (
+            rows.windows(2)
+                .filter(|r| r[1].0 > r[0].0)
+                .map(|r| (r[1].1 - r[0].1).dot(axis).abs() / (r[1].0 - r[0].0))
+                .fold(0.0, f64::max),
+            w.motion.displacement(end).dot(axis).abs(),
+        ),
+    }
+}
+
+/// The lubrication film of a scene, estimated from its walls and fill with the stiffest
+/// viscosity `mu_max` (Pa·s), so that the pressure is an upper bound over orientations.
+///
+/// - A disk cavity fed by a moving wall: the Hele-Shaw gate pressure 6μQ/(πb³)·ln(R/r_g) with
+///   the front at the cavity's radius R (DESIGN §4; [`hele_shaw_gate_pressure`]), Q = U·πr_g²
+///   the rate a wall moving at U pushes through the gate, and the film's speed Q/(2πr_g b) at
+///   the gate.
+/// - A fill squeezed along its thinnest open axis (thickness L) by a moving wall, with a stick
+///   or Coulomb wall for it to shear against: Stefan's centre pressure 3μUℓ²/L³ (Stefan 1874;
+///   DESIGN §4; [`stefan_centre_pressure`]) at the end of the run, where the wall's travel d
+///   has thinned the film to L − d (at least L/4) and spread it, conserving volume radially,
+///   to ℓ√(L/(L − d)). ℓ is the film's flow length to its free edge: the largest half-extent
+///   of the fill across the thin axis, or, where a symmetry plane halves the part, the fill's
+///   reach from that plane.
+///   A slip face normal to the thin axis (a slip plate, a mid-plane) makes the film one half
+///   of a symmetric film twice as thick closing twice as fast: a quarter of the pressure. The
+///   film's speed at its edge is Uℓ/(2L) (volume conservation, radial).
+pub fn film(setup: &SphSetup, mu_max: f64) -> Option<Film> {
+    let walls = &setup.walls;
+    let (lo, hi) = setup.fill.bounds();
+    let ext = hi - lo;
+    let centre = 0.5 * (lo + hi);
+    for w in walls {
+        let Some((radius, gap, gate, _)) = w.disk_cavity() else {
+            continue;
+        };
+        let Some(feed) = walls
+            .iter()
+            .max_by(|a, b| a.motion.max_speed().total_cmp(&b.motion.max_speed()))
+            .filter(|f| f.motion.max_speed() > 0.0)
+        else {
+            return None;
+        };
+        let u = feed.motion.max_speed();
+        let q = u * PI * gate * gate;
+        return Some(Film {
+            pressure: hele_shaw_gate_pressure(mu_max, q, gap, gate, radius),
+            speed: q / (2.0 * PI * gate * gap),
+            what: format!(
+                "the Hele-Shaw gate pressure 6 mu_max Q ln(R/r_g)/(pi b^3) of wall {} filled to R = {radius:.4e} m, b = {gap:.4e} m, r_g = {gate:.4e} m, Q = {q:.4e} m^3/s from wall {} at {u:.4e} m/s",
+                w.name, feed.name
+            ),
+        });
+    }
+    if !walls
+        .iter()
+        .any(|w| matches!(w.contact, ContactLaw::Stick | ContactLaw::Coulomb))
+    {
+        return None;
+    }
+    let open: Vec<usize> = (0..3).filter(|&a| !setup.domain.periodic[a]).collect();
+    let &thin = open.iter().min_by(|&&a, &&b| ext[a].total_cmp(&ext[b]))?;
+    let axis = DVec3::AXES[thin];
+    let (presser, (u, travel)) = walls
+        .iter()
+        .map(|w| (w, along(w, axis, setup.end)))
+        .max_by(|a, b| a.1 .0.total_cmp(&b.1 .0))?;
+    if u <= 0.0 {
+        return None;
+    }
+    let normal_along = |w: &Wall, e: DVec3| w.probe(centre, 0.0).normal.dot(e).abs() > 0.99;
+    let flow_length = open
+        .iter()
+        .filter(|&&b| b != thin)
+        .map(|&b| {
+            let e = DVec3::AXES[b];
+            walls
+                .iter()
+                .filter(|w| w.symmetry && normal_along(w, e))
+                .map(|w| {
+                    let c = w.probe(centre, 0.0).point.dot(e);
+                    (hi[b] - c).max(c - lo[b])
+                })
+                .fold(0.5 * ext[b], f64::max)
+        })
+        .fold(0.0, f64::max);
+    if flow_length <= 0.0 {
+        return None;
+    }
+    let l0 = ext[thin];
+    let l = (l0 - travel).max(0.25 * l0);
+    let reach = flow_length * (l0 / l).sqrt();
+    let slip_face = walls
+        .iter()
+        .any(|w| matches!(w.contact, ContactLaw::Slip) && normal_along(w, axis));
+    let share = if slip_face { 0.25 } else { 1.0 };
+    Some(Film {
+        pressure: share * stefan_centre_pressure(mu_max, u, reach, l),
+        speed: u * reach / (2.0 * l),
+        what: format!(
+            "Stefan's centre pressure {}3 mu_max U l^2/L^3 of the film that wall {} squeezes along axis {thin} at U = {u:.4e} m/s, at the run's end: thickness L = {l:.4e} m (from {l0:.4e} m), flow length l = {reach:.4e} m (from {flow_length:.4e} m){}",
+            if slip_face { "1/4 x " } else { "" },
+            presser.name,
+            if slip_face { ", a quarter for its slip face" } else { "" }
+        ),
+    })
 }
 
 /// The scene's scales ([`Scales`]).
@@ -121,10 +263,13 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
     } else {
         ext.dot(g.normalize().abs())
     };
+    let film = film(setup, viscosity.0);
+    let flow_speed = film.as_ref().map_or(speed.0, |f| f.speed.max(speed.0));
     let mut stress = (viscosity.0 * speed.0 / length.0, "viscous");
     for (s, name) in [
+        (film.as_ref().map_or(0.0, |f| f.pressure), "lubrication"),
         (rho * g.length() * height, "hydrostatic"),
-        (rho * speed.0 * speed.0, "dynamic"),
+        (rho * flow_speed * flow_speed, "dynamic"),
     ] {
         if s > stress.0 {
             stress = (s, name);
@@ -135,6 +280,8 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         length,
         viscosity,
         stress,
+        flow_speed,
+        film,
     }
 }
 
@@ -148,8 +295,12 @@ pub fn derive(
 ) -> Numerics {
     let sc = scales(setup, material);
     let describe = || {
+        let film = match (&sc.film, sc.stress.1) {
+            (Some(f), "lubrication") => format!(": {}", f.what),
+            _ => String::new(),
+        };
         format!(
-            "the {} stress scale {:.4e} Pa (speed {:.4e} m/s of {}, length {:.4e} m, {}; viscosities {:.4e}..{:.4e} Pa s)",
+            "the {} stress scale {:.4e} Pa{film} (speed {:.4e} m/s of {}, length {:.4e} m, {}; viscosities {:.4e}..{:.4e} Pa s)",
             sc.stress.1, sc.stress.0, sc.speed.0, sc.speed.1, sc.length.0, sc.length.1, sc.viscosity.1, sc.viscosity.0
         )
     };
@@ -177,7 +328,7 @@ pub fn derive(
     };
     material.bulk_modulus = bulk_modulus.value;
     let rho = material.density;
-    let re = rho * sc.speed.0 * sc.length.0 / sc.viscosity.1;
+    let re = rho * sc.flow_speed * sc.length.0 / sc.viscosity.1;
     let relax = rho * sc.length.0 * sc.length.0 / sc.viscosity.1;
     let mass_scaling = match given_s {
         Some(s) => Choice {
@@ -205,8 +356,8 @@ pub fn derive(
             Choice {
                 value: s,
                 derived: Some(format!(
-                    "the largest S with S Re <= {REYNOLDS_TARGET} (Re = rho U L / mu_min = {re:.4e}, mu_min = {:.4e} Pa s) and S rho L^2/mu_min <= {RELAXATION_TARGET} x the run's {:.4e} s (rho L^2/mu_min = {relax:.4e} s), between 1 and {MAX_DERIVED_MASS_SCALING:e}",
-                    sc.viscosity.1, setup.end
+                    "the largest S with S Re <= {REYNOLDS_TARGET} (Re = rho u L / mu_min = {re:.4e}, u = {:.4e} m/s, mu_min = {:.4e} Pa s) and S rho L^2/mu_min <= {RELAXATION_TARGET} x the run's {:.4e} s (rho L^2/mu_min = {relax:.4e} s), between 1 and {MAX_DERIVED_MASS_SCALING:e}",
+                    sc.flow_speed, sc.viscosity.1, setup.end
                 )),
             }
         }
