@@ -92,9 +92,12 @@ fn kernels_are_normalised_positive_and_consistent() {
 }
 
 /// The measured decay equals what the discrete operator predicts on the lattice, η*ĝ(k)²/ρ, to
-/// the forward-Euler time error (λΔt/2 ≤ 0.2% at safety 0.25), and converges to η*k²/ρ at
-/// second order. The kernel's smoothing sets the gap to the continuum: 16%, 4.3% and 1.1% at
-/// 10, 20 and 40 particles per wavelength for Wendland C2 at h = 1.3 dx.
+/// the time error, and converges to η*k²/ρ at second order. The kernel's smoothing sets the gap
+/// to the continuum: 16%, 4.3% and 1.1% at 10, 20 and 40 particles per wavelength for Wendland
+/// C2 at h = 1.3 dx. The scene's stiff K (1e8 Pa) makes the acoustic limit bind, a step 1/37 of
+/// the viscous limit at 10 per wavelength (3.1e-7 s): at the viscous limit with a derived K
+/// (5e3 Pa) the rate leads the discrete prediction by 0.81% there, and by 0.09% at the scene's
+/// step (both measured).
 #[test]
 fn shear_wave_decay_matches_the_discrete_operator_and_converges_at_second_order() {
     let mut errors = Vec::new();
@@ -417,6 +420,9 @@ fn a_fixed_step_above_the_limit_is_warned_about_and_its_divergence_is_caught() {
 }
 
 /// δ-SPH diffuses density noise; without it the noise persists (it only rings acoustically).
+/// K = 1e6 Pa keeps the 200 steps viscous-bound, a fraction of an acoustic period per step
+/// (with the at-rest scene's derived K, whose acoustic step equals the viscous one, the 200
+/// steps span enough acoustic periods for the viscosity alone to take the noise to a third).
 #[test]
 fn density_diffusion_smooths_density_noise() {
     let spread = |delta: f64| -> (f64, f64) {
@@ -425,6 +431,7 @@ fn density_diffusion_smooths_density_noise() {
             &[
                 format!("sph.density_diffusion={delta}"),
                 "particles.jitter=0".into(),
+                "material.bulk_modulus=1e6".into(),
             ],
         )
         .unwrap();
