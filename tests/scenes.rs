@@ -288,7 +288,10 @@ fn bulk_modulus_and_mass_scaling_default_to_the_scene_s_physics_and_given_values
 }
 
 /// A built-in scene's text with its `bulk_modulus` and `mass_scaling` lines removed, loaded.
-fn without_k_and_s(name: &'static str) -> (fibersph::scene::Scene, fibersph::scene::SphSetup) {
+fn without_k_and_s(
+    name: &'static str,
+    sets: &[String],
+) -> (fibersph::scene::Scene, fibersph::scene::SphSetup) {
     let b = fibersph::scene::builtin::find(name).unwrap();
     let text: String = b
         .text
@@ -296,7 +299,7 @@ fn without_k_and_s(name: &'static str) -> (fibersph::scene::Scene, fibersph::sce
         .filter(|l| !l.starts_with("bulk_modulus") && !l.starts_with("mass_scaling"))
         .map(|l| format!("{l}\n"))
         .collect();
-    let s = fibersph::scene::from_str(&text, name, SceneSource::Builtin(name), &[]).unwrap();
+    let s = fibersph::scene::from_str(&text, name, SceneSource::Builtin(name), sets).unwrap();
     let setup = match &s.setup {
         fibersph::scene::SceneSetup::Sph(x) => (**x).clone(),
         _ => panic!("a particle scene"),
@@ -314,12 +317,13 @@ fn without_k_and_s(name: &'static str) -> (fibersph::scene::Scene, fibersph::sce
 /// - `center-gated-disk` without K and S: Hele-Shaw 6μQ ln(R/r_g)/(πb³) with the plunger's
 ///   Q = 10 mm/s × π(4 mm)², b = 2 mm, filled to R = 10 mm, with the stiffest viscosity over
 ///   orientations μ_max = η11/3 (an upper bound: the derivation does not know the fibers' state).
-/// - The lubricated `squeeze-flow` (slip plates: nothing to shear against) and `couette` (its
-///   wall moves along the film) build none: their K stays at the viscous scale (the test above).
+/// - The lubricated `squeeze-flow` (slip plates: nothing to shear against) builds none: its K
+///   stays at the viscous scale (the test above); nor does the Stefan plate retracting from the
+///   film: K = 1e3 μU/L, U = 0.5 mm/s across the modelled 1 mm.
 #[test]
 fn the_derived_bulk_modulus_holds_the_lubrication_pressure_of_a_squeezed_or_fed_film() {
     let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-12;
-    let (s, setup) = without_k_and_s("stefan-squeeze");
+    let (s, setup) = without_k_and_s("stefan-squeeze", &[]);
     let (mu, closing, r0, h0, rho): (f64, f64, f64, f64, f64) = (10.0, 1e-3, 8e-3, 2e-3, 1500.0);
     let h = 0.5 * h0;
     let r2 = r0 * r0 * h0 / h;
@@ -346,7 +350,14 @@ fn the_derived_bulk_modulus_holds_the_lubrication_pressure_of_a_squeezed_or_fed_
         (0.1 / re).min(by_time)
     );
 
-    let (d, _) = without_k_and_s("center-gated-disk");
+    let (r, _) = without_k_and_s("stefan-squeeze", &["walls[3].velocity=[0,0,0.0005]".into()]);
+    assert!(
+        close(r.material.bulk_modulus, 1e3 * mu * 0.5 * closing / 1e-3),
+        "a retracting plate: K = {}",
+        r.material.bulk_modulus
+    );
+
+    let (d, _) = without_k_and_s("center-gated-disk", &[]);
     let (mu_max, q, b, gate, radius) = (
         100.0 / 3.0,
         0.01 * std::f64::consts::PI * 0.004f64.powi(2),

@@ -94,10 +94,10 @@ fn kernels_are_normalised_positive_and_consistent() {
 /// The measured decay equals what the discrete operator predicts on the lattice, η*ĝ(k)²/ρ, to
 /// the time error, and converges to η*k²/ρ at second order. The kernel's smoothing sets the gap
 /// to the continuum: 16%, 4.3% and 1.1% at 10, 20 and 40 particles per wavelength for Wendland
-/// C2 at h = 1.3 dx. The scene's stiff K (1e8 Pa) makes the acoustic limit bind, a step 1/37 of
-/// the viscous limit at 10 per wavelength (3.1e-7 s): at the viscous limit with a derived K
-/// (5e3 Pa) the rate leads the discrete prediction by 0.81% there, and by 0.09% at the scene's
-/// step (both measured).
+/// C2 at h = 1.3 dx. The scene's stiff K (1e8 Pa) makes the acoustic limit bind, a step 1/4.6 of
+/// the viscous limit at 10 per wavelength (6.3e-7 s against 2.9e-6 s): there the rate leads the
+/// discrete prediction by 0.18%, and by 0.81% at the viscous limit with the derived K (5e3 Pa;
+/// both measured).
 #[test]
 fn shear_wave_decay_matches_the_discrete_operator_and_converges_at_second_order() {
     let mut errors = Vec::new();

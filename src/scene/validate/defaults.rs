@@ -120,7 +120,8 @@ fn along(w: &Wall, axis: DVec3, end: f64) -> (f64, f64) {
 ///   the front at the cavity's radius R (DESIGN §4; [`hele_shaw_gate_pressure`]), Q = U·πr_g²
 ///   the rate a wall moving at U pushes through the gate, and the film's speed Q/(2πr_g b) at
 ///   the gate.
-/// - A fill squeezed along its thinnest open axis (thickness L) by a moving wall, with a stick
+/// - A fill squeezed along its thinnest open axis (thickness L) by a wall whose face across
+///   that axis moves into the fluid, with a stick
 ///   or Coulomb wall for it to shear against: Stefan's centre pressure 3μUℓ²/L³ (Stefan 1874;
 ///   DESIGN §4; [`stefan_centre_pressure`]) at the end of the run, where the wall's travel d
 ///   has thinned the film to L − d (at least L/4) and spread it, conserving volume radially,
@@ -166,14 +167,26 @@ pub fn film(setup: &SphSetup, mu_max: f64) -> Option<Film> {
     let open: Vec<usize> = (0..3).filter(|&a| !setup.domain.periodic[a]).collect();
     let &thin = open.iter().min_by(|&&a, &&b| ext[a].total_cmp(&ext[b]))?;
     let axis = DVec3::AXES[thin];
+    let normal_along = |w: &Wall, e: DVec3| w.probe(centre, 0.0).normal.dot(e).abs() > 0.99;
+    // A wall squeezes the film if its face across the thin axis moves into the fluid: a wall
+    // that retracts, or slides along its own face, does not.
+    let presses = |w: &Wall| {
+        let n = w.probe(centre, 0.0).normal;
+        let towards = match &w.motion {
+            Motion::Velocity(v) => *v,
+            Motion::Force { axis: a, .. } => *a,
+            Motion::Static | Motion::Table(_) => w.motion.displacement(setup.end),
+        };
+        normal_along(w, axis) && towards.dot(n) > 0.0
+    };
     let (presser, (u, travel)) = walls
         .iter()
+        .filter(|w| presses(w))
         .map(|w| (w, along(w, axis, setup.end)))
         .max_by(|a, b| a.1 .0.total_cmp(&b.1 .0))?;
     if u <= 0.0 {
         return None;
     }
-    let normal_along = |w: &Wall, e: DVec3| w.probe(centre, 0.0).normal.dot(e).abs() > 0.99;
     let flow_length = open
         .iter()
         .filter(|&&b| b != thin)
