@@ -3,7 +3,7 @@
 use std::process::Command;
 
 mod common;
-use common::{fibersph, stderr, summary};
+use common::{fibersph, stderr, summary, whole_run_mass_scaling};
 
 #[test]
 fn scenes_lists_every_builtin_with_a_description() {
@@ -123,14 +123,21 @@ fn check_validates_without_running() {
     );
 }
 
-/// The squeeze scene, short, with a snapshot every 0.01 s (about 60 in all).
-const SQUEEZE_SHORT: [&str; 5] = [
-    "squeeze-flow",
-    "--set",
-    "squeeze.h0_over_h=1.2",
-    "--set",
-    "output.snapshot_interval=0.01",
-];
+/// The squeeze scene, short (with the whole squeeze's mass scaling), with a snapshot every
+/// 0.01 s (about 60 in all).
+fn squeeze_short() -> Vec<String> {
+    [
+        "squeeze-flow",
+        "--set",
+        "squeeze.h0_over_h=1.2",
+        "--set",
+        "output.snapshot_interval=0.01",
+        "--set",
+        &whole_run_mass_scaling("squeeze-flow"),
+    ]
+    .map(String::from)
+    .to_vec()
+}
 
 fn last_snapshot(dir: &std::path::Path) -> (u64, std::path::PathBuf) {
     fibersph::output::snapshot::list_snapshots(dir)
@@ -145,7 +152,7 @@ fn a_run_killed_at_an_arbitrary_moment_restarts_to_the_same_final_state_bitwise(
     let (full, cut) = (base.path().join("full"), base.path().join("cut"));
     let args = |out: &std::path::Path| -> Vec<String> {
         let mut a: Vec<String> = vec!["run".into()];
-        a.extend(SQUEEZE_SHORT.iter().map(|s| s.to_string()));
+        a.extend(squeeze_short());
         a.extend(["--quiet", "--threads", "2", "--out"].map(String::from));
         a.push(out.to_str().unwrap().into());
         a
@@ -226,11 +233,14 @@ fn snapshots_have_the_documented_layout_and_export_to_vtu() {
     use fibersph::output::snapshot::Snapshot;
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
+    let s = whole_run_mass_scaling("squeeze-flow");
     let o = fibersph(&[
         "run",
         "squeeze-flow",
         "--set",
         "squeeze.h0_over_h=1.02",
+        "--set",
+        &s,
         "--quiet",
         "--out",
         run.to_str().unwrap(),

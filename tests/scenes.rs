@@ -215,11 +215,13 @@ fn corrupted_scenes_never_panic() {
 /// A particle scene without a bulk modulus or a mass scaling gets both from its own physics
 /// (`scene::defaults`), worked out here by hand for the lubricated squeeze with both lines
 /// removed: the plunger's 1 mm/s (U) across the disk's smallest extent, its 4 mm height (L),
-/// over its 2 s run (h0/h = 2); the stiffest viscosity over every orientation
-/// μ_max = η11/3 = 33.3 Pa·s and the softest μ_min = B = η11η22/(4η11 − η22) = 2.564 Pa·s
-/// (DESIGN §2). K = 1e3 × μ_max U/L (the viscous stress beats ρ|g|H = 0 and ρU² = 1.5e-3 Pa);
-/// S is the smaller of 0.1/Re, Re = ρUL/μ_min, and 0.1 × 2 s over ρL²/μ_min. A scene that
-/// gives them keeps them, and a start-up flow keeps S = 1.
+/// over its 2 s run, which closes the gap to L/2 (h0/h = 2) and spreads the 8 mm radius to
+/// R = 8√2 mm; the stiffest viscosity over every orientation μ_max = η11/3 = 33.3 Pa·s and the
+/// softest μ_min = B = η11η22/(4η11 − η22) = 2.564 Pa·s (DESIGN §2). K = 1e3 × μ_max U/(L/2),
+/// the viscous stress at the end's strain rate (it beats ρ|g|H = 0 and ρu² = 1.2e-2 Pa); S is
+/// the smaller of 0.1/Re, Re = ρuL/μ_min with the homogeneous squeeze's edge speed at the end
+/// u = UR/(2·L/2), and 0.1 × 2 s over ρL²/μ_min. A scene that gives them keeps them, and a
+/// start-up flow keeps S = 1.
 #[test]
 fn bulk_modulus_and_mass_scaling_default_to_the_scene_s_physics_and_given_values_are_kept() {
     let b = fibersph::scene::builtin::find("squeeze-flow").unwrap();
@@ -248,8 +250,9 @@ fn bulk_modulus_and_mass_scaling_default_to_the_scene_s_physics_and_given_values
     assert_eq!(setup.end, 2.0);
     let (u, l, rho, end): (f64, f64, f64, f64) = (0.001, 0.004, 1500.0, 2.0);
     let (mu_max, mu_min): (f64, f64) = (100.0 / 3.0, 100.0 * 10.0 / (400.0 - 10.0));
-    let k = 1e3 * mu_max * u / l;
-    let re = rho * u * l / mu_min;
+    let k = 1e3 * mu_max * u / (0.5 * l);
+    let edge = u * 0.008 * 2f64.sqrt() / (2.0 * 0.5 * l);
+    let re = rho * edge * l / mu_min;
     let sc = (0.1 / re).min(0.1 * end / (rho * l * l / mu_min));
     let close = |a: f64, b: f64| (a / b - 1.0).abs() < 1e-12;
     assert!(
@@ -372,4 +375,59 @@ fn the_derived_bulk_modulus_holds_the_lubrication_pressure_of_a_squeezed_or_fed_
         d.material.bulk_modulus,
         1e3 * p_gate
     );
+}
+
+/// A plunger in force control squeezes no harder than its force: the lubricated squeeze with
+/// the plunger pressing 3 mN (top speed 5 mm/s) derives K from 2F/A, the largest pressure the
+/// force holds over the disk's footprint A = π(8 mm)² (twice the mean, as Stefan's centre
+/// pressure is), and not from the top speed, whose viscous scale μU/(L/4) = 50 Pa would give
+/// K = 5e4 Pa. The Newtonian disk (η = 10 Pa·s) as in the force-control test of tests/walls.rs.
+#[test]
+fn a_force_controlled_plunger_bounds_the_derived_bulk_modulus_by_its_force() {
+    let b = builtin::find("squeeze-flow").unwrap();
+    let mut t: toml::Table = toml::from_str(b.text).unwrap();
+    t.remove("squeeze");
+    t.remove("reference");
+    t.remove("fibers");
+    let mut mat = toml::Table::new();
+    mat.insert("model".into(), "newtonian".into());
+    mat.insert("viscosity".into(), 10.0.into());
+    mat.insert("density".into(), 1500.0.into());
+    t.insert("material".into(), toml::Value::Table(mat));
+    t["time"]
+        .as_table_mut()
+        .unwrap()
+        .insert("end".into(), 1.0.into());
+    let plunger = t["walls"].as_array_mut().unwrap()[1]
+        .as_table_mut()
+        .unwrap();
+    plunger.remove("velocity");
+    let target = 3e-3;
+    plunger.insert(
+        "force".into(),
+        toml::Value::Table(
+            toml::from_str(&format!(
+                "axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.005"
+            ))
+            .unwrap(),
+        ),
+    );
+    let s = scene::from_str(
+        &toml::to_string(&t).unwrap(),
+        "force",
+        SceneSource::Builtin("force"),
+        &[],
+    )
+    .unwrap();
+    let by_hand = 1e3 * 2.0 * target / (std::f64::consts::PI * 0.008f64.powi(2));
+    assert!(
+        (s.material.bulk_modulus / by_hand - 1.0).abs() < 1e-12,
+        "K = {}, by hand {by_hand}",
+        s.material.bulk_modulus
+    );
+    let scene::SceneSetup::Sph(setup) = &s.setup else {
+        panic!("a particle scene")
+    };
+    let why = setup.numerics.bulk_modulus.derived.as_deref().unwrap();
+    assert!(why.contains("2F/A") && why.contains("plunger"), "{why}");
 }

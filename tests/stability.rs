@@ -4,7 +4,7 @@
 use fibersph::output::snapshot::{list_snapshots, Snapshot};
 
 mod common;
-use common::{fibersph, run_scene, stderr, summary};
+use common::{fibersph, run_scene, stderr, summary, whole_run_mass_scaling};
 
 #[test]
 fn a_fixed_step_above_the_explicit_limit_diverges_and_stops_with_a_named_error() {
@@ -88,11 +88,14 @@ fn the_automatic_step_stays_stable_at_an_anisotropy_of_ten_thousand() {
 #[test]
 fn a_soft_bulk_modulus_is_reported_once_and_fails_when_the_scene_asks() {
     let dir = tempfile::tempdir().unwrap();
+    let s = whole_run_mass_scaling("squeeze-flow");
     let base = [
         "run",
         "squeeze-flow",
         "--set",
         "squeeze.h0_over_h=1.2",
+        "--set",
+        &s,
         "--set",
         "material.bulk_modulus=10",
         "--quiet",
@@ -143,13 +146,16 @@ fn too_much_mass_scaling_is_reported_by_the_inertia_monitor() {
         .as_f64()
         .unwrap();
     assert!(ratio > 1.0, "{ratio}");
-    // The shipped mass scaling of the same scene stays below the limit.
+    // The mass scaling the whole squeeze derives (S = 0.1/Re) stays below the limit.
     let ok = dir.path().join("ok");
+    let s = whole_run_mass_scaling("squeeze-flow");
     let o = fibersph(&[
         "run",
         "squeeze-flow",
         "--set",
         "squeeze.h0_over_h=1.2",
+        "--set",
+        &s,
         "--quiet",
         "--out",
         ok.to_str().unwrap(),
@@ -157,6 +163,11 @@ fn too_much_mass_scaling_is_reported_by_the_inertia_monitor() {
     assert!(!stderr(&o).contains("kinetic_to_viscous"), "{}", stderr(&o));
 }
 
+/// A plunger closing at 3 m/s: with a soft K and a large S (2.5e4 Pa and 10, the lubricated
+/// squeeze's values at 1 mm/s) the acoustic step lets the plunger pass the particles' contact
+/// layer within a step, and the run reports the leak (and stops with `limits.action =
+/// "error"`). The guard is the derived K, which follows the plunger's speed (3.25e7 Pa here):
+/// its acoustic step holds the contact, no particle leaks.
 #[test]
 fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
@@ -176,7 +187,13 @@ fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
         a.extend_from_slice(extra);
         a.into_iter().map(String::from).collect::<Vec<_>>()
     };
-    let a = args(&[]);
+    let soft = [
+        "--set",
+        "material.bulk_modulus=2.5e4",
+        "--set",
+        "time.mass_scaling=10",
+    ];
+    let a = args(&soft);
     let o = fibersph(&a.iter().map(String::as_str).collect::<Vec<_>>());
     let e = stderr(&o);
     assert!(o.status.success(), "{e}");
@@ -185,9 +202,14 @@ fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
         "{e}"
     );
     assert!(summary(&run)["leaks"].as_u64().unwrap() > 0);
-    let a = args(&["--set", "limits.action=\"error\""]);
+    let a = args(&[&soft[..], &["--set", "limits.action=\"error\""]].concat());
     let o = fibersph(&a.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    // On the derived K and S.
+    let a = args(&[]);
+    let o = fibersph(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(summary(&run)["leaks"].as_u64().unwrap(), 0);
 }
 
 #[test]
@@ -237,13 +259,18 @@ fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
 /// Wendland kernel's positive spectrum does not prevent them; hourglass control 1.0 keeps both
 /// kernels apart (0.63 and 0.66 dx, no close pairs). The run warns when more than
 /// `limits.close_pairs` (0.15) of the particles have a neighbour closer than dx/2 and the closest
-/// pair is below 0.1 dx; no shipped scene meets both.
+/// pair is below 0.1 dx; no shipped scene meets both. All at the scene's earlier K = 2.5e4 Pa
+/// and S = 10, where this was measured: on the Newtonian variant's derived K = 5e3 and S = 55
+/// (576 steps) the cubic spline still pairs (closest 0.023 dx) but 13% of the particles have
+/// a close neighbour, under the warning's 15%.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apart() {
     let base = [
         "material.model=\"newtonian\"",
         "material.viscosity=10",
+        "material.bulk_modulus=2.5e4",
+        "time.mass_scaling=10",
         "squeeze.h0_over_h=1.5",
         "sph.h_factor=2.0",
     ];

@@ -59,6 +59,7 @@ fn shipped_studies_run_their_quick_versions() {
             &[
                 "squeeze.h0_over_h=1.5",
                 "time.max_steps=500000",
+                "material.bulk_modulus=2.5e4",
                 "material.eta11=100.0",
                 "time.mass_scaling=1000.0",
                 dx,

@@ -514,12 +514,13 @@ fn couette_start_up_follows_the_series_solution() {
 /// Without hourglass control the corrected gradient cannot see the odd–even (zero-energy)
 /// velocity modes: in the Newtonian lubricated squeeze, particles then collapse onto each other
 /// (measured: closest pair 7e-4 dx) and the press force drifts to −15%. With the default
-/// control the closest pair stays at 0.43 dx and the force within 5% (+3.6%).
+/// control the closest pair stays at 0.43 dx and the force within 5% (+3.6%). Both at the
+/// scene's earlier K = 2.5e4 Pa and S = 10 ([`NEWTONIAN_SQUEEZE`]).
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn without_hourglass_control_particles_collapse_in_the_squeeze() {
-    let newtonian = ["material.model=newtonian", "material.viscosity=10"];
-    let off = squeeze(&[newtonian[0], newtonian[1], "sph.hourglass=0"]);
+    let newtonian = NEWTONIAN_SQUEEZE;
+    let off = squeeze(&[&newtonian[..], &["sph.hourglass=0"]].concat());
     let on = squeeze(&newtonian);
     assert!(
         metric(&off, "min_pair_distance_over_dx") < 0.05,
@@ -616,11 +617,12 @@ fn squeeze(sets: &[&str]) -> RunOutcome {
 }
 
 /// Lubricated squeeze to h0/h = 2 with planar fibers within ±30°: D1/D2 within 3% of the
-/// exact homogeneous solution for η11/η12 = 10 and 100 (measured +0.63% and +2.1% with the
-/// mode-scaled hourglass control; +0.7% and +1.7% with the earlier λ_max-scaled one), and the
-/// press force within 10% of the exact homogeneous plate stress (τ11 − τ33)|ḣ|/h over the area
-/// V/h (measured +5.8% and +3.8%; earlier +6.3% for both; the Newtonian squeeze below is +3.6%
-/// at the same 4 particles across, with transients of up to +14% as the layers are compressed).
+/// exact homogeneous solution for η11/η12 = 10 (the scene's derived K = 1.67e4 Pa and
+/// S = 15.1) and 100 (K = 1e5, S = 100 given), and the press force within 10% of the exact
+/// homogeneous plate stress (τ11 − τ33)|ḣ|/h over the area V/h. Measured: D1/D2 +1.14% and
+/// +2.06%, force +7.0% and +3.8% (at the scene's earlier K = 2.5e4, S = 10 for η11/η12 = 10:
+/// +0.63% and +5.8%; the Newtonian squeeze below is +3.6% at the same 4 particles across, with
+/// transients of up to +14% as the layers are compressed).
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
@@ -721,8 +723,21 @@ fn newtonian_press_force_deviation(o: &RunOutcome) -> Vec<f64> {
     press_force_ratio(o).iter().map(|(_, r)| r - 1.0).collect()
 }
 
+/// The Newtonian lubricated squeeze (η = 10 Pa·s) with the anisotropic scene's earlier
+/// K = 2.5e4 Pa and S = 10, where the tests below were measured. Its derived values (K = 5e3,
+/// 1e3 × μU/(L/2), and S = 59, 0.1/Re) take 1,464 steps instead of about 18,000 and cost the
+/// force: the mean deviation over h0/h = 1.1…2 is +6.1% (this test's limit 5%), and without
+/// hourglass control the closest pair stays at 0.40 dx, so the collapse below does not show
+/// in that run (one run each, measured).
+const NEWTONIAN_SQUEEZE: [&str; 4] = [
+    "material.model=newtonian",
+    "material.viscosity=10",
+    "material.bulk_modulus=2.5e4",
+    "time.mass_scaling=10",
+];
+
 /// A Newtonian disk stays round (D1/D2 = 1 within 1%) and the plates carry 3μ(|ḣ|/h)πR²
-/// (four particles across the gap).
+/// (four particles across the gap; [`NEWTONIAN_SQUEEZE`]).
 /// - From the regular lattice: within 5% at the end and on average over h0/h = 1.1…2 (measured
 ///   +3.6% at the end). Not pointwise: near h0/h ≈ 1.2, as the four layers are compressed to
 ///   0.83 dx, they rearrange together and the force spikes to +14%.
@@ -733,7 +748,7 @@ fn newtonian_press_force_deviation(o: &RunOutcome) -> Vec<f64> {
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
-    let newtonian = ["material.model=newtonian", "material.viscosity=10"];
+    let newtonian = NEWTONIAN_SQUEEZE;
     let o = squeeze(&newtonian);
     assert!((metric(&o, "d1_over_d2") - 1.0).abs() < 0.01);
     let dev = newtonian_press_force_deviation(&o);
@@ -746,7 +761,7 @@ fn newtonian_lubricated_squeeze_stays_round_with_the_lubrication_force() {
         metric(&o, "press_force_error")
     );
 
-    let o = squeeze(&[newtonian[0], newtonian[1], "particles.jitter=0.25"]);
+    let o = squeeze(&[&newtonian[..], &["particles.jitter=0.25"]].concat());
     assert!((metric(&o, "d1_over_d2") - 1.0).abs() < 0.01);
     let dev = newtonian_press_force_deviation(&o);
     assert!(dev.len() > 100);

@@ -93,6 +93,21 @@ pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome 
     .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
+/// `time.mass_scaling=S` with the S a particle scene derives for its whole run: a test that
+/// runs only the start of it keeps the whole run's inertia (a shorter run derives a smaller S,
+/// its scaled relaxation time bound by a tenth of the run, and takes more steps).
+pub fn whole_run_mass_scaling(name: &str) -> String {
+    let s = fibersph::scene::load(name, &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let fibersph::scene::SceneSetup::Sph(setup) = &s.setup else {
+        panic!("{name}: a particle scene")
+    };
+    assert!(
+        setup.numerics.mass_scaling.derived.is_some(),
+        "{name} gives its S"
+    );
+    format!("time.mass_scaling={:e}", setup.solver.mass_scaling)
+}
+
 /// The summary.json of a run folder.
 pub fn summary(dir: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json"))

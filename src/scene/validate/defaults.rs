@@ -9,9 +9,13 @@
 //!   is a repeat, not a size: across a fully periodic box, its longest period), or a disk
 //!   cavity's gap where it is smaller.
 //! - Stress σ*: the largest of the viscous stress μ_max U/L (μ_max = λ_max/2, the stiffest
-//!   mode of the law over every orientation, DESIGN §2), the lubrication pressure of a film
+//!   mode of the law over every orientation, DESIGN §2; where a wall squeezes the fill, L is
+//!   the thickness it leaves at the run's end, [`Squeeze`]), the lubrication pressure of a film
 //!   the walls feed or squeeze ([`film`]), the hydrostatic ρ|g|H (H the fill's extent along g)
-//!   and the dynamic ρu² (u the flow speed: U, or the film's speed where faster).
+//!   and the dynamic ρu² (u the flow speed: U, or the speed at which a squeezed or fed film
+//!   leaves where faster). A force-controlled wall that squeezes caps the viscous and the
+//!   lubrication terms at 2F/A, the most its target force F holds over the fill's footprint A
+//!   ([`Squeeze::force_bound`]): its top speed is only a limit, its force sets the stress.
 //!
 //! K = σ*/ε_V with ε_V = [`VOLUME_ERROR_TARGET`]: the penalty law's compression P/K stays at
 //! ε_V of the stress scale (the seed's rule of thumb, K about ten times the stress, would allow
@@ -73,8 +77,13 @@ pub struct Scales {
     pub stress: (f64, &'static str),
     /// The fastest flow speed the scene's scales show, m/s: U, or the film's speed where faster.
     pub flow_speed: f64,
+    /// The strain rate of the viscous stress scale, 1/s: U/L, or a squeeze's closing speed
+    /// over the thickness it leaves at the run's end where larger.
+    pub strain_rate: f64,
     /// The lubrication film the walls feed or squeeze, if any.
     pub film: Option<Film>,
+    /// The squeeze of the fill by a wall, if any.
+    pub squeeze: Option<Squeeze>,
 }
 
 /// A thin film of the fill that the walls feed or squeeze, and the pressure it builds: the
@@ -113,62 +122,55 @@ fn along(w: &Wall, axis: DVec3, end: f64) -> (f64, f64) {
     }
 }
 
-/// The lubrication film of a scene, estimated from its walls and fill with the stiffest
-/// viscosity `mu_max` (Pa·s), so that the pressure is an upper bound over orientations.
-///
-/// - A disk cavity fed by a moving wall: the Hele-Shaw gate pressure 6μQ/(πb³)·ln(R/r_g) with
-///   the front at the cavity's radius R (DESIGN §4; [`hele_shaw_gate_pressure`]), Q = U·πr_g²
-///   the rate a wall moving at U pushes through the gate, and the film's speed Q/(2πr_g b) at
-///   the gate.
-/// - A fill squeezed along its thinnest open axis (thickness L) by a wall whose face across
-///   that axis moves into the fluid, with a stick
-///   or Coulomb wall for it to shear against: Stefan's centre pressure 3μUℓ²/L³ (Stefan 1874;
-///   DESIGN §4; [`stefan_centre_pressure`]) at the end of the run, where the wall's travel d
-///   has thinned the film to L − d (at least L/4) and spread it, conserving volume radially,
-///   to ℓ√(L/(L − d)). ℓ is the film's flow length to its free edge: the largest half-extent
-///   of the fill across the thin axis, or, where a symmetry plane halves the part, the fill's
-///   reach from that plane.
-///   A slip face normal to the thin axis (a slip plate, a mid-plane) makes the film one half
-///   of a symmetric film twice as thick closing twice as fast: a quarter of the pressure. The
-///   film's speed at its edge is Uℓ/(2L) (volume conservation, radial).
-pub fn film(setup: &SphSetup, mu_max: f64) -> Option<Film> {
+/// A fill squeezed along its thinnest open axis by a wall whose face across that axis moves
+/// into the fluid, over the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Squeeze {
+    /// The pressing wall's name.
+    pub wall: String,
+    /// The thin axis, 0..3.
+    pub axis: usize,
+    /// The wall's closing speed along the axis, m/s.
+    pub speed: f64,
+    /// The fill's thickness along the axis at the start, m.
+    pub initial_thickness: f64,
+    /// Its thickness at the run's end, L − d (at least a quarter of L), m.
+    pub thickness: f64,
+    /// The flow length to the free edge at the start, m: the largest half-extent of the fill
+    /// across the axis, or, where a symmetry plane halves the part, its reach from that plane.
+    pub initial_reach: f64,
+    /// The flow length at the run's end, spread conserving volume radially, ℓ√(L/(L − d)), m.
+    pub reach: f64,
+    /// For a force-controlled wall, the largest pressure its target force F can hold over the
+    /// fill's footprint A = V/L at the start, 2F/A (Stefan's centre pressure is twice its mean
+    /// over the plate; the footprint only grows), Pa.
+    pub force_bound: Option<f64>,
+}
+
+impl Squeeze {
+    /// The speed at which the fill leaves through its free edge at the run's end, Uℓ/(2L)
+    /// (volume conservation, radial), m/s: the mean speed of a stick film, the edge speed of
+    /// the homogeneous slip squeeze (DESIGN §4).
+    pub fn edge_speed(&self) -> f64 {
+        self.speed * self.reach / (2.0 * self.thickness)
+    }
+}
+
+/// The squeeze of a scene ([`Squeeze`]); none for a disk cavity, which a wall feeds rather than
+/// squeezes (its film is [`film`]'s Hele-Shaw one).
+pub fn squeeze(setup: &SphSetup) -> Option<Squeeze> {
     let walls = &setup.walls;
+    if walls.iter().any(|w| w.disk_cavity().is_some()) {
+        return None;
+    }
     let (lo, hi) = setup.fill.bounds();
     let ext = hi - lo;
     let centre = 0.5 * (lo + hi);
-    for w in walls {
-        let Some((radius, gap, gate, _)) = w.disk_cavity() else {
-            continue;
-        };
-        let Some(feed) = walls
-            .iter()
-            .max_by(|a, b| a.motion.max_speed().total_cmp(&b.motion.max_speed()))
-            .filter(|f| f.motion.max_speed() > 0.0)
-        else {
-            return None;
-        };
-        let u = feed.motion.max_speed();
-        let q = u * PI * gate * gate;
-        return Some(Film {
-            pressure: hele_shaw_gate_pressure(mu_max, q, gap, gate, radius),
-            speed: q / (2.0 * PI * gate * gap),
-            what: format!(
-                "the Hele-Shaw gate pressure 6 mu_max Q ln(R/r_g)/(pi b^3) of wall {} filled to R = {radius:.4e} m, b = {gap:.4e} m, r_g = {gate:.4e} m, Q = {q:.4e} m^3/s from wall {} at {u:.4e} m/s",
-                w.name, feed.name
-            ),
-        });
-    }
-    if !walls
-        .iter()
-        .any(|w| matches!(w.contact, ContactLaw::Stick | ContactLaw::Coulomb))
-    {
-        return None;
-    }
     let open: Vec<usize> = (0..3).filter(|&a| !setup.domain.periodic[a]).collect();
     let &thin = open.iter().min_by(|&&a, &&b| ext[a].total_cmp(&ext[b]))?;
     let axis = DVec3::AXES[thin];
     let normal_along = |w: &Wall, e: DVec3| w.probe(centre, 0.0).normal.dot(e).abs() > 0.99;
-    // A wall squeezes the film if its face across the thin axis moves into the fluid: a wall
+    // A wall squeezes the fill if its face across the thin axis moves into the fluid: a wall
     // that retracts, or slides along its own face, does not.
     let presses = |w: &Wall| {
         let n = w.probe(centre, 0.0).normal;
@@ -207,18 +209,86 @@ pub fn film(setup: &SphSetup, mu_max: f64) -> Option<Film> {
     }
     let l0 = ext[thin];
     let l = (l0 - travel).max(0.25 * l0);
-    let reach = flow_length * (l0 / l).sqrt();
-    let slip_face = walls
+    let force_bound = match &presser.motion {
+        Motion::Force { target, .. } => Some(2.0 * target.abs() * l0 / setup.fill.volume()),
+        _ => None,
+    };
+    Some(Squeeze {
+        wall: presser.name.clone(),
+        axis: thin,
+        speed: u,
+        initial_thickness: l0,
+        thickness: l,
+        initial_reach: flow_length,
+        reach: flow_length * (l0 / l).sqrt(),
+        force_bound,
+    })
+}
+
+/// The lubrication film of a scene, estimated from its walls and fill with the stiffest
+/// viscosity `mu_max` (Pa·s), so that the pressure is an upper bound over orientations.
+///
+/// - A disk cavity fed by a moving wall: the Hele-Shaw gate pressure 6μQ/(πb³)·ln(R/r_g) with
+///   the front at the cavity's radius R (DESIGN §4; [`hele_shaw_gate_pressure`]), Q = U·πr_g²
+///   the rate a wall moving at U pushes through the gate, and the film's speed Q/(2πr_g b) at
+///   the gate.
+/// - A [`squeeze`] with a stick or Coulomb wall for the film to shear against: Stefan's centre
+///   pressure 3μUℓ²/L³ (Stefan 1874; DESIGN §4; [`stefan_centre_pressure`]) at the end of the
+///   run, L and ℓ the squeeze's thickness and flow length there. A slip face normal to the thin
+///   axis (a slip plate, a mid-plane) makes the film one half of a symmetric film twice as
+///   thick closing twice as fast: a quarter of the pressure. The film's speed is the squeeze's
+///   edge speed.
+pub fn film(setup: &SphSetup, mu_max: f64) -> Option<Film> {
+    let walls = &setup.walls;
+    for w in walls {
+        let Some((radius, gap, gate, _)) = w.disk_cavity() else {
+            continue;
+        };
+        let Some(feed) = walls
+            .iter()
+            .max_by(|a, b| a.motion.max_speed().total_cmp(&b.motion.max_speed()))
+            .filter(|f| f.motion.max_speed() > 0.0)
+        else {
+            return None;
+        };
+        let u = feed.motion.max_speed();
+        let q = u * PI * gate * gate;
+        return Some(Film {
+            pressure: hele_shaw_gate_pressure(mu_max, q, gap, gate, radius),
+            speed: q / (2.0 * PI * gate * gap),
+            what: format!(
+                "the Hele-Shaw gate pressure 6 mu_max Q ln(R/r_g)/(pi b^3) of wall {} filled to R = {radius:.4e} m, b = {gap:.4e} m, r_g = {gate:.4e} m, Q = {q:.4e} m^3/s from wall {} at {u:.4e} m/s",
+                w.name, feed.name
+            ),
+        });
+    }
+    if !walls
         .iter()
-        .any(|w| matches!(w.contact, ContactLaw::Slip) && normal_along(w, axis));
+        .any(|w| matches!(w.contact, ContactLaw::Stick | ContactLaw::Coulomb))
+    {
+        return None;
+    }
+    let sq = squeeze(setup)?;
+    let (lo, hi) = setup.fill.bounds();
+    let centre = 0.5 * (lo + hi);
+    let axis = DVec3::AXES[sq.axis];
+    let slip_face = walls.iter().any(|w| {
+        matches!(w.contact, ContactLaw::Slip) && w.probe(centre, 0.0).normal.dot(axis).abs() > 0.99
+    });
     let share = if slip_face { 0.25 } else { 1.0 };
     Some(Film {
-        pressure: share * stefan_centre_pressure(mu_max, u, reach, l),
-        speed: u * reach / (2.0 * l),
+        pressure: share * stefan_centre_pressure(mu_max, sq.speed, sq.reach, sq.thickness),
+        speed: sq.edge_speed(),
         what: format!(
-            "Stefan's centre pressure {}3 mu_max U l^2/L^3 of the film that wall {} squeezes along axis {thin} at U = {u:.4e} m/s, at the run's end: thickness L = {l:.4e} m (from {l0:.4e} m), flow length l = {reach:.4e} m (from {flow_length:.4e} m){}",
+            "Stefan's centre pressure {}3 mu_max U l^2/L^3 of the film that wall {} squeezes along axis {} at U = {:.4e} m/s, at the run's end: thickness L = {:.4e} m (from {:.4e} m), flow length l = {:.4e} m (from {:.4e} m){}",
             if slip_face { "1/4 x " } else { "" },
-            presser.name,
+            sq.wall,
+            sq.axis,
+            sq.speed,
+            sq.thickness,
+            sq.initial_thickness,
+            sq.reach,
+            sq.initial_reach,
             if slip_face { ", a quarter for its slip face" } else { "" }
         ),
     })
@@ -277,10 +347,30 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         ext.dot(g.normalize().abs())
     };
     let film = film(setup, viscosity.0);
-    let flow_speed = film.as_ref().map_or(speed.0, |f| f.speed.max(speed.0));
-    let mut stress = (viscosity.0 * speed.0 / length.0, "viscous");
+    let squeeze = squeeze(setup);
+    let flow_speed = film
+        .as_ref()
+        .map(|f| f.speed)
+        .into_iter()
+        .chain(squeeze.as_ref().map(Squeeze::edge_speed))
+        .fold(speed.0, f64::max);
+    // A squeeze's strain rate grows as it thins the fill: U/L at the run's end.
+    let rate = squeeze
+        .as_ref()
+        .map_or(0.0, |q| q.speed / q.thickness)
+        .max(speed.0 / length.0);
+    // A force-controlled wall holds no more than its force over the footprint: its top speed
+    // bounds the rate, its force the stress.
+    let bound = squeeze
+        .as_ref()
+        .and_then(|q| q.force_bound)
+        .unwrap_or(f64::INFINITY);
+    let mut stress = ((viscosity.0 * rate).min(bound), "viscous");
     for (s, name) in [
-        (film.as_ref().map_or(0.0, |f| f.pressure), "lubrication"),
+        (
+            film.as_ref().map_or(0.0, |f| f.pressure.min(bound)),
+            "lubrication",
+        ),
         (rho * g.length() * height, "hydrostatic"),
         (rho * flow_speed * flow_speed, "dynamic"),
     ] {
@@ -294,7 +384,9 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         viscosity,
         stress,
         flow_speed,
+        strain_rate: rate,
         film,
+        squeeze,
     }
 }
 
@@ -308,8 +400,18 @@ pub fn derive(
 ) -> Numerics {
     let sc = scales(setup, material);
     let describe = || {
-        let film = match (&sc.film, sc.stress.1) {
-            (Some(f), "lubrication") => format!(": {}", f.what),
+        let film = match (&sc.film, &sc.squeeze, sc.stress.1) {
+            (_, Some(q), _) if q.force_bound == Some(sc.stress.0) => format!(
+                ": bound by 2F/A, the largest pressure the target force F of wall {} holds over the fill's footprint A = V/L at the start",
+                q.wall
+            ),
+            (Some(f), _, "lubrication") => format!(": {}", f.what),
+            (_, Some(q), "viscous") if q.speed / q.thickness >= sc.speed.0 / sc.length.0 => {
+                format!(
+                    ": mu_max U/L at the run's end, wall {} closing at U = {:.4e} m/s with L = {:.4e} m left of {:.4e} m",
+                    q.wall, q.speed, q.thickness, q.initial_thickness
+                )
+            }
             _ => String::new(),
         };
         format!(

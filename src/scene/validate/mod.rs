@@ -119,6 +119,16 @@ pub enum Fill {
 }
 
 impl Fill {
+    /// The volume, m³.
+    pub fn volume(&self) -> f64 {
+        match *self {
+            Fill::Box { min, max } => (max - min).element_product(),
+            Fill::Cylinder { radius, height, .. } => {
+                std::f64::consts::PI * radius * radius * height
+            }
+        }
+    }
+
     /// The bounding box (lower and upper corners), m.
     pub fn bounds(&self) -> (DVec3, DVec3) {
         match *self {
