@@ -9,7 +9,7 @@ use fibersph::scene;
 use fibersph::sim::run::{self, RunOptions, RunOutcome};
 
 mod common;
-use common::run_scene;
+use common::{run_scene, whole_run_mass_scaling};
 use fibersph::walls::{self, ContactLaw, Motion, Wall};
 use glam::{DQuat, DVec3};
 
@@ -653,10 +653,12 @@ fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
 
 /// The fast tier's squeeze: the lubricated squeeze with planar fibers within ±30° to
 /// h0/h = 1.25, D1/D2 within the same 3% of the exact homogeneous solution as the full squeeze
-/// to h0/h = 2 (the long tier), and no leaks.
+/// to h0/h = 2 (the long tier), and no leaks. With the mass scaling the whole squeeze derives
+/// (a shorter run derives a smaller one): the start of the long-tier run.
 #[test]
 fn a_short_lubricated_squeeze_follows_the_homogeneous_solution() {
-    let o = squeeze(&["squeeze.h0_over_h=1.25"]);
+    let s = whole_run_mass_scaling("squeeze-flow");
+    let o = squeeze(&["squeeze.h0_over_h=1.25", &s]);
     assert!((metric(&o, "h0_over_h") - 1.25).abs() < 1e-9);
     let (got, exact) = (metric(&o, "d1_over_d2"), metric(&o, "d1_over_d2_exact"));
     assert!(

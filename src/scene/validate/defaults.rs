@@ -359,13 +359,17 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         .as_ref()
         .map_or(0.0, |q| q.speed / q.thickness)
         .max(speed.0 / length.0);
+    let viscous = squeeze
+        .as_ref()
+        .map_or(0.0, |q| viscosity.0 * q.speed / q.thickness)
+        .max(viscosity.0 * speed.0 / length.0);
     // A force-controlled wall holds no more than its force over the footprint: its top speed
     // bounds the rate, its force the stress.
     let bound = squeeze
         .as_ref()
         .and_then(|q| q.force_bound)
         .unwrap_or(f64::INFINITY);
-    let mut stress = ((viscosity.0 * rate).min(bound), "viscous");
+    let mut stress = (viscous.min(bound), "viscous");
     for (s, name) in [
         (
             film.as_ref().map_or(0.0, |f| f.pressure.min(bound)),
