@@ -382,6 +382,7 @@ fn the_derived_bulk_modulus_holds_the_lubrication_pressure_of_a_squeezed_or_fed_
 /// force holds over the disk's footprint A = π(8 mm)² (twice the mean, as Stefan's centre
 /// pressure is), and not from the top speed, whose viscous scale μU/(L/4) = 50 Pa would give
 /// K = 5e4 Pa. The Newtonian disk (η = 10 Pa·s) as in the force-control test of tests/walls.rs.
+/// Where symmetry planes cut the part, the force acts on the modelled part's footprint.
 #[test]
 fn a_force_controlled_plunger_bounds_the_derived_bulk_modulus_by_its_force() {
     let b = builtin::find("squeeze-flow").unwrap();
@@ -430,4 +431,44 @@ fn a_force_controlled_plunger_bounds_the_derived_bulk_modulus_by_its_force() {
     };
     let why = setup.numerics.bulk_modulus.derived.as_deref().unwrap();
     assert!(why.contains("2F/A") && why.contains("plunger"), "{why}");
+
+    // The Stefan squeeze's eighth model (symmetry planes x = 0, y = 0 and the mid-plane) with
+    // its plunger pressing 1 mN on the modelled quarter disk: A = π(8 mm)²/4, so the bound is
+    // 8F/(πR²) = 39.8 Pa, below the film's Stefan pressure at the top speed (1/4 x 3μUℓ²/L³
+    // with U = 0.5 mm/s over the half gap: kPa).
+    let b = builtin::find("stefan-squeeze").unwrap();
+    let mut t: toml::Table = toml::from_str(b.text).unwrap();
+    t.remove("squeeze");
+    t.remove("reference");
+    t["material"].as_table_mut().unwrap().remove("bulk_modulus");
+    let time = t["time"].as_table_mut().unwrap();
+    time.remove("mass_scaling");
+    time.insert("end".into(), 1.0.into());
+    let walls = t["walls"].as_array_mut().unwrap();
+    let plunger = walls[3].as_table_mut().unwrap();
+    assert_eq!(plunger["name"].as_str(), Some("plunger"));
+    plunger.remove("velocity");
+    let target = 1e-3;
+    plunger.insert(
+        "force".into(),
+        toml::Value::Table(
+            toml::from_str(&format!(
+                "axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.0005"
+            ))
+            .unwrap(),
+        ),
+    );
+    let s = scene::from_str(
+        &toml::to_string(&t).unwrap(),
+        "force",
+        SceneSource::Builtin("force"),
+        &[],
+    )
+    .unwrap();
+    let by_hand = 1e3 * 2.0 * target / (0.25 * std::f64::consts::PI * 0.008f64.powi(2));
+    assert!(
+        (s.material.bulk_modulus / by_hand - 1.0).abs() < 1e-12,
+        "K = {}, by hand {by_hand}",
+        s.material.bulk_modulus
+    );
 }

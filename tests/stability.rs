@@ -166,8 +166,8 @@ fn too_much_mass_scaling_is_reported_by_the_inertia_monitor() {
 /// A plunger closing at 3 m/s: with a soft K and a large S (2.5e4 Pa and 10, the lubricated
 /// squeeze's values at 1 mm/s) the acoustic step lets the plunger pass the particles' contact
 /// layer within a step, and the run reports the leak (and stops with `limits.action =
-/// "error"`). The guard is the derived K, which follows the plunger's speed (3.25e7 Pa here):
-/// its acoustic step holds the contact, no particle leaks.
+/// "error"`). The guard is the derived numerics, which follow the plunger's speed: K = 3.25e7 Pa
+/// and S = 1 here, whose acoustic step holds the contact, no particle leaks.
 #[test]
 fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
@@ -260,7 +260,7 @@ fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
 /// kernels apart (0.63 and 0.66 dx, no close pairs). The run warns when more than
 /// `limits.close_pairs` (0.15) of the particles have a neighbour closer than dx/2 and the closest
 /// pair is below 0.1 dx; no shipped scene meets both. All at the scene's earlier K = 2.5e4 Pa
-/// and S = 10, where this was measured: on the Newtonian variant's derived K = 5e3 and S = 55
+/// and S = 10, where this was measured: on the Newtonian variant's derived K = 3.75e3 and S = 55
 /// (576 steps) the cubic spline still pairs (closest 0.023 dx) but 13% of the particles have
 /// a close neighbour, under the warning's 15%.
 #[test]

@@ -654,7 +654,9 @@ fn lubricated_squeeze_shape_matches_the_homogeneous_solution() {
 /// The fast tier's squeeze: the lubricated squeeze with planar fibers within ±30° to
 /// h0/h = 1.25, D1/D2 within the same 3% of the exact homogeneous solution as the full squeeze
 /// to h0/h = 2 (the long tier), and no leaks. With the mass scaling the whole squeeze derives
-/// (a shorter run derives a smaller one): the start of the long-tier run.
+/// (15.1), so that it is the start of the long-tier run and takes about half the steps; on the
+/// 8.6 its own shorter run derives (its scaled relaxation time bound by a tenth of 0.8 s) it
+/// passes as well (measured D1/D2 +0.25%, 8,842 steps; with 15.1, +0.43%).
 #[test]
 fn a_short_lubricated_squeeze_follows_the_homogeneous_solution() {
     let s = whole_run_mass_scaling("squeeze-flow");
@@ -885,7 +887,8 @@ fn a_force_controlled_plunger_moves_as_the_lubrication_law_says() {
         w.force_state.travel, w.force_state.speed
     );
     // The lubrication force is reproduced to about 4% here (the speed check below), so the
-    // travel, its time integral, is off by as much (measured −3.3%).
+    // travel, its time integral, is off by as much (measured −3.2% on the derived K and S; −3.3% at
+    // the scene's earlier K = 2.5e4, S = 10).
     assert!(
         (w.force_state.travel / travel_exact - 1.0).abs() < 0.08,
         "travel {} vs the lubrication law's {travel_exact}",

@@ -75,11 +75,9 @@ pub struct Scales {
     pub viscosity: (f64, f64),
     /// Pa, and which term sets it.
     pub stress: (f64, &'static str),
-    /// The fastest flow speed the scene's scales show, m/s: U, or the film's speed where faster.
+    /// The fastest flow speed the scene's scales show, m/s: U, or the edge speed of a fed film
+    /// or a squeeze where faster.
     pub flow_speed: f64,
-    /// The strain rate of the viscous stress scale, 1/s: U/L, or a squeeze's closing speed
-    /// over the thickness it leaves at the run's end where larger.
-    pub strain_rate: f64,
     /// The lubrication film the walls feed or squeeze, if any.
     pub film: Option<Film>,
     /// The squeeze of the fill by a wall, if any.
@@ -142,8 +140,9 @@ pub struct Squeeze {
     /// The flow length at the run's end, spread conserving volume radially, ℓ√(L/(L − d)), m.
     pub reach: f64,
     /// For a force-controlled wall, the largest pressure its target force F can hold over the
-    /// fill's footprint A = V/L at the start, 2F/A (Stefan's centre pressure is twice its mean
-    /// over the plate; the footprint only grows), Pa.
+    /// fill's modelled footprint A at the start (V/L, less what symmetry planes cut away),
+    /// 2F/A (Stefan's centre pressure is twice its mean over the plate; the footprint only
+    /// grows), Pa.
     pub force_bound: Option<f64>,
 }
 
@@ -209,8 +208,33 @@ pub fn squeeze(setup: &SphSetup) -> Option<Squeeze> {
     }
     let l0 = ext[thin];
     let l = (l0 - travel).max(0.25 * l0);
+    // The modelled footprint: the fill's volume over its thickness, less what the symmetry
+    // planes across the other axes cut away (the target force acts on the modelled part).
+    let kept: f64 = open
+        .iter()
+        .filter(|&&b| b != thin)
+        .map(|&b| {
+            let e = DVec3::AXES[b];
+            walls
+                .iter()
+                .filter(|w| w.symmetry && normal_along(w, e))
+                .map(|w| {
+                    let p = w.probe(centre, 0.0);
+                    let c = p.point.dot(e);
+                    let side = if p.normal.dot(e) > 0.0 {
+                        hi[b] - c
+                    } else {
+                        c - lo[b]
+                    };
+                    (side / ext[b]).clamp(0.0, 1.0)
+                })
+                .fold(1.0, f64::min)
+        })
+        .product();
     let force_bound = match &presser.motion {
-        Motion::Force { target, .. } => Some(2.0 * target.abs() * l0 / setup.fill.volume()),
+        Motion::Force { target, .. } => {
+            Some(2.0 * target.abs() * l0 / (kept * setup.fill.volume()))
+        }
         _ => None,
     };
     Some(Squeeze {
@@ -355,21 +379,24 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         .chain(squeeze.as_ref().map(Squeeze::edge_speed))
         .fold(speed.0, f64::max);
     // A squeeze's strain rate grows as it thins the fill: U/L at the run's end.
-    let rate = squeeze
-        .as_ref()
-        .map_or(0.0, |q| q.speed / q.thickness)
-        .max(speed.0 / length.0);
-    let viscous = squeeze
-        .as_ref()
-        .map_or(0.0, |q| viscosity.0 * q.speed / q.thickness)
-        .max(viscosity.0 * speed.0 / length.0);
     // A force-controlled wall holds no more than its force over the footprint: its top speed
-    // bounds the rate, its force the stress.
+    // bounds the rate, its force the stress. The bound caps the terms of that wall alone.
     let bound = squeeze
         .as_ref()
         .and_then(|q| q.force_bound)
         .unwrap_or(f64::INFINITY);
-    let mut stress = (viscous.min(bound), "viscous");
+    let pressed_by_fastest = squeeze
+        .as_ref()
+        .is_some_and(|q| speed.1 == format!("wall {}", q.wall));
+    let viscous = squeeze
+        .as_ref()
+        .map_or(0.0, |q| (viscosity.0 * q.speed / q.thickness).min(bound))
+        .max(if pressed_by_fastest {
+            (viscosity.0 * speed.0 / length.0).min(bound)
+        } else {
+            viscosity.0 * speed.0 / length.0
+        });
+    let mut stress = (viscous, "viscous");
     for (s, name) in [
         (
             film.as_ref().map_or(0.0, |f| f.pressure.min(bound)),
@@ -388,7 +415,6 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         viscosity,
         stress,
         flow_speed,
-        strain_rate: rate,
         film,
         squeeze,
     }
@@ -406,7 +432,7 @@ pub fn derive(
     let describe = || {
         let film = match (&sc.film, &sc.squeeze, sc.stress.1) {
             (_, Some(q), _) if q.force_bound == Some(sc.stress.0) => format!(
-                ": bound by 2F/A, the largest pressure the target force F of wall {} holds over the fill's footprint A = V/L at the start",
+                ": bound by 2F/A, the largest pressure the target force F of wall {} holds over the fill's modelled footprint A at the start",
                 q.wall
             ),
             (Some(f), _, "lubrication") => format!(": {}", f.what),
