@@ -2,6 +2,8 @@
 //! `tests/scenes/bad/` fails with the exact message written in its first line
 //! (`# error: MESSAGE`). Built-in scenes all load. Random corruption never panics.
 
+mod common;
+
 use fibersph::scene::{self, builtin, SceneSource};
 use fibersph::{element, Error};
 use std::path::{Path, PathBuf};
@@ -395,31 +397,8 @@ fn a_force_controlled_plunger_bounds_the_derived_bulk_modulus_by_its_force() {
     mat.insert("viscosity".into(), 10.0.into());
     mat.insert("density".into(), 1500.0.into());
     t.insert("material".into(), toml::Value::Table(mat));
-    t["time"]
-        .as_table_mut()
-        .unwrap()
-        .insert("end".into(), 1.0.into());
-    let plunger = t["walls"].as_array_mut().unwrap()[1]
-        .as_table_mut()
-        .unwrap();
-    plunger.remove("velocity");
     let target = 3e-3;
-    plunger.insert(
-        "force".into(),
-        toml::Value::Table(
-            toml::from_str(&format!(
-                "axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.005"
-            ))
-            .unwrap(),
-        ),
-    );
-    let s = scene::from_str(
-        &toml::to_string(&t).unwrap(),
-        "force",
-        SceneSource::Builtin("force"),
-        &[],
-    )
-    .unwrap();
+    let s = common::in_force_control(t, 1, target, 0.005, 1.0);
     let by_hand = 1e3 * 2.0 * target / (std::f64::consts::PI * 0.008f64.powi(2));
     assert!(
         (s.material.bulk_modulus / by_hand - 1.0).abs() < 1e-12,
@@ -441,30 +420,10 @@ fn a_force_controlled_plunger_bounds_the_derived_bulk_modulus_by_its_force() {
     t.remove("squeeze");
     t.remove("reference");
     t["material"].as_table_mut().unwrap().remove("bulk_modulus");
-    let time = t["time"].as_table_mut().unwrap();
-    time.remove("mass_scaling");
-    time.insert("end".into(), 1.0.into());
-    let walls = t["walls"].as_array_mut().unwrap();
-    let plunger = walls[3].as_table_mut().unwrap();
-    assert_eq!(plunger["name"].as_str(), Some("plunger"));
-    plunger.remove("velocity");
+    t["time"].as_table_mut().unwrap().remove("mass_scaling");
+    assert_eq!(t["walls"][3]["name"].as_str(), Some("plunger"));
     let target = 1e-3;
-    plunger.insert(
-        "force".into(),
-        toml::Value::Table(
-            toml::from_str(&format!(
-                "axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.0005"
-            ))
-            .unwrap(),
-        ),
-    );
-    let s = scene::from_str(
-        &toml::to_string(&t).unwrap(),
-        "force",
-        SceneSource::Builtin("force"),
-        &[],
-    )
-    .unwrap();
+    let s = common::in_force_control(t, 3, target, 0.0005, 1.0);
     let by_hand = 1e3 * 2.0 * target / (0.25 * std::f64::consts::PI * 0.008f64.powi(2));
     assert!(
         (s.material.bulk_modulus / by_hand - 1.0).abs() < 1e-12,

@@ -837,30 +837,8 @@ fn a_force_controlled_plunger_moves_as_the_lubrication_law_says() {
         mat.remove(k);
     }
     t.insert("material".into(), toml::Value::Table(mat));
-    t["time"]
-        .as_table_mut()
-        .unwrap()
-        .insert("end".into(), 1.0.into());
-    let walls = t["walls"].as_array_mut().unwrap();
-    let plunger = walls[1].as_table_mut().unwrap();
-    plunger.remove("velocity");
     let target = 3e-3;
-    plunger.insert(
-        "force".into(),
-        toml::Value::Table(
-            toml::from_str(&format!(
-                "axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = 0.005"
-            ))
-            .unwrap(),
-        ),
-    );
-    let s = scene::from_str(
-        &toml::to_string(&t).unwrap(),
-        "force",
-        scene::SceneSource::Builtin("force"),
-        &[],
-    )
-    .unwrap();
+    let s = common::in_force_control(t, 1, target, 0.005, 1.0);
     let o = run::run(
         &s,
         &RunOptions {

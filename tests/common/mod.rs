@@ -108,6 +108,42 @@ pub fn whole_run_mass_scaling(name: &str) -> String {
     format!("time.mass_scaling={:e}", setup.solver.mass_scaling)
 }
 
+/// A particle scene's table with wall `index`'s prescribed velocity replaced by force control
+/// pressing along −z (`target` N, top speed `max_speed` m/s) and the run ending at `end` s,
+/// loaded.
+pub fn in_force_control(
+    mut t: toml::Table,
+    index: usize,
+    target: f64,
+    max_speed: f64,
+    end: f64,
+) -> fibersph::scene::Scene {
+    t["time"]
+        .as_table_mut()
+        .unwrap()
+        .insert("end".into(), end.into());
+    let wall = t["walls"].as_array_mut().unwrap()[index]
+        .as_table_mut()
+        .unwrap();
+    wall.remove("velocity");
+    wall.insert(
+        "force".into(),
+        toml::Value::Table(
+            toml::from_str(&format!(
+                "axis = [0.0, 0.0, -1.0]\ntarget = {target}\nmax_speed = {max_speed}"
+            ))
+            .unwrap(),
+        ),
+    );
+    fibersph::scene::from_str(
+        &toml::to_string(&t).unwrap(),
+        "force",
+        fibersph::scene::SceneSource::Builtin("force"),
+        &[],
+    )
+    .unwrap()
+}
+
 /// The summary.json of a run folder.
 pub fn summary(dir: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json"))

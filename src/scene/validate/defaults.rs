@@ -188,18 +188,30 @@ pub fn squeeze(setup: &SphSetup) -> Option<Squeeze> {
     if u <= 0.0 {
         return None;
     }
+    // The symmetry planes across axis b: where each cuts it, m, and the extent of the fill on
+    // its fluid side, m.
+    let cuts = |b: usize| {
+        let e = DVec3::AXES[b];
+        walls
+            .iter()
+            .filter(move |w| w.symmetry && normal_along(w, e))
+            .map(move |w| {
+                let p = w.probe(centre, 0.0);
+                let c = p.point.dot(e);
+                let side = if p.normal.dot(e) > 0.0 {
+                    hi[b] - c
+                } else {
+                    c - lo[b]
+                };
+                (c, side)
+            })
+    };
     let flow_length = open
         .iter()
         .filter(|&&b| b != thin)
         .map(|&b| {
-            let e = DVec3::AXES[b];
-            walls
-                .iter()
-                .filter(|w| w.symmetry && normal_along(w, e))
-                .map(|w| {
-                    let c = w.probe(centre, 0.0).point.dot(e);
-                    (hi[b] - c).max(c - lo[b])
-                })
+            cuts(b)
+                .map(|(c, _)| (hi[b] - c).max(c - lo[b]))
                 .fold(0.5 * ext[b], f64::max)
         })
         .fold(0.0, f64::max);
@@ -214,20 +226,8 @@ pub fn squeeze(setup: &SphSetup) -> Option<Squeeze> {
         .iter()
         .filter(|&&b| b != thin)
         .map(|&b| {
-            let e = DVec3::AXES[b];
-            walls
-                .iter()
-                .filter(|w| w.symmetry && normal_along(w, e))
-                .map(|w| {
-                    let p = w.probe(centre, 0.0);
-                    let c = p.point.dot(e);
-                    let side = if p.normal.dot(e) > 0.0 {
-                        hi[b] - c
-                    } else {
-                        c - lo[b]
-                    };
-                    (side / ext[b]).clamp(0.0, 1.0)
-                })
+            cuts(b)
+                .map(|(_, side)| (side / ext[b]).clamp(0.0, 1.0))
                 .fold(1.0, f64::min)
         })
         .product();
