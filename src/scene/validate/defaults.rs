@@ -256,13 +256,13 @@ pub fn squeeze(setup: &SphSetup) -> Option<Squeeze> {
 ///   the front at the cavity's radius R (DESIGN §4; [`hele_shaw_gate_pressure`]), Q = U·πr_g²
 ///   the rate a wall moving at U pushes through the gate, and the film's speed Q/(2πr_g b) at
 ///   the gate.
-/// - A [`squeeze`] with a stick or Coulomb wall for the film to shear against: Stefan's centre
-///   pressure 3μUℓ²/L³ (Stefan 1874; DESIGN §4; [`stefan_centre_pressure`]) at the end of the
-///   run, L and ℓ the squeeze's thickness and flow length there. A slip face normal to the thin
-///   axis (a slip plate, a mid-plane) makes the film one half of a symmetric film twice as
-///   thick closing twice as fast: a quarter of the pressure. The film's speed is the squeeze's
-///   edge speed.
-pub fn film(setup: &SphSetup, mu_max: f64) -> Option<Film> {
+/// - The scene's squeeze (`squeeze`, found by [`squeeze`]) with a stick or Coulomb wall for the
+///   film to shear against: Stefan's centre pressure 3μUℓ²/L³ (Stefan 1874; DESIGN §4;
+///   [`stefan_centre_pressure`]) at the end of the run, L and ℓ the squeeze's thickness and
+///   flow length there. A slip face normal to the thin axis (a slip plate, a mid-plane) makes
+///   the film one half of a symmetric film twice as thick closing twice as fast: a quarter of
+///   the pressure. The film's speed is the squeeze's edge speed.
+pub fn film(setup: &SphSetup, mu_max: f64, squeeze: Option<&Squeeze>) -> Option<Film> {
     let walls = &setup.walls;
     for w in walls {
         let Some((radius, gap, gate, _)) = w.disk_cavity() else {
@@ -292,7 +292,7 @@ pub fn film(setup: &SphSetup, mu_max: f64) -> Option<Film> {
     {
         return None;
     }
-    let sq = squeeze(setup)?;
+    let sq = squeeze?;
     let (lo, hi) = setup.fill.bounds();
     let centre = 0.5 * (lo + hi);
     let axis = DVec3::AXES[sq.axis];
@@ -345,9 +345,11 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
         }
     }
     let mut speed = (0.0, "nothing moves".to_string());
+    let mut fastest: Option<&Wall> = None;
     for w in &setup.walls {
         let s = w.motion.max_speed();
         if s > speed.0 {
+            fastest = Some(w);
             speed = (s, format!("wall {}", w.name));
         }
     }
@@ -370,31 +372,33 @@ pub fn scales(setup: &SphSetup, material: &Material) -> Scales {
     } else {
         ext.dot(g.normalize().abs())
     };
-    let film = film(setup, viscosity.0);
     let squeeze = squeeze(setup);
+    let film = film(setup, viscosity.0, squeeze.as_ref());
     let flow_speed = film
         .as_ref()
         .map(|f| f.speed)
         .into_iter()
         .chain(squeeze.as_ref().map(Squeeze::edge_speed))
         .fold(speed.0, f64::max);
-    // A squeeze's strain rate grows as it thins the fill: U/L at the run's end.
-    // A force-controlled wall holds no more than its force over the footprint: its top speed
-    // bounds the rate, its force the stress. The bound caps the terms of that wall alone.
+    // A squeeze's strain rate grows as it thins the fill: U/L at the run's end. A
+    // force-controlled wall holds no more than its force over the footprint (its top speed
+    // bounds the rate, its force the stress): the bound caps the terms of that wall alone.
     let bound = squeeze
         .as_ref()
         .and_then(|q| q.force_bound)
         .unwrap_or(f64::INFINITY);
-    let pressed_by_fastest = squeeze
+    let fastest_presses = squeeze
         .as_ref()
-        .is_some_and(|q| speed.1 == format!("wall {}", q.wall));
+        .zip(fastest)
+        .is_some_and(|(q, w)| q.wall == w.name);
+    let by_speed = viscosity.0 * speed.0 / length.0;
     let viscous = squeeze
         .as_ref()
         .map_or(0.0, |q| (viscosity.0 * q.speed / q.thickness).min(bound))
-        .max(if pressed_by_fastest {
-            (viscosity.0 * speed.0 / length.0).min(bound)
+        .max(if fastest_presses {
+            by_speed.min(bound)
         } else {
-            viscosity.0 * speed.0 / length.0
+            by_speed
         });
     let mut stress = (viscous, "viscous");
     for (s, name) in [
