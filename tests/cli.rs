@@ -361,6 +361,10 @@ fn report_draws_the_history_and_the_disk_bottom_views() {
         "material.model=\"newtonian\"",
         "--set",
         "time.end=0.2",
+        // The pictures need a fill to 17%, not its accuracy: the disk study's S = 60 point
+        // takes a quarter of the steps of the scene's S = 15.
+        "--set",
+        "time.mass_scaling=60",
         "--set",
         "output.snapshot_interval=0.02",
         "--quiet",

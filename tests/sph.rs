@@ -5,7 +5,7 @@
 
 use fibersph::scene;
 use fibersph::sim::run::{self, RunOptions};
-use fibersph::sph::kernel::{CubicSpline, Kernel, WendlandC2};
+use fibersph::sph::kernel::{lattice_sum, CubicSpline, Kernel, WendlandC2};
 use fibersph::Error;
 use serde_json::Value;
 
@@ -89,6 +89,31 @@ fn check_kernel<K: Kernel>() {
 fn kernels_are_normalised_positive_and_consistent() {
     check_kernel::<WendlandC2>();
     check_kernel::<CubicSpline>();
+}
+
+/// The volume sum on the initial lattice, χ₀ = Σ_j dx³ W(|x_j|) ([`lattice_sum`]), is the
+/// lattice quadrature of the kernel's normalisation ∫W dV = 1: its error falls as the support
+/// holds more lattice points (Wendland C2: 3.4%, 0.95%, 0.31%, 0.055% at h/dx = 1, 1.3, 1.5,
+/// 2), within 1e-3 of 1 at h = 2 dx for both kernels. A periodic lattice at rest has the volume
+/// sum of its own lattice: the summary's `volume_sum` is 1 to round-off.
+#[test]
+fn the_lattice_volume_sum_is_the_kernel_normalisation_and_a_lattice_at_rest_reads_one() {
+    let err = |hf: f64| (lattice_sum::<WendlandC2>(hf, 1.0) - 1.0).abs();
+    let errs: Vec<f64> = [1.0, 1.3, 1.5, 2.0].iter().map(|&hf| err(hf)).collect();
+    assert!(errs.windows(2).all(|w| w[1] < w[0]), "{errs:?}");
+    assert!(errs[3] < 1e-3, "{errs:?}");
+    assert!((lattice_sum::<CubicSpline>(2.0, 1.0) - 1.0).abs() < 1e-3);
+    // Scale-free: the same sum for any dx at the same h/dx.
+    assert!(
+        (lattice_sum::<WendlandC2>(1.3e-3, 1e-3) - lattice_sum::<WendlandC2>(1.3, 1.0)).abs()
+            < 1e-12
+    );
+    let o = run_scene("at-rest", &["particles.jitter=0".to_string()]);
+    let v = metric(&o, "volume_sum");
+    assert!(
+        (v - 1.0).abs() < 1e-12,
+        "volume sum of a lattice at rest: {v}"
+    );
 }
 
 /// The measured decay equals what the discrete operator predicts on the lattice, η*ĝ(k)²/ρ, to

@@ -1045,6 +1045,59 @@ fn center_gated_disk_isotropic_front_follows_volume_conservation() {
     assert_eq!(metric(&o, "leaks"), 0.0);
 }
 
+/// The volume-consistency shift (`sph.volume_shifting`, [`fibersph::sph::passes::volume`]) on
+/// the whole isotropic disk fill at 4 across. The failure: the radial spreading keeps
+/// rearranging the particles, nothing ties their spacing to the volumes m/ρ they carry, and the
+/// cloud dilates; the interior's volume sum Σ_j V_j W_ij ends 13% below its lattice value
+/// (measured 0.865), so the particles fill 13% more space than their volume. The guard: with
+/// the shift (A_v = 30) the volumes tile the space again (measured 0.974), and the penalty
+/// pressure at the gate, which the dilation had raised, meets Hele-Shaw (measured +7.7% without,
+/// −2.7% with). The bounds are the effect's size, not tolerances: the shift removes at least
+/// three quarters of the deficit (measured 81%; what is left is the dilation the flow makes
+/// faster than the shift, at the rate A_v × |v|/h, takes it back), and the gate pressure stays within the ±10% of its
+/// row-to-row noise at this resolution (see the isotropic front test).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn center_gated_disk_volume_shifting_keeps_the_particle_volumes_tiling_the_fill() {
+    let run = |a: &str| {
+        run_scene(
+            "center-gated-disk",
+            &[
+                "material.model=\"newtonian\"".to_string(),
+                "output.snapshot_interval=0".to_string(),
+                format!("sph.volume_shifting={a}"),
+            ],
+        )
+    };
+    let (off, on) = (run("0"), run("30"));
+    let (s_off, s_on) = (metric(&off, "volume_sum"), metric(&on, "volume_sum"));
+    let (p_off, p_on) = (
+        metric(&off, "gate_pressure_error_63"),
+        metric(&on, "gate_pressure_error_63"),
+    );
+    eprintln!(
+        "disk, 4 across: volume sum {s_off:.4} → {s_on:.4}, gate pressure {p_off:+.4} → {p_on:+.4}, front {:+.4} → {:+.4}",
+        metric(&off, "front_radius_error_63"),
+        metric(&on, "front_radius_error_63")
+    );
+    assert!(
+        s_off < 0.9,
+        "the unshifted disk did not dilate: volume sum {s_off}"
+    );
+    assert!(
+        1.0 - s_on < 0.25 * (1.0 - s_off),
+        "volume sum {s_on} with the shift, {s_off} without"
+    );
+    assert!(
+        p_on.abs() < 0.1,
+        "gate pressure error {p_on} with the shift"
+    );
+    for o in [&off, &on] {
+        assert_eq!(metric(o, "leaks"), 0.0);
+        assert_eq!(metric(o, "fragments"), 1.0);
+    }
+}
+
 /// The Stefan force ratio averaged over bins of 0.05 in h0/h from 1.1 (bin k covers
 /// 1.1 + 0.05k ≤ h0/h < 1.1 + 0.05(k + 1)); bins with fewer than 5 history rows are left out.
 fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {

@@ -44,6 +44,9 @@ pub struct Arrangement {
     pub close_pair_fraction: f64,
     /// Pieces the fluid is in.
     pub fragments: usize,
+    /// The interior's mean volume sum χ/χ₀ ([`Solver::volume_sum`]): 1 when the particles'
+    /// volumes tile the space they fill.
+    pub volume_sum: f64,
 }
 
 impl Arrangement {
@@ -54,6 +57,7 @@ impl Arrangement {
             neighbor_count_spread: spread,
             close_pair_fraction: close,
             fragments: solver.fragments(),
+            volume_sum: solver.volume_sum(),
         }
     }
 }

@@ -49,6 +49,11 @@ pub struct SolverConfig {
     /// a rigid motion) or, as in Lind et al. 2012's D = A h |v| Δt, the speed over h (the speed
     /// relative to the frame, the mold's in a filling).
     pub shifting_rate: ShiftingRate,
+    /// Volume-consistency shifting coefficient A_v (0 = off), dimensionless: particles also move
+    /// by δr = −A_v h² × rate × Δt × Σ_j V_j (e_i + e_j) ∇W_ij with e = χ/χ₀ − 1 the error of the
+    /// volume sum χ = Σ_j V_j W_ij (faded out at free surfaces), so that the volumes m/ρ they carry
+    /// tile the space they fill ([`crate::sph::passes::volume`]); the rate as for shifting.
+    pub volume_shifting: f64,
     /// Body force per unit mass, m/s².
     pub gravity: DVec3,
     /// Mass scaling S ≥ 1 (inertia × S), dimensionless.

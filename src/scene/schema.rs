@@ -305,6 +305,9 @@ pub struct SphFile {
     /// What sets the shifting rate: "strain" (|D|, default) or "speed" (|v|/h).
     #[serde(default)]
     pub shifting_rate: Option<crate::config::ShiftingRate>,
+    /// Volume-consistency shifting coefficient A_v (default 0 = off).
+    #[serde(default)]
+    pub volume_shifting: Option<f64>,
     /// Body force per unit mass, m/s² (default [0, 0, 0]).
     #[serde(default)]
     pub gravity: Option<Vec<f64>>,

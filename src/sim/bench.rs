@@ -138,6 +138,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         hourglass: crate::scene::DEFAULT_HOURGLASS,
         shifting: 0.0,
         shifting_rate: ShiftingRate::Strain,
+        volume_shifting: 0.0,
         gravity: DVec3::ZERO,
         mass_scaling: 1.0,
         safety: 1.0,

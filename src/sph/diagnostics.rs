@@ -1,12 +1,19 @@
 //! What a run reports of the solver's state: energies, momentum, volume error, wall forces, the
 //! particle arrangement (pairing, clumping, pieces) and the first unphysical particle.
 
+use super::boundary::GhostSource;
+use super::kernel::{lattice_sum, with_kernel, Kernel};
+use super::pairs::{for_each_pair, Fluid, NeighborSource};
 use super::passes::shifting::complete;
 use super::reduce::{det_sum, det_sum_vec};
 use super::solver::Solver;
 use crate::material::Sym3;
 use glam::DVec3;
 use rayon::prelude::*;
+
+/// h|∇C| below which [`Solver::volume_sum`] counts a particle as interior (a free-surface
+/// particle has 0.3–0.7; 90% of the disk's interior particles are below 0.04).
+pub const INTERIOR_GRAD: f64 = 0.05;
 
 impl Solver {
     /// Kinetic energy ½ Σ S m |v|², J (with the scaled inertia that the run integrates).
@@ -143,6 +150,60 @@ impl Solver {
             }
         }
         (0..p.len()).filter(|&i| root(&mut parent, i) == i).count()
+    }
+
+    /// The mean volume sum of the interior, χ/χ₀ with χ = Σ_j V_j W_ij (the particle, its fluid
+    /// neighbours and its wall ghosts) and χ₀ its value on the initial lattice, over the particles
+    /// whose neighbourhood is not truncated (h|∇C| < [`INTERIOR_GRAD`]); 1 when the particles'
+    /// volumes m/ρ tile the space they occupy, below 1 for a cloud that has dilated
+    /// ([`super::passes::volume`]); NaN without interior particles.
+    pub fn volume_sum(&self) -> f64 {
+        with_kernel!(self.config.kernel, K => self.volume_sum_with::<K>())
+    }
+
+    fn volume_sum_with<K: Kernel>(&self) -> f64 {
+        let h = self.config.h;
+        let p = &self.state.particles;
+        let b = &self.boundary;
+        let fluid = Fluid::new(p, &[], &[]);
+        let gsrc = GhostSource::new(&b.ghosts, p);
+        let chi0 = lattice_sum::<K>(h, self.config.dx);
+        let per: Vec<Option<f64>> = (0..p.len())
+            .into_par_iter()
+            .map(|i| {
+                let xi = p.x[i];
+                let mut chi = fluid.vol(i) * K::w(0.0, h);
+                let mut grad_c = DVec3::ZERO;
+                let mut add = |r: DVec3, r2: f64, f: f64, vol: f64| {
+                    chi += vol * K::w(r2.sqrt(), h);
+                    grad_c += r * (f * vol);
+                };
+                for_each_pair::<K, _>(
+                    &fluid,
+                    self.state.lists.of(i),
+                    xi,
+                    &self.domain,
+                    h,
+                    |j, r, r2, f| add(r, r2, f, fluid.vol(j)),
+                );
+                if !b.ghosts.is_empty() {
+                    for_each_pair::<K, _>(
+                        &gsrc,
+                        b.ghost_lists.of(i),
+                        xi,
+                        &self.domain,
+                        h,
+                        |k, r, r2, f| add(r, r2, f, gsrc.vol(k)),
+                    );
+                }
+                (h * grad_c.length() < INTERIOR_GRAD).then_some(chi / chi0)
+            })
+            .collect();
+        let inner: Vec<f64> = per.into_iter().flatten().collect();
+        if inner.is_empty() {
+            return f64::NAN;
+        }
+        inner.iter().sum::<f64>() / inner.len() as f64
     }
 
     /// Mean number of neighbours inside the kernel support (excluding the particle itself).

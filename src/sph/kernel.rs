@@ -112,3 +112,19 @@ impl KernelName {
         with_kernel!(self, K => K::support(h))
     }
 }
+
+/// Σ_j dx³ W(|x_j|, h) over a cubic lattice of spacing `dx` (the point itself included): the
+/// kernel sum of volumes of a particle in the initial lattice, dimensionless.
+pub fn lattice_sum<K: Kernel>(h: f64, dx: f64) -> f64 {
+    let n = (K::support(h) / dx).ceil() as i64;
+    let mut sum = 0.0;
+    for a in -n..=n {
+        for b in -n..=n {
+            for c in -n..=n {
+                let r = ((a * a + b * b + c * c) as f64).sqrt() * dx;
+                sum += K::w(r, h);
+            }
+        }
+    }
+    sum * dx * dx * dx
+}

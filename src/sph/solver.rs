@@ -57,6 +57,8 @@ pub struct Solver {
     pub s: Vec<Sym3>,
     /// Distance each particle moved in the last integration, m.
     step_move: Vec<f64>,
+    /// Σ_j V_j (e_i + e_j) ∇W_ij of the volume-consistency shift, 1/m (empty when it is off).
+    vol_grad: Vec<glam::DVec3>,
     pub stage: StageSeconds,
     /// The smallest reference density, kg/m³ (reference densities never change).
     rho0_min: f64,
@@ -112,6 +114,7 @@ impl Solver {
             grad: GradientScratch::new(n),
             s: vec![Sym3::ZERO; n],
             step_move: vec![0.0; n],
+            vol_grad: Vec::new(),
             stage: StageSeconds::default(),
         };
         s.rebuild(true);
@@ -224,6 +227,7 @@ impl Solver {
             self.stage.walls += t0.elapsed().as_secs_f64();
         }
         self.stage_gradient();
+        self.stage_volume();
         let mut info = self.next_dt();
         info.dt = info.dt.min(dt_cap);
         let dt = info.dt;
@@ -303,6 +307,11 @@ impl Solver {
             h: self.config.h,
             diffusion: 2.0 * self.config.density_diffusion * self.config.h * self.sound_speed(),
             shifting: self.config.shifting > 0.0,
+            volume: self.config.volume_shifting > 0.0,
+            chi0: with_kernel!(self.config.kernel, K => crate::sph::kernel::lattice_sum::<K>(
+                self.config.h,
+                self.config.dx
+            )),
         };
         let st = &mut self.state;
         let b = &self.boundary;
@@ -362,12 +371,36 @@ impl Solver {
         self.stage.forces += t0.elapsed().as_secs_f64();
     }
 
+    /// Stage: the volume-consistency gradient ([`passes::volume`]), when it is on.
+    pub fn stage_volume(&mut self) {
+        if self.config.volume_shifting <= 0.0 {
+            self.vol_grad.clear();
+            return;
+        }
+        let t0 = Instant::now();
+        let st = &self.state;
+        let b = &self.boundary;
+        self.vol_grad.resize(st.particles.len(), glam::DVec3::ZERO);
+        with_kernel!(self.config.kernel, K => passes::volume::volume_gradient::<K>(
+            &st.particles,
+            &self.grad.vol_err,
+            &st.lists,
+            &self.domain,
+            &b.ghosts,
+            &b.ghost_lists,
+            self.config.h,
+            &mut self.vol_grad,
+        ));
+        self.stage.gradient += t0.elapsed().as_secs_f64();
+    }
+
     /// Stage: the integration with step `dt`.
     pub fn stage_integrate(&mut self, dt: f64) {
         let t0 = Instant::now();
         passes::integrate::integrate(
             &mut self.state.particles,
             &self.grad.shift,
+            &self.vol_grad,
             &mut self.step_move,
             &self.domain,
             &self.config,

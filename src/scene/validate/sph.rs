@@ -203,6 +203,14 @@ pub(super) fn sph(
             "0 <= shifting <= 1000 (100 default, 0 = off)",
         ));
     }
+    let volume_shifting = sf.volume_shifting.unwrap_or(0.0);
+    if !(0.0..=1000.0).contains(&volume_shifting) {
+        return Err(Error::range(
+            "sph.volume_shifting",
+            volume_shifting,
+            "0 <= volume_shifting <= 1000 (0 default = off)",
+        ));
+    }
     let gravity = match &sf.gravity {
         Some(gv) => vec3("sph.gravity", gv)?,
         None => DVec3::ZERO,
@@ -516,6 +524,7 @@ pub(super) fn sph(
             hourglass,
             shifting,
             shifting_rate: sf.shifting_rate.unwrap_or(ShiftingRate::Strain),
+            volume_shifting,
             gravity,
             mass_scaling,
             safety,

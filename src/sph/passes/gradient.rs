@@ -2,10 +2,12 @@
 //! G_i = Σ_j V_j (v_j − v_i) ⊗ ∇W_ij and M_i = Σ_j V_j (x_j − x_i) ⊗ ∇W_ij (Bonet & Lok 1999,
 //! first-order consistent: exact for linear velocity fields); B_i = M_i⁻ᵀ corrects kernel
 //! gradients; the optional δ-SPH density diffusion (Molteni & Colagrossi 2009; Antuono et al.
-//! 2010, δ ≈ 0.1); the shifting direction ([`super::shifting`]); and, for the sources of stick
+//! 2010, δ ≈ 0.1); the shifting direction ([`super::shifting`]); the volume error of the
+//! volume-consistency shift ([`super::volume`]); and, for the sources of stick
 //! ghosts, the fluid-only M⁻ᵀ that their stress extension needs ([`crate::sph::boundary`]).
 
 use super::shifting::shift_direction;
+use super::volume::volume_error;
 use crate::sph::boundary::GhostSource;
 use crate::sph::boundary::Ghosts;
 use crate::sph::domain::Domain;
@@ -30,6 +32,9 @@ pub struct GradientScratch {
     pub stick_mt: Vec<DMat3>,
     /// Whether each particle is the source of a stick (or Coulomb) ghost.
     wanted: Vec<bool>,
+    /// The volume error w (χ/χ₀ − 1) of each particle, faded out at free surfaces
+    /// ([`super::volume::volume_error`]); zero with the volume-consistency shift off.
+    pub vol_err: Vec<f64>,
 }
 
 impl GradientScratch {
@@ -41,6 +46,7 @@ impl GradientScratch {
             shift: vec![DVec3::ZERO; n],
             stick_mt: vec![DMat3::ZERO; n],
             wanted: vec![false; n],
+            vol_err: vec![0.0; n],
         }
     }
 }
@@ -54,6 +60,10 @@ pub struct GradientParams {
     pub diffusion: f64,
     /// Whether particle shifting is on.
     pub shifting: bool,
+    /// Whether the volume-consistency shift is on.
+    pub volume: bool,
+    /// χ₀ = Σ V W on the initial lattice, dimensionless ([`crate::sph::kernel::lattice_sum`]).
+    pub chi0: f64,
 }
 
 /// The moments one neighbour adds: G, M and ∇C = Σ V ∇W.
@@ -105,20 +115,32 @@ pub fn gradient<K: Kernel>(
         }
     }
     let wanted = &scratch.wanted;
+    let volume = params.volume;
+    scratch.vol_err.resize(x.len(), 0.0);
     let gsrc = GhostSource::new(ghosts, p);
     l.par_iter_mut()
         .zip(scratch.b.par_iter_mut())
         .zip(scratch.drho.par_iter_mut())
         .zip(scratch.shift.par_iter_mut())
         .zip(scratch.stick_mt.par_iter_mut())
+        .zip(scratch.vol_err.par_iter_mut())
         .enumerate()
-        .for_each(|(i, ((((l, b), dr), sh), mt))| {
+        .for_each(|(i, (((((l, b), dr), sh), mt), ve))| {
             let (xi, vi, ri) = (x[i], v[i], rho[i]);
             let mut mo = Moments::ZERO;
             let mut diff = 0.0;
-            for_each_pair::<K, _>(&fluid, lists.of(i), xi, domain, h, |j, r, _, f| {
+            // χ = Σ_j V_j W_ij, the particle itself included.
+            let mut chi = if volume {
+                fluid.vol(i) * K::w(0.0, h)
+            } else {
+                0.0
+            };
+            for_each_pair::<K, _>(&fluid, lists.of(i), xi, domain, h, |j, r, r2, f| {
                 let vol = fluid.vol(j);
                 mo.add(fluid.v(j) - vi, r, r * f, vol);
+                if volume {
+                    chi += vol * K::w(r2.sqrt(), h);
+                }
                 // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
                 diff -= vol * (rho[j] - ri) * f;
             });
@@ -128,8 +150,11 @@ pub fn gradient<K: Kernel>(
                 DMat3::ZERO
             };
             if !ghosts.is_empty() {
-                for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), xi, domain, h, |k, r, _, f| {
+                for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), xi, domain, h, |k, r, r2, f| {
                     mo.add(gsrc.v(k) - vi, r, r * f, gsrc.vol(k));
+                    if volume {
+                        chi += gsrc.vol(k) * K::w(r2.sqrt(), h);
+                    }
                 });
             }
             let det = mo.mm.determinant();
@@ -141,6 +166,11 @@ pub fn gradient<K: Kernel>(
             *l = mo.g * minv;
             *b = minv.transpose();
             *dr = params.diffusion * diff;
+            *ve = if volume {
+                volume_error(chi, params.chi0, h * mo.grad_c.length())
+            } else {
+                0.0
+            };
             *sh = if params.shifting {
                 shift_direction(mo.mm, mo.grad_c)
             } else {

@@ -10,5 +10,6 @@ pub mod gradient;
 pub mod integrate;
 pub mod material;
 pub mod shifting;
+pub mod volume;
 
 pub use gradient::GradientScratch;

@@ -45,14 +45,22 @@ pub fn complete(mm: &DMat3) -> bool {
 }
 
 /// The shift of one particle in a step `dt` (s), m: its direction `dir` (1/m, from the gradient
-/// pass) times the step's diffusivity A h² × rate × Δt (at most [`SHIFT_MAX_STEP`] h²), the rate
-/// (1/s) from the velocity gradient `l` or the velocity `v` ([`SolverConfig::shifting_rate`]).
+/// pass) times the step's diffusivity A h² × rate × Δt ([`shift_step`] with A = the shifting
+/// coefficient).
 #[inline(always)]
 pub fn shift(dir: DVec3, l: &DMat3, v: DVec3, config: &SolverConfig, dt: f64) -> DVec3 {
+    dir * shift_step(config.shifting, l, v, config, dt)
+}
+
+/// A shift's diffusivity over one step `dt` (s), m²: coef × h² × rate × Δt, at most
+/// [`SHIFT_MAX_STEP`] h², the rate (1/s) from the velocity gradient `l` or the velocity `v`
+/// ([`SolverConfig::shifting_rate`]).
+#[inline(always)]
+pub fn shift_step(coef: f64, l: &DMat3, v: DVec3, config: &SolverConfig, dt: f64) -> f64 {
     let h = config.h;
     let rate = match config.shifting_rate {
         ShiftingRate::Strain => Sym3::sym(l).norm(),
         ShiftingRate::Speed => v.length() / h,
     };
-    dir * ((config.shifting * rate * dt).min(SHIFT_MAX_STEP) * h * h)
+    (coef * rate * dt).min(SHIFT_MAX_STEP) * h * h
 }
