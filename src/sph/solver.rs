@@ -59,6 +59,8 @@ pub struct Solver {
     step_move: Vec<f64>,
     /// Σ_j V_j (e_i + e_j) ∇W_ij of the volume-consistency shift, 1/m (empty when it is off).
     vol_grad: Vec<glam::DVec3>,
+    /// The volume sum χ₀ of the initial lattice ([`super::kernel::lattice_sum`]).
+    chi0: f64,
     pub stage: StageSeconds,
     /// The smallest reference density, kg/m³ (reference densities never change).
     rho0_min: f64,
@@ -101,6 +103,8 @@ impl Solver {
         let n = particles.len();
         let mut particles = particles;
         let boundary = Boundary::new(walls, &mut particles);
+        let chi0 =
+            with_kernel!(config.kernel, K => super::kernel::lattice_sum::<K>(config.h, config.dx));
         let mut s = Solver {
             rho0_min: rho0_min(&particles),
             state: State {
@@ -115,6 +119,7 @@ impl Solver {
             s: vec![Sym3::ZERO; n],
             step_move: vec![0.0; n],
             vol_grad: Vec::new(),
+            chi0,
             stage: StageSeconds::default(),
         };
         s.rebuild(true);
@@ -308,10 +313,7 @@ impl Solver {
             diffusion: 2.0 * self.config.density_diffusion * self.config.h * self.sound_speed(),
             shifting: self.config.shifting > 0.0,
             volume: self.config.volume_shifting > 0.0,
-            chi0: with_kernel!(self.config.kernel, K => crate::sph::kernel::lattice_sum::<K>(
-                self.config.h,
-                self.config.dx
-            )),
+            chi0: self.chi0,
         };
         let st = &mut self.state;
         let b = &self.boundary;
