@@ -268,13 +268,10 @@ pub fn film(setup: &SphSetup, mu_max: f64, squeeze: Option<&Squeeze>) -> Option<
         let Some((radius, gap, gate, _)) = w.disk_cavity() else {
             continue;
         };
-        let Some(feed) = walls
+        let feed = walls
             .iter()
             .max_by(|a, b| a.motion.max_speed().total_cmp(&b.motion.max_speed()))
-            .filter(|f| f.motion.max_speed() > 0.0)
-        else {
-            return None;
-        };
+            .filter(|f| f.motion.max_speed() > 0.0)?;
         let u = feed.motion.max_speed();
         let q = u * PI * gate * gate;
         return Some(Film {
