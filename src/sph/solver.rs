@@ -4,14 +4,16 @@
 //! 1. neighbours: Verlet lists rebuilt when the largest displacement (of particles and walls)
 //!    exceeds skin/2, otherwise the wall ghosts follow their sources ([`super::boundary`]);
 //! 2. gradient pass ([`passes::gradient`]): corrected velocity gradient, kernel correction,
-//!    δ-SPH rate, shifting direction;
+//!    δ-SPH rate, shifting direction, volume error; with the volume-consistency shift on, the
+//!    volume pass ([`passes::volume`]) turns the volume error into its shift direction;
 //! 3. the time step from the acoustic, viscous and force limits ([`super::timestep`]);
 //! 4. material pass ([`passes::material`]): the seed's explicit stress update, affine fibers,
 //!    continuity and the penalty pressure; then the wall ghosts' stresses;
 //! 5. force pass ([`passes::forces`]): momentum from the antisymmetric corrected pair form,
 //!    and the walls' reactions; Coulomb friction relaxes;
-//! 6. integration ([`passes::integrate`]): symplectic Euler and particle shifting; then the
-//!    force-controlled tools move and the contact keeps particles inside the mold.
+//! 6. integration ([`passes::integrate`]): symplectic Euler, particle shifting and the
+//!    volume-consistency shift; then the force-controlled tools move and the contact keeps
+//!    particles inside the mold.
 //!
 //! `advance` is the one place where the sequence of passes is written: an implicit velocity
 //! solve would replace steps 4–6 here with a solve over the same passes' operators, and a
