@@ -12,6 +12,7 @@
 
 pub mod boundary;
 pub mod diagnostics;
+pub mod implicit;
 pub mod kernel;
 pub mod neighbors;
 pub mod pairs;

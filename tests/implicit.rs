@@ -1,0 +1,231 @@
+//! The implicit velocity operator against a dense assembly: symmetry, positive definiteness,
+//! its exact diagonal blocks, the adjoint identity of its divergence, momentum, and the CG solve
+//! against a dense Cholesky solve. A small jittered periodic box, 6³ particles, anisotropic
+//! fibers rotated differently at every particle.
+
+use fibersph::material::Sym3;
+use fibersph::scene;
+use fibersph::sph::implicit::{add_bulk, solve, BlockJacobi, Mandel, Pairs, ViscousOperator};
+use fibersph::sph::kernel::WendlandC2;
+use glam::{DMat3, DQuat, DVec3};
+
+/// A deterministic pseudo-random number in [−1, 1) from an integer (splitmix64).
+fn rnd(seed: u64) -> f64 {
+    let mut z = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+fn rvec(seed: u64) -> DVec3 {
+    DVec3::new(rnd(3 * seed), rnd(3 * seed + 1), rnd(3 * seed + 2))
+}
+
+/// The box's solver after its gradient pass, with each particle's fibers rotated by its own
+/// rotation, and the tangents C_i = η(fibers_i) + K J Δt I⊗I at the step `dt`. η11/η12 = 1e3.
+/// K = 1e5 Pa: K Δt = 100 Pa·s at Δt = 1 ms, below η11. (With the box's derived K = 1.8e8 Pa
+/// the penalty term, 1.8e5 Pa·s, is 18 η11, and block-Jacobi CG does not reach 1e-12 in 1000
+/// iterations: the penalty's conditioning, which the solver's measurements take up.)
+fn setup(dt: f64) -> (fibersph::sph::solver::Solver, Vec<Mandel>) {
+    let s = scene::load(
+        "at-rest",
+        &[
+            "geometry.max=[0.006,0.006,0.006]".into(),
+            "sph.kernel=\"wendland-c2\"".into(),
+            "material.eta11=1.0e4".into(),
+            "material.eta22=50.0".into(),
+            "material.bulk_modulus=1.0e5".into(),
+        ],
+    )
+    .unwrap();
+    let mut solver = fibersph::sim::setup::solver(&s).unwrap();
+    {
+        let p = &mut solver.state.particles;
+        let np = p.np;
+        for i in 0..p.len() {
+            let q = DQuat::from_scaled_axis(rvec(1000 + i as u64) * 3.0);
+            for d in &mut p.fiber_dir[i * np..(i + 1) * np] {
+                *d = (q * *d).normalize();
+            }
+            // A velocity field for the gradient pass's L, which the operator's G must repeat.
+            p.v[i] = rvec(7 + i as u64) * 0.01;
+        }
+    }
+    solver.stage_gradient();
+    let p = &solver.state.particles;
+    let law = solver.material.viscosity;
+    let k = solver.material.bulk_modulus;
+    let c = (0..p.len())
+        .map(|i| {
+            let mut c = law.mandel_stiffness(p.fibers(i));
+            add_bulk(&mut c, k, p.j(i), dt);
+            c
+        })
+        .collect();
+    (solver, c)
+}
+
+/// A applied to every unit vector: the dense 3N × 3N matrix, kg/s.
+fn dense(op: &ViscousOperator<'_, WendlandC2>, n: usize) -> faer::Mat<f64> {
+    let mut a = faer::Mat::<f64>::zeros(3 * n, 3 * n);
+    let mut e = vec![DVec3::ZERO; n];
+    let mut out = vec![DVec3::ZERO; n];
+    for col in 0..3 * n {
+        e.fill(DVec3::ZERO);
+        e[col / 3][col % 3] = 1.0;
+        op.apply_vec(&e, &mut out);
+        for (k, o) in out.iter().enumerate() {
+            for c in 0..3 {
+                a[(3 * k + c, col)] = o[c];
+            }
+        }
+    }
+    a
+}
+
+#[test]
+fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_blocks() {
+    let dt = 1e-3; // s: the viscous terms are ~1e3 times M/Δt, a stiff step
+    let (solver, c) = setup(dt);
+    let p = &solver.state.particles;
+    let n = p.len();
+    let pairs = Pairs::<WendlandC2>::new(
+        p,
+        &solver.grad.b,
+        &solver.state.lists,
+        &solver.domain,
+        solver.config.h,
+    );
+    let op = ViscousOperator::new(&pairs, &c, dt);
+    let a = dense(&op, n);
+    let scale = (0..3 * n).map(|i| a[(i, i)]).fold(0.0, f64::max);
+    let mut asym = 0.0f64;
+    for i in 0..3 * n {
+        for j in 0..i {
+            asym = asym.max((a[(i, j)] - a[(j, i)]).abs());
+        }
+    }
+    let m_min = p.m.iter().copied().fold(f64::INFINITY, f64::min);
+    // Symmetric to round-off: the sums of a pair's two terms differ only in their order.
+    assert!(asym < 1e-12 * scale, "asymmetry {asym:e} of {scale:e}");
+    let sym = faer::Mat::<f64>::from_fn(3 * n, 3 * n, |i, j| 0.5 * (a[(i, j)] + a[(j, i)]));
+    let eig = sym.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+    let (lo, hi) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), x| {
+        (lo.min(*x), hi.max(*x))
+    });
+    eprintln!(
+        "{n} particles: eigenvalues of A {lo:.4e} .. {hi:.4e} kg/s, M/Δt ≥ {:.4e}, asymmetry {asym:.2e} of {scale:.2e}",
+        m_min / dt
+    );
+    // A = M/Δt + GᵀVCG with C ≥ 0: no eigenvalue below the smallest M/Δt (round-off of the
+    // largest eigenvalue allowed), and the viscous part makes the step stiff.
+    assert!(lo >= m_min / dt - 1e-12 * hi, "smallest eigenvalue {lo:e}");
+    assert!(
+        hi > 100.0 * m_min / dt,
+        "largest eigenvalue {hi:e}: not a stiff step"
+    );
+    // The preconditioner's blocks are A's diagonal blocks.
+    let mut d = vec![DMat3::ZERO; n];
+    pairs.diagonal(&c, dt, &mut d);
+    let mut worst = 0.0f64;
+    for (k, b) in d.iter().enumerate() {
+        for r in 0..3 {
+            for s in 0..3 {
+                worst = worst.max((b.col(s)[r] - a[(3 * k + r, 3 * k + s)]).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-12 * scale, "diagonal blocks off by {worst:e}");
+}
+
+#[test]
+fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves_momentum() {
+    let (solver, _) = setup(1e-3);
+    let p = &solver.state.particles;
+    let n = p.len();
+    let pairs = Pairs::<WendlandC2>::new(
+        p,
+        &solver.grad.b,
+        &solver.state.lists,
+        &solver.domain,
+        solver.config.h,
+    );
+    // The operator's G is the gradient pass's corrected velocity gradient.
+    let v = p.v.clone();
+    let mut l = vec![DMat3::ZERO; n];
+    pairs.gradient(&v, &mut l);
+    let largest = |m: &DMat3| m.abs().to_cols_array().iter().copied().fold(0.0, f64::max);
+    let lscale = l.iter().map(largest).fold(0.0, f64::max);
+    for (a, b) in l.iter().zip(&p.l) {
+        assert!(
+            largest(&(*a - *b)) < 1e-12 * lscale,
+            "G v {a} against the gradient pass {b}"
+        );
+    }
+    // Σ_k v_k · f(S)_k = −Σ_i V_i S_i : L_i(v) for any stresses S: f = −Gᵀ V S.
+    let s: Vec<Sym3> = (0..n)
+        .map(|i| {
+            let a = rvec(5000 + 2 * i as u64) * 100.0;
+            let b = rvec(5001 + 2 * i as u64) * 100.0;
+            Sym3::new(a.x, a.y, a.z, b.x, b.y, b.z)
+        })
+        .collect();
+    let mut f = vec![DVec3::ZERO; n];
+    pairs.force(&s, &mut f);
+    let work: f64 = v.iter().zip(&f).map(|(v, f)| v.dot(*f)).sum();
+    let vol: Vec<f64> = (0..n).map(|i| p.m[i] / p.rho[i]).collect();
+    let power: f64 = (0..n).map(|i| vol[i] * s[i].ddot(Sym3::sym(&l[i]))).sum();
+    let mag: f64 = (0..n)
+        .map(|i| (vol[i] * s[i].ddot(Sym3::sym(&l[i]))).abs())
+        .sum();
+    eprintln!("work {work:.6e} against −Σ V S:L = {:.6e}", -power);
+    assert!(
+        (work + power).abs() < 1e-12 * mag,
+        "adjoint identity: {work:e} vs {:e}",
+        -power
+    );
+    // Pairwise antisymmetric: the internal forces sum to zero.
+    let total: DVec3 = f.iter().copied().sum();
+    let fmag: f64 = f.iter().map(|f| f.length()).sum();
+    assert!(total.length() < 1e-13 * fmag, "net internal force {total}");
+}
+
+#[test]
+fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
+    let dt = 1e-3;
+    let (solver, c) = setup(dt);
+    let p = &solver.state.particles;
+    let n = p.len();
+    let pairs = Pairs::<WendlandC2>::new(
+        p,
+        &solver.grad.b,
+        &solver.state.lists,
+        &solver.domain,
+        solver.config.h,
+    );
+    let op = ViscousOperator::new(&pairs, &c, dt);
+    let mut d = vec![DMat3::ZERO; n];
+    pairs.diagonal(&c, dt, &mut d);
+    let pre = BlockJacobi::new(&d);
+    let rhs: Vec<DVec3> = (0..n).map(|i| rvec(90_000 + i as u64) * 1e-5).collect();
+    let mut v = vec![DVec3::ZERO; n];
+    let info = solve(&op, &pre, &rhs, &mut v, 1e-12, 1000).expect("CG converges");
+    let a = dense(&op, n);
+    let b = faer::Mat::<f64>::from_fn(3 * n, 1, |i, _| rhs[i / 3][i % 3]);
+    use faer::linalg::solvers::Solve;
+    let x = a.llt(faer::Side::Lower).expect("dense Cholesky").solve(&b);
+    let (mut err, mut norm) = (0.0f64, 0.0f64);
+    for (k, vk) in v.iter().enumerate() {
+        for c in 0..3 {
+            err = err.max((vk[c] - x[(3 * k + c, 0)]).abs());
+            norm = norm.max(x[(3 * k + c, 0)].abs());
+        }
+    }
+    eprintln!(
+        "CG: {} iterations, residual {:.2e}; against the dense solve {:.2e} of {:.2e}",
+        info.iterations, info.rel_residual, err, norm
+    );
+    // A relative residual of 1e-12 bounds the error by cond(A) × 1e-12 (cond ~ 1e3 here).
+    assert!(err < 1e-8 * norm, "CG solution off by {err:e}");
+}
