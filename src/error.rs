@@ -49,6 +49,15 @@ pub enum Error {
         source: std::io::Error,
     },
 
+    /// An implicit step whose velocity solve did not converge within its budget, after its
+    /// retries with smaller steps.
+    #[error("the implicit solve failed at step {step} (t = {time} s): {message}")]
+    SolveFailed {
+        step: u64,
+        time: f64,
+        message: String,
+    },
+
     /// A run that produced a non-finite or exploding state.
     #[error("run diverged at step {step} (t = {time} s): {message}")]
     Diverged {
@@ -107,6 +116,7 @@ impl Error {
         match self {
             Error::Io { .. }
             | Error::Diverged { .. }
+            | Error::SolveFailed { .. }
             | Error::Plot { .. }
             | Error::Hdf5 { .. }
             | Error::Limit(_) => 1,

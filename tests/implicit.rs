@@ -97,7 +97,7 @@ fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_bloc
         &solver.domain,
         solver.config.h,
     );
-    let op = ViscousOperator::new(&pairs, &c, dt);
+    let op = ViscousOperator::new(&pairs, &c, 1.0 / dt);
     let a = dense(&op, n);
     let scale = (0..3 * n).map(|i| a[(i, i)]).fold(0.0, f64::max);
     let mut asym = 0.0f64;
@@ -127,7 +127,7 @@ fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_bloc
     );
     // The preconditioner's blocks are A's diagonal blocks.
     let mut d = vec![DMat3::ZERO; n];
-    pairs.diagonal(&c, dt, &mut d);
+    pairs.diagonal(&c, 1.0 / dt, &mut d);
     let mut worst = 0.0f64;
     for (k, b) in d.iter().enumerate() {
         for r in 0..3 {
@@ -204,9 +204,9 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
         &solver.domain,
         solver.config.h,
     );
-    let op = ViscousOperator::new(&pairs, &c, dt);
+    let op = ViscousOperator::new(&pairs, &c, 1.0 / dt);
     let mut d = vec![DMat3::ZERO; n];
-    pairs.diagonal(&c, dt, &mut d);
+    pairs.diagonal(&c, 1.0 / dt, &mut d);
     let pre = BlockJacobi::new(&d);
     let rhs: Vec<DVec3> = (0..n).map(|i| rvec(90_000 + i as u64) * 1e-5).collect();
     let mut v = vec![DVec3::ZERO; n];
@@ -228,4 +228,159 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
     );
     // A relative residual of 1e-12 bounds the error by cond(A) × 1e-12 (cond ~ 1e3 here).
     assert!(err < 1e-8 * norm, "CG solution off by {err:e}");
+}
+
+fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome {
+    let s = scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let opts = fibersph::sim::run::RunOptions {
+        out: None,
+        threads: 0,
+        restart: None,
+    };
+    fibersph::sim::run::run(&s, &opts).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn metric(o: &fibersph::sim::run::RunOutcome, key: &str) -> f64 {
+    o.summary["metrics"][key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("metric {key} in {}", o.summary["metrics"]))
+}
+
+/// The η12 shear wave v1 = U sin(k x3) through fibers frozen along x1 (20 particles per
+/// wavelength, η12 = 100 Pa·s, η22 = 50 η12 or 2η11) with the implicit step at steps far above
+/// the explicit viscous limit (∝ ρh²/η11: 1e4 times it at η11/η12 = 1e4). On the perfect
+/// lattice the wave is an eigenmode of the discrete operator, with the rate γ = η12 ĝ(k)²/ρ of
+/// the corrected gradient's lattice symbol ĝ (an independent lattice sum,
+/// `decay_rate_discrete`), and backward Euler multiplies its amplitude by exactly
+/// 1/(1 + γΔt) a step: the measured rate is ln(1 + γΔt)/Δt. What is left is CG's residual
+/// (it stops at 1e-8 of the right-hand side, which the 15 steps carry into the rate) and
+/// round-off: measured 2e-12 (the wave is an eigenvector, solved by CG's first iteration).
+#[test]
+fn the_implicit_step_decays_the_eta12_shear_wave_as_backward_euler_does_at_any_anisotropy() {
+    for ratio in [10.0, 1e3, 1e4] {
+        let eta12 = 100.0;
+        let dx = 0.001;
+        let dt = 2e-5; // s: γΔt ≈ 0.13
+        let sets: Vec<String> = vec![
+            format!("particles.dx={dx:e}"),
+            format!("geometry.max=[{:e},{:e},0.02]", 6.0 * dx, 6.0 * dx),
+            "material.model=anisotropic".into(),
+            format!("material.eta11={:e}", ratio * eta12),
+            format!("material.eta22={:e}", (50.0f64).min(2.0 * ratio) * eta12),
+            format!("material.eta12={eta12:e}"),
+            "fibers.directions=[[1,0,0]]".into(),
+            "fibers.update=frozen".into(),
+            "sph.hourglass=0".into(),
+            "time.integrator=\"implicit\"".into(),
+            format!("time.dt={dt:e}"),
+            "time.end=3e-4".into(),
+        ];
+        let o = run_scene("shear-wave", &sets);
+        let (rate, gamma) = (metric(&o, "decay_rate"), metric(&o, "decay_rate_discrete"));
+        let expected = (1.0 + gamma * dt).ln() / dt;
+        let s = scene::load("shear-wave", &sets).unwrap();
+        let solver = fibersph::sim::setup::solver(&s).unwrap();
+        let explicit = solver.limits().viscous;
+        eprintln!(
+            "η11/η12 = {ratio:e}: rate {rate:.3}/s, backward Euler {expected:.3}/s ({:+.2e}); the step {:.0} times the explicit viscous limit {explicit:.2e} s",
+            rate / expected - 1.0,
+            dt / explicit
+        );
+        assert!(dt > 5.0 * explicit);
+        assert!((rate / expected - 1.0).abs() < 1e-6, "{rate} vs {expected}");
+    }
+}
+
+/// A jittered Taylor–Green box (24 × 24 × 6 particles) with three fibers per particle at
+/// η11/η12 = 1e3 and a fixed step
+/// of 1e-5 s (100 times the explicit viscous limit), with a CG budget of `budget` iterations.
+fn budgeted_run(
+    budget: usize,
+    out: &std::path::Path,
+) -> fibersph::Result<fibersph::sim::run::RunOutcome> {
+    let sets: Vec<String> = [
+        "geometry.max=[0.024,0.024,0.006]",
+        "time.integrator=\"implicit\"",
+        "time.dt=1e-5",
+        "time.end=3e-5",
+        "particles.jitter=0.2",
+        "material.model=\"anisotropic\"",
+        "material.eta11=1e4",
+        "material.eta22=500",
+        "material.eta12=10",
+        "fibers.directions=[[1,0,0],[0,1,0],[0.5,0.5,0.7]]",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("time.cg_max_iterations={budget}")])
+    .collect();
+    let s = scene::load("taylor-green", &sets).unwrap();
+    let opts = fibersph::sim::run::RunOptions {
+        out: Some(out.to_path_buf()),
+        threads: 0,
+        restart: None,
+    };
+    fibersph::sim::run::run(&s, &opts)
+}
+
+/// The solve's guard: a step whose CG solve does not converge within its budget is retried with
+/// a quarter of the step (the inertia term m/Δt then dominates and CG needs fewer iterations),
+/// and a step that fails every retry stops the run with a named error (exit status 1) that
+/// names the residual, the budget and the step, keeping its history and a last snapshot. The
+/// full step needs 32–34 iterations here, a quarter of it 15–16 (measured), so a budget of 20
+/// takes the retry.
+#[test]
+fn an_implicit_solve_over_its_budget_is_retried_with_smaller_steps_then_stops_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let ok = dir.path().join("retried");
+    if let Err(e) = budgeted_run(20, &ok) {
+        panic!("the retried run stopped: {e}");
+    }
+    let mut rd = csv::Reader::from_path(ok.join("history.csv")).unwrap();
+    let h = rd.headers().unwrap().clone();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (dt, it, res, retries) = (
+        col("dt"),
+        col("cg_iterations"),
+        col("cg_residual"),
+        col("cg_retries"),
+    );
+    let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).skip(1).collect();
+    let num = |r: &csv::StringRecord, c: usize| r[c].parse::<f64>().unwrap();
+    assert!(
+        rows.iter().any(|r| num(r, retries) >= 1.0),
+        "no step was retried"
+    );
+    for r in &rows {
+        assert!(num(r, it) <= 20.0 && num(r, res) <= 1e-8, "row {r:?}");
+        // A retried step is the full step over 4^retries (or the end's remainder).
+        assert!(
+            num(r, dt) <= 1e-5 / 4f64.powf(num(r, retries)) * (1.0 + 1e-12),
+            "row {r:?}"
+        );
+    }
+    let failed = dir.path().join("failed");
+    let Err(e) = budgeted_run(1, &failed) else {
+        panic!("one iteration solved the step");
+    };
+    let text = e.to_string();
+    assert!(
+        matches!(e, fibersph::Error::SolveFailed { step: 1, .. }),
+        "{text}"
+    );
+    assert_eq!(e.exit_code(), 1);
+    assert!(
+        text.contains("time.cg_max_iterations = 1") && text.contains("retried 3 times"),
+        "{text}"
+    );
+    // Its history and its last snapshot are kept, and readable.
+    let rows = csv::Reader::from_path(failed.join("history.csv"))
+        .unwrap()
+        .records()
+        .count();
+    assert!(rows >= 1);
+    let (_, last) = fibersph::output::snapshot::list_snapshots(&failed)
+        .pop()
+        .expect("a last snapshot");
+    fibersph::output::snapshot::Snapshot::read(&last).unwrap();
 }

@@ -66,6 +66,34 @@ pub struct SolverConfig {
     /// A fixed step that overrides the automatic one, s.
     pub fixed_dt: Option<f64>,
     pub fiber_update: FiberUpdate,
+    /// The time integration: the seed's explicit (VUMAT-style) step, or the implicit velocity
+    /// solve ([`crate::sph::implicit`]).
+    pub integrator: Integrator,
+}
+
+/// The time integration of the particle solver (`time.integrator`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Integrator {
+    /// Symplectic Euler with the explicit stress update (the default): the seed's VUMAT path,
+    /// bound by the acoustic, viscous and force limits.
+    Explicit,
+    /// Backward Euler in velocity, the step bound by the flow, the fibers' rotation and the
+    /// tools ([`crate::sph::implicit`]).
+    Implicit(ImplicitSettings),
+}
+
+/// The implicit step's settings (`[time]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImplicitSettings {
+    /// The stress update over a step (seed Eqs. 7–8): ξτ = 0, ξη = 1 (the stiffness at the
+    /// start of the step) or regularised with ξτ = ξη = ξ.
+    pub update: crate::material::StressUpdate,
+    /// CG's tolerance on the residual relative to the right-hand side, dimensionless.
+    pub tolerance: f64,
+    /// CG's iteration budget per solve.
+    pub max_iterations: usize,
+    /// Times a failed solve is retried with a quarter of the step before the run stops.
+    pub retries: u32,
 }
 
 impl SolverConfig {

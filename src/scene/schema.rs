@@ -336,6 +336,30 @@ pub struct TimeFile {
     /// takes more (default: none).
     #[serde(default)]
     pub max_steps: Option<i64>,
+    /// `"explicit"` (default) or `"implicit"` (backward Euler in velocity, a CG solve a step).
+    #[serde(default)]
+    pub integrator: Option<IntegratorName>,
+    /// The implicit step's stress update: `"explicit"` (ξτ = 0, ξη = 1, default) or
+    /// `"regularized"` (ξτ = ξη = `xi`, seed Eqs. 7–8).
+    #[serde(default)]
+    pub update: Option<UpdateName>,
+    /// ξ of the regularized update, 0 ≤ ξ ≤ 0.5 (default 0.4, as the element driver's).
+    #[serde(default)]
+    pub xi: Option<f64>,
+    /// The implicit solve's relative residual tolerance (default 1e-8).
+    #[serde(default)]
+    pub cg_tolerance: Option<f64>,
+    /// The implicit solve's iteration budget (default 2000).
+    #[serde(default)]
+    pub cg_max_iterations: Option<i64>,
+}
+
+/// Time integrators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntegratorName {
+    Explicit,
+    Implicit,
 }
 
 /// Initial velocity fields.

@@ -145,6 +145,7 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         safety: 1.0,
         fixed_dt: None,
         fiber_update: FiberUpdate::Affine,
+        integrator: crate::config::Integrator::Explicit,
     };
     Solver::new(particles, domain, material, config)
 }

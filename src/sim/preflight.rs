@@ -2,10 +2,11 @@
 //! binding one, predicted steps and memory.
 
 use super::setup;
+use crate::config::Integrator;
 use crate::error::Result;
 use crate::scene::Scene;
 use crate::sph::solver::Solver;
-use crate::sph::timestep::{Binding, DtLimits};
+use crate::sph::timestep::{self, Binding, DtLimits, ImplicitLimits};
 
 /// What a scene will cost, before it runs.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -26,17 +27,45 @@ pub struct Preflight {
     pub sound_speed: f64,
     /// How the penalty bulk modulus and the mass scaling were chosen.
     pub numerics: crate::scene::defaults::Numerics,
+    /// The implicit step's limits (with `time.integrator = "implicit"`), s; `dt` and
+    /// `binding_limit` are then the implicit step's, and `dt_limits` the explicit step's it
+    /// replaces.
+    pub implicit_limits: Option<ImplicitLimits>,
     pub warnings: Vec<String>,
 }
 
 /// Builds the solver and its pre-flight report.
 pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
-    let s = setup::solver(scene)?;
-    let info = s.next_dt();
+    let mut s = setup::solver(scene)?;
+    let mut info = s.next_dt();
     let sph = setup::sph_setup(scene)?;
     let end = sph.end;
     let mut warnings = Vec::new();
-    if s.config.fixed_dt.is_some() {
+    let mut implicit_limits = None;
+    if matches!(s.config.integrator, Integrator::Implicit(_)) {
+        // The velocity gradient of the initial state (the step's first pass repeats it).
+        s.stage_gradient();
+        let lim = timestep::implicit_limits(s.particles(), &s.config);
+        let (binding, dt) = lim.binding();
+        let dt = match s.config.fixed_dt {
+            Some(dt) => dt,
+            None => (s.config.safety * dt).min(end),
+        };
+        info.dt = dt;
+        info.binding = if s.config.fixed_dt.is_some() {
+            Binding::Fixed
+        } else {
+            binding
+        };
+        implicit_limits = Some(lim);
+        if s.config.mass_scaling > 1.0 {
+            warnings.push(format!(
+                "time.mass_scaling = {} with the implicit integrator: its step has no viscous limit for mass scaling to raise, and the scaled inertia changes the flow; give time.mass_scaling = 1 (the default for the implicit step)",
+                s.config.mass_scaling
+            ));
+        }
+    }
+    if s.config.fixed_dt.is_some() && implicit_limits.is_none() {
         let (name, lim) = info.limits.binding();
         if info.dt > lim {
             warnings.push(format!(
@@ -60,6 +89,7 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
         h: s.config.h,
         sound_speed: s.sound_speed(),
         numerics: sph.numerics.clone(),
+        implicit_limits,
         warnings,
     };
     Ok((s, pf))
@@ -79,6 +109,18 @@ impl std::fmt::Display for Preflight {
             "dt limits: acoustic {:e} s (c = {:.4e} m/s), viscous {:e} s, force {:e} s",
             self.dt_limits.acoustic, self.sound_speed, self.dt_limits.viscous, self.dt_limits.force
         )?;
+        if let Some(lim) = &self.implicit_limits {
+            let (name, explicit) = self.dt_limits.binding();
+            writeln!(
+                f,
+                "implicit step limits: flow {:e} s, orientation {:e} s; the implicit step {:e} s replaces the explicit {:e} s ({name} limit), {:.1} times larger",
+                lim.flow,
+                lim.orientation,
+                self.dt,
+                explicit,
+                self.dt / explicit
+            )?;
+        }
         write!(
             f,
             "dt = {:e} s, binding: {}, predicted steps: {}, memory: {:.1} MB",

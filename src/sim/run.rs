@@ -8,6 +8,7 @@ use super::preflight::preflight;
 use super::reporter::{Event, Progress, Reporter};
 use super::setup;
 use crate::analysis;
+use crate::config::Integrator;
 use crate::error::{Error, Result};
 use crate::output::snapshot::{list_snapshots, Snapshot};
 use crate::output::write_atomic;
@@ -47,6 +48,16 @@ impl RunOutcome {
 }
 
 /// Runs a particle scene to its end time, silently.
+/// The history columns of the implicit step: CG iterations, the final residual relative to the
+/// right-hand side, the wall time of the step's solves (s) and the solves retried with a
+/// quarter of the step.
+pub const IMPLICIT_COLUMNS: [&str; 4] = [
+    "cg_iterations",
+    "cg_residual",
+    "solve_seconds",
+    "cg_retries",
+];
+
 pub fn run(scene: &Scene, opts: &RunOptions) -> Result<RunOutcome> {
     run_with(scene, opts, &())
 }
@@ -110,10 +121,13 @@ impl<'a> Run<'a> {
             }
         }
         let refs = analysis::references::for_scene(scene, &setup, &solver);
-        let columns = refs
+        let mut columns: Vec<&'static str> = refs
             .iter()
             .flat_map(|r| r.columns().iter().copied())
             .collect();
+        if matches!(solver.config.integrator, Integrator::Implicit(_)) {
+            columns.extend(IMPLICIT_COLUMNS);
+        }
         let mut run = Run {
             refs,
             fragments_start: solver.fragments(),
@@ -153,6 +167,15 @@ impl<'a> Run<'a> {
         let mut extra = Vec::with_capacity(self.columns.len());
         for r in &self.refs {
             r.sample(&self.solver, &mut extra);
+        }
+        if matches!(self.solver.config.integrator, Integrator::Implicit(_)) {
+            let st = self.solver.implicit_stats;
+            extra.extend([
+                st.iterations as f64,
+                st.residual,
+                st.seconds,
+                st.retries as f64,
+            ]);
         }
         HistoryRow::of(&self.solver, dt, binding, extra)
     }
@@ -248,6 +271,17 @@ impl<'a> Run<'a> {
         while self.solver.state.time < end * (1.0 - 1e-12) {
             let remaining = end - self.solver.state.time;
             let info = self.solver.advance(remaining);
+            if let Some(why) = self.solver.failure.take() {
+                let (step, time) = (self.solver.state.step, self.solver.state.time);
+                self.history.push(self.row(info.dt, info.binding));
+                self.keep_record()?;
+                self.snapshot()?;
+                return Err(Error::SolveFailed {
+                    step: step + 1,
+                    time,
+                    message: why,
+                });
+            }
             dt_min = dt_min.min(info.dt);
             dt_max = dt_max.max(info.dt);
             match binding_counts.iter_mut().find(|(n, _)| *n == info.binding) {

@@ -168,9 +168,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         });
     }
 
-    /// The exact 3×3 diagonal blocks of M/Δt + Gᵀ V C G for the tangents `c` and step `dt` (s),
-    /// kg/s.
-    pub fn diagonal(&self, c: &[Mandel], dt: f64, out: &mut [DMat3]) {
+    /// The exact 3×3 diagonal blocks of M/Δt + Gᵀ V C G for the tangents `c`, kg/s;
+    /// `inertia` = S/Δt (1/s, S the mass scaling), so that the inertia term is m S/Δt.
+    pub fn diagonal(&self, c: &[Mandel], inertia: f64, out: &mut [DMat3]) {
         out.par_iter_mut().enumerate().for_each(|(k, d)| {
             // L_k's own column: −Σ_j V_j g_kj; a neighbour i's: V_k g_ik, g_ik = −B_i ∇_k W_ki.
             let mut own = DVec3::ZERO;
@@ -188,7 +188,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     sum += block(&c[i], g) * self.vol[i];
                 },
             );
-            *d = DMat3::from_diagonal(DVec3::splat(self.m[k] / dt))
+            *d = DMat3::from_diagonal(DVec3::splat(self.m[k] * inertia))
                 + sum
                 + block(&c[k], -own) * self.vol[k];
         });
@@ -201,8 +201,8 @@ pub struct ViscousOperator<'a, K: Kernel> {
     pub pairs: &'a Pairs<'a, K>,
     /// The tangents C_i, Pa·s.
     pub c: &'a [Mandel],
-    /// Step, s.
-    pub dt: f64,
+    /// S/Δt, 1/s (S the mass scaling, Δt the step): the inertia term is m S/Δt.
+    pub inertia: f64,
     scratch: Mutex<ApplyScratch>,
 }
 
@@ -216,11 +216,11 @@ struct ApplyScratch {
 }
 
 impl<'a, K: Kernel> ViscousOperator<'a, K> {
-    pub fn new(pairs: &'a Pairs<'a, K>, c: &'a [Mandel], dt: f64) -> Self {
+    pub fn new(pairs: &'a Pairs<'a, K>, c: &'a [Mandel], inertia: f64) -> Self {
         ViscousOperator {
             pairs,
             c,
-            dt,
+            inertia,
             scratch: Mutex::new(Default::default()),
         }
     }
@@ -243,7 +243,7 @@ impl<'a, K: Kernel> ViscousOperator<'a, K> {
         let m = self.pairs.m;
         out.par_iter_mut()
             .enumerate()
-            .for_each(|(k, o)| *o = v[k] * (m[k] / self.dt) - *o);
+            .for_each(|(k, o)| *o = v[k] * (m[k] * self.inertia) - *o);
     }
 }
 
@@ -251,9 +251,9 @@ impl<K: Kernel> std::fmt::Debug for ViscousOperator<'_, K> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "ViscousOperator({} particles, dt {})",
+            "ViscousOperator({} particles, S/dt {} 1/s)",
             self.pairs.len(),
-            self.dt
+            self.inertia
         )
     }
 }
@@ -373,6 +373,80 @@ impl LinOp<f64> for BlockJacobi {
 }
 
 impl Precond<f64> for BlockJacobi {}
+
+/// The tangent C_i (Pa·s) and the history stress σ_h,i (Pa) of every particle for a step `dt`
+/// (s) with the stress update `update` (seed Eqs. 7–8, `first` for the run's first increment):
+/// τ¹ = [ξη η⁰ + (1 − ξη) η¹] : D¹/(1 − ξτ) − ξτ/(1 − ξτ) τ⁰ and P¹ = P⁰ − K J Δt tr D¹ give
+/// σ¹ = C : D¹ + σ_h with C = [ξη η⁰ + (1 − ξη) η¹]/(1 − ξτ) + K J Δt I⊗I and
+/// σ_h = −P⁰ I − ξτ/(1 − ξτ) τ⁰. η⁰ is the stiffness of the fibers at the start of the step,
+/// η¹ that of the fibers moved by exp(L Δt) with the particles' current L (one Picard pass:
+/// the end state of the step before it is solved).
+#[allow(clippy::too_many_arguments)]
+pub fn tangents(
+    p: &Particles,
+    material: &crate::material::Material,
+    update: crate::material::StressUpdate,
+    first: bool,
+    affine: bool,
+    dt: f64,
+    c: &mut Vec<Mandel>,
+    hist: &mut Vec<Sym3>,
+) {
+    let law = material.viscosity;
+    let k = material.bulk_modulus;
+    let (xi_tau, xi_eta) = update.weights(first);
+    let inv = 1.0 / (1.0 - xi_tau);
+    let n = p.len();
+    c.resize(n, [[0.0; 6]; 6]);
+    hist.resize(n, Sym3::ZERO);
+    c.par_iter_mut()
+        .zip(hist.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (c, h))| {
+            let start = p.fibers(i);
+            let mut eta = law.mandel_stiffness(start);
+            if xi_eta < 1.0 {
+                let mut dirs = start.directions.to_vec();
+                if affine {
+                    let finc = crate::sph::passes::material::exp3(p.l[i] * dt);
+                    crate::material::fibers::affine_update(&mut dirs, &finc);
+                }
+                let end = law.mandel_stiffness(crate::material::Fibers {
+                    directions: &dirs,
+                    weights: start.weights,
+                });
+                for (row, end_row) in eta.iter_mut().zip(&end) {
+                    for (x, e) in row.iter_mut().zip(end_row) {
+                        *x = xi_eta * *x + (1.0 - xi_eta) * e;
+                    }
+                }
+            }
+            for row in eta.iter_mut() {
+                for x in row.iter_mut() {
+                    *x *= inv;
+                }
+            }
+            let j = p.j(i);
+            add_bulk(&mut eta, k, j, dt);
+            *c = eta;
+            let p0 = crate::material::penalty_pressure(k, j);
+            *h = Sym3::IDENTITY * -p0 - p.tau[i] * (xi_tau * inv);
+        });
+}
+
+/// What the last implicit step's solve did (history.csv's `cg_iterations`, `cg_residual`,
+/// `solve_seconds`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ImplicitStats {
+    /// CG iterations of the accepted solve.
+    pub iterations: usize,
+    /// Its residual relative to the right-hand side.
+    pub residual: f64,
+    /// Wall time of the step's solves (retries included), s.
+    pub seconds: f64,
+    /// Solves retried with a quarter of the step.
+    pub retries: u32,
+}
 
 /// What a CG solve did: iterations and the final residual relative to the right-hand side.
 #[derive(Debug, Clone, Copy, PartialEq)]

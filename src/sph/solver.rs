@@ -15,20 +15,22 @@
 //!    volume-consistency shift; then the force-controlled tools move and the contact keeps
 //!    particles inside the mold.
 //!
-//! `advance` is the one place where the sequence of passes is written: an implicit velocity
-//! solve would replace steps 4–6 here with a solve over the same passes' operators, and a
-//! domain decomposition would exchange halo particles between steps 1 and 2 (and ghost stresses
-//! after 4), without touching the passes themselves.
+//! `advance` is the one place where the sequence of passes is written. With
+//! `time.integrator = "implicit"` ([`super::implicit`]) steps 4–5 become one velocity solve over
+//! the same gradient: the step's limits are the flow's and the fibers', the solved velocity
+//! gradient drives the material pass (FΔ = exp(LΔt)) and step 6 is the explicit one's. A domain
+//! decomposition would exchange halo particles between steps 1 and 2 (and ghost stresses after
+//! 4), without touching the passes themselves.
 
 use super::boundary::Boundary;
-use super::config::{ShiftVolume, SolverConfig};
+use super::config::{ImplicitSettings, Integrator, ShiftVolume, SolverConfig};
 use super::domain::Domain;
 use super::kernel::with_kernel;
 use super::neighbors;
 use super::particles::Particles;
 use super::passes::{self, forces::ForceParams, gradient::GradientParams, GradientScratch};
 use super::state::State;
-use super::timestep::{self, DtLimits, StepInfo};
+use super::timestep::{self, Binding, DtLimits, StepInfo};
 use crate::material::{Material, Sym3};
 use crate::walls::Wall;
 use rayon::prelude::*;
@@ -71,6 +73,23 @@ pub struct Solver {
     pub stage: StageSeconds,
     /// The smallest reference density, kg/m³ (reference densities never change).
     rho0_min: f64,
+    /// What the last implicit step's solve did (zero for the explicit integrator).
+    pub implicit_stats: super::implicit::ImplicitStats,
+    /// Why the last step failed (an implicit solve that did not converge within its budget,
+    /// after its retries); the run stops on it.
+    pub failure: Option<String>,
+    /// The implicit step's tangents and history stresses.
+    implicit: ImplicitScratch,
+}
+
+/// The implicit step's per-particle buffers.
+#[derive(Default)]
+struct ImplicitScratch {
+    c: Vec<super::implicit::Mandel>,
+    hist: Vec<Sym3>,
+    force: Vec<glam::DVec3>,
+    rhs: Vec<glam::DVec3>,
+    diag: Vec<glam::DMat3>,
 }
 
 /// How to reproduce a run from a snapshot: the state and the counters a snapshot stores.
@@ -130,6 +149,9 @@ impl Solver {
             shift_jac: Vec::new(),
             chi0,
             stage: StageSeconds::default(),
+            implicit_stats: Default::default(),
+            failure: None,
+            implicit: ImplicitScratch::default(),
         };
         s.rebuild(true);
         s.refresh_stress_state();
@@ -222,7 +244,192 @@ impl Solver {
 
     /// Advances one step of at most `dt_cap` seconds.
     pub fn advance(&mut self, dt_cap: f64) -> StepInfo {
+        if let Integrator::Implicit(settings) = self.config.integrator {
+            return self.advance_implicit(dt_cap, settings);
+        }
         let t = self.state.time;
+        self.begin(t);
+        self.stage_gradient();
+        self.stage_volume();
+        let mut info = self.next_dt();
+        info.dt = info.dt.min(dt_cap);
+        let dt = info.dt;
+        self.stage_material(dt);
+        self.stage_ghost_stress();
+        self.stage_forces();
+        self.boundary.relax_friction(&mut self.state.particles);
+        self.stage_integrate(dt);
+        self.end(dt);
+        info
+    }
+
+    /// The implicit step (backward Euler in velocity, [`super::implicit`]): the gradient pass
+    /// at the start of the step, the step from the flow and orientation limits, the velocity
+    /// solve (retried with a quarter of the step when CG does not converge), then the material
+    /// pass with the solved velocity gradient (FΔ = exp(LΔt)) and the integration.
+    fn advance_implicit(&mut self, dt_cap: f64, settings: ImplicitSettings) -> StepInfo {
+        let t = self.state.time;
+        self.begin(t);
+        self.stage_gradient();
+        let limits = self.limits();
+        let (mut binding, lim) =
+            timestep::implicit_limits(&self.state.particles, &self.config).binding();
+        let mut dt = match self.config.fixed_dt {
+            Some(dt) => {
+                binding = Binding::Fixed;
+                dt
+            }
+            None => self.config.safety * lim,
+        };
+        dt = dt.min(dt_cap);
+        let t0 = Instant::now();
+        let v0 = self.state.particles.v.clone();
+        let mut v1 = v0.clone();
+        let mut retries = 0;
+        let result = loop {
+            v1.copy_from_slice(&v0);
+            match self.implicit_solve(dt, settings, &v0, &mut v1) {
+                Ok(info) => break Ok(info),
+                Err(_) if retries < settings.retries => {
+                    retries += 1;
+                    dt *= 0.25;
+                }
+                Err(info) => break Err(info),
+            }
+        };
+        let (info, converged) = match result {
+            Ok(info) => (info, true),
+            Err(info) => (info, false),
+        };
+        self.implicit_stats = super::implicit::ImplicitStats {
+            iterations: info.iterations,
+            residual: info.rel_residual,
+            seconds: t0.elapsed().as_secs_f64(),
+            retries,
+        };
+        if !converged {
+            self.failure = Some(format!(
+                "CG did not converge: relative residual {:e} after {} iterations (time.cg_max_iterations = {}, time.cg_tolerance = {:e}), retried {} times down to dt = {:e} s",
+                info.rel_residual,
+                info.iterations,
+                settings.max_iterations,
+                settings.tolerance,
+                retries,
+                dt
+            ));
+            return StepInfo {
+                dt: 0.0,
+                limits,
+                binding,
+            };
+        }
+        self.stage.forces += t0.elapsed().as_secs_f64();
+        // The solved velocity's gradient drives the material pass; the kick adds the solved
+        // change of velocity.
+        let t1 = Instant::now();
+        {
+            let st = &mut self.state;
+            let p = &st.particles;
+            let mut l = vec![glam::DMat3::ZERO; p.len()];
+            with_kernel!(self.config.kernel, K => super::implicit::Pairs::<K>::new(
+                p,
+                &self.grad.b,
+                &st.lists,
+                &self.domain,
+                self.config.h,
+            )
+            .gradient(&v1, &mut l));
+            let p = &mut st.particles;
+            p.l = l;
+            for ((a, v1), v0) in p.a.iter_mut().zip(&v1).zip(&v0) {
+                *a = (*v1 - *v0) / dt;
+            }
+        }
+        self.stage.gradient += t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let affine = self.config.fiber_update == crate::material::FiberUpdate::Affine;
+        passes::material::material(
+            &mut self.state.particles,
+            &mut self.s,
+            &self.grad.drho,
+            &self.material,
+            affine,
+            passes::material::MaterialStep {
+                update: settings.update,
+                first: self.state.step == 0,
+                exact: true,
+            },
+            dt,
+        );
+        self.stage.material += t2.elapsed().as_secs_f64();
+        self.stage_integrate(dt);
+        self.end(dt);
+        StepInfo {
+            dt,
+            limits,
+            binding,
+        }
+    }
+
+    /// One implicit solve over `dt` (s) from the velocities `v0` (m/s) into `v1` (its warm
+    /// start on entry).
+    fn implicit_solve(
+        &mut self,
+        dt: f64,
+        settings: ImplicitSettings,
+        v0: &[glam::DVec3],
+        v1: &mut [glam::DVec3],
+    ) -> Result<super::implicit::SolveInfo, super::implicit::SolveInfo> {
+        let affine = self.config.fiber_update == crate::material::FiberUpdate::Affine;
+        let st = &self.state;
+        let p = &st.particles;
+        let sc = &mut self.implicit;
+        super::implicit::tangents(
+            p,
+            &self.material,
+            settings.update,
+            st.step == 0,
+            affine,
+            dt,
+            &mut sc.c,
+            &mut sc.hist,
+        );
+        let inertia = self.config.mass_scaling / dt;
+        let g = self.config.gravity;
+        let n = p.len();
+        sc.force.resize(n, glam::DVec3::ZERO);
+        sc.rhs.resize(n, glam::DVec3::ZERO);
+        sc.diag.resize(n, glam::DMat3::ZERO);
+        with_kernel!(self.config.kernel, K => {
+            let pairs = super::implicit::Pairs::<K>::new(
+                p,
+                &self.grad.b,
+                &st.lists,
+                &self.domain,
+                self.config.h,
+            );
+            pairs.force(&sc.hist, &mut sc.force);
+            // M v⁰ S/Δt + M g + f(σ_h): gravity on the physical mass.
+            for (k, rhs) in sc.rhs.iter_mut().enumerate() {
+                *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k];
+            }
+            pairs.diagonal(&sc.c, inertia, &mut sc.diag);
+            let pre = super::implicit::BlockJacobi::new(&sc.diag);
+            let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, inertia);
+            super::implicit::solve(
+                &op,
+                &pre,
+                &sc.rhs,
+                v1,
+                settings.tolerance,
+                settings.max_iterations,
+            )
+        })
+    }
+
+    /// The start of a step at time `t` (s): the walls move, and the lists are rebuilt where the
+    /// particles and walls moved more than half the skin (otherwise the ghosts follow).
+    fn begin(&mut self, t: f64) {
         let wall_disp = self.boundary.begin_step(t);
         let disp = {
             let t0 = Instant::now();
@@ -240,12 +447,10 @@ impl Solver {
                 .update_kinematics(&self.state.particles, &self.domain, self.config.dx, t);
             self.stage.walls += t0.elapsed().as_secs_f64();
         }
-        self.stage_gradient();
-        self.stage_volume();
-        let mut info = self.next_dt();
-        info.dt = info.dt.min(dt_cap);
-        let dt = info.dt;
-        self.stage_material(dt);
+    }
+
+    /// Stage: the wall ghosts' stresses after the material pass.
+    fn stage_ghost_stress(&mut self) {
         let t0 = Instant::now();
         let st = &self.state;
         let b = &mut self.boundary;
@@ -260,9 +465,12 @@ impl Solver {
             &mut b.stick,
         ));
         self.stage.walls += t0.elapsed().as_secs_f64();
-        self.stage_forces();
-        self.boundary.relax_friction(&mut self.state.particles);
-        self.stage_integrate(dt);
+    }
+
+    /// The end of a step of `dt` (s): the force-controlled tools move, the contact keeps the
+    /// particles inside the mold, the clock advances.
+    fn end(&mut self, dt: f64) {
+        let t = self.state.time;
         let t0 = Instant::now();
         let n = self.state.particles.len();
         self.boundary.control_tools(n, dt);
@@ -277,7 +485,6 @@ impl Solver {
         self.stage.walls += t0.elapsed().as_secs_f64();
         self.state.step += 1;
         self.state.time = t1;
-        info
     }
 
     /// Rebuilds the lists with reordering, exactly as a restart does, so that a run continued
@@ -350,6 +557,7 @@ impl Solver {
             &self.grad.drho,
             &self.material,
             affine,
+            passes::material::MaterialStep::EXPLICIT,
             dt,
         );
         self.stage.material += t0.elapsed().as_secs_f64();

@@ -31,15 +31,21 @@ pub enum Binding {
     Viscous,
     Force,
     Fixed,
+    /// The implicit step's flow limit max |v| Δt ≤ C h.
+    Flow,
+    /// The implicit step's orientation limit max ‖L‖ Δt ≤ C.
+    Orientation,
 }
 
 impl Binding {
     /// Every binding, in the order of their codes in the snapshot history.
-    pub const ALL: [Binding; 4] = [
+    pub const ALL: [Binding; 6] = [
         Binding::Acoustic,
         Binding::Viscous,
         Binding::Force,
         Binding::Fixed,
+        Binding::Flow,
+        Binding::Orientation,
     ];
 
     /// The name used in history.csv, summary.json and messages.
@@ -49,6 +55,8 @@ impl Binding {
             Binding::Viscous => "viscous",
             Binding::Force => "force",
             Binding::Fixed => "fixed",
+            Binding::Flow => "flow",
+            Binding::Orientation => "orientation",
         }
     }
 
@@ -137,5 +145,54 @@ pub fn choose(limits: DtLimits, config: &SolverConfig) -> StepInfo {
             limits,
             binding,
         },
+    }
+}
+
+/// Courant number of the implicit step's flow limit max |v| Δt ≤ C_flow h.
+pub const C_FLOW: f64 = 0.25;
+/// The implicit step's bound on the velocity gradient's change of the fibers, max ‖L‖ Δt ≤
+/// C_orientation (‖·‖ the Frobenius norm; FΔ = exp(LΔt) is exact for a constant L, the bound
+/// keeps L's change over the step, which the step does not see, small).
+pub const C_ORIENTATION: f64 = 0.1;
+
+/// The implicit step's limits, s: the flow (particles move at most C_flow h) and the fibers'
+/// rotation (‖L‖Δt ≤ C_orientation). Infinite where nothing moves.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ImplicitLimits {
+    pub flow: f64,
+    pub orientation: f64,
+}
+
+impl ImplicitLimits {
+    /// The smallest limit and which it is.
+    pub fn binding(&self) -> (Binding, f64) {
+        if self.orientation < self.flow {
+            (Binding::Orientation, self.orientation)
+        } else {
+            (Binding::Flow, self.flow)
+        }
+    }
+}
+
+/// The implicit limits of the particles' current velocities and velocity gradients.
+pub fn implicit_limits(p: &Particles, config: &SolverConfig) -> ImplicitLimits {
+    let vmax = par_max(&p.v, |v| v.length());
+    let lmax = (0..p.len())
+        .into_par_iter()
+        .map(|i| {
+            let c = p.l[i].to_cols_array();
+            c.iter().map(|x| x * x).sum::<f64>().sqrt()
+        })
+        .reduce(|| 0.0, f64::max);
+    let lim = |num: f64, rate: f64| {
+        if rate > 0.0 {
+            num / rate
+        } else {
+            f64::INFINITY
+        }
+    };
+    ImplicitLimits {
+        flow: lim(C_FLOW * config.h, vmax),
+        orientation: lim(C_ORIENTATION, lmax),
     }
 }

@@ -30,6 +30,7 @@
 
 use super::SphSetup;
 use crate::analysis::lubrication::{hele_shaw_gate_pressure, stefan_centre_pressure};
+use crate::config::Integrator;
 use crate::material::Material;
 use crate::walls::{ContactLaw, Motion, Wall};
 use glam::DVec3;
@@ -538,6 +539,13 @@ pub fn derive(
         Some(s) => Choice {
             value: s,
             derived: None,
+        },
+        None if matches!(setup.solver.integrator, Integrator::Implicit(_)) => Choice {
+            value: 1.0,
+            derived: Some(
+                "the implicit step has no viscous limit for mass scaling to raise: real inertia"
+                    .to_string(),
+            ),
         },
         None if !setup.walls.iter().any(|w| w.motion.max_speed() > 0.0)
             || !matches!(setup.initial, super::Initial::Rest) =>

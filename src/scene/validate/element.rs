@@ -2,12 +2,18 @@
 
 use super::*;
 
-pub(super) fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
-    let update = match e.update.unwrap_or(UpdateName::Explicit) {
+/// The stress update of `[table]`'s `update` and `xi` (seed Eqs. 7–8): explicit (the default;
+/// no xi) or regularized with ξ in [0, 0.5] (default 0.4).
+pub(super) fn stress_update(
+    update: Option<UpdateName>,
+    xi: Option<f64>,
+    table: &str,
+) -> Result<StressUpdate> {
+    Ok(match update.unwrap_or(UpdateName::Explicit) {
         UpdateName::Explicit => {
-            if let Some(xi) = e.xi {
+            if let Some(xi) = xi {
                 return Err(Error::invalid(
-                    "element.xi",
+                    format!("{table}.xi"),
                     format!(
                         "xi = {xi} needs update = \"regularized\" (the explicit update has no xi)"
                     ),
@@ -16,17 +22,21 @@ pub(super) fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
             StressUpdate::Explicit
         }
         UpdateName::Regularized => {
-            let xi = e.xi.unwrap_or(0.4);
+            let xi = xi.unwrap_or(0.4);
             if !(0.0..=0.5).contains(&xi) {
                 return Err(Error::range(
-                    "element.xi",
+                    format!("{table}.xi"),
                     xi,
                     "0 <= xi <= 0.5 (0.3 to 0.45 damps rate jumps)",
                 ));
             }
             StressUpdate::Regularized { xi }
         }
-    };
+    })
+}
+
+pub(super) fn element(e: &schema::ElementFile) -> Result<ElementSetup> {
+    let update = stress_update(e.update, e.xi, "element")?;
     if e.segment.is_empty() {
         return Err(Error::MissingKey {
             path: "element.segment".into(),

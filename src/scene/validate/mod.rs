@@ -3,7 +3,9 @@
 
 use super::schema::{self, ModelName, SceneFile, UpdateName};
 use super::SceneSource;
-use crate::config::{Domain, KernelName, ShiftVolume, ShiftingRate, SolverConfig};
+use crate::config::{
+    Domain, ImplicitSettings, Integrator, KernelName, ShiftVolume, ShiftingRate, SolverConfig,
+};
 use crate::error::{Error, Result};
 use crate::material::{
     Anisotropic, FiberPopulation, FiberUpdate, Material, Newtonian, StressUpdate, Viscosity,

@@ -187,7 +187,7 @@ pub(super) fn sph(
             "0 <= alpha <= 10 (0 = off)",
         ));
     }
-    let hourglass = sf.hourglass.unwrap_or(DEFAULT_HOURGLASS);
+    let mut hourglass = sf.hourglass.unwrap_or(DEFAULT_HOURGLASS);
     if !(0.0..=1.0).contains(&hourglass) {
         return Err(Error::range(
             "sph.hourglass",
@@ -332,6 +332,22 @@ pub(super) fn sph(
         Some(n) if n >= 1 => Some(n as u64),
         Some(n) => return Err(Error::range("time.max_steps", n as f64, "an integer >= 1")),
     };
+    let integrator = integrator(tf, &file.walls)?;
+    if matches!(integrator, Integrator::Implicit(_)) {
+        // The implicit operator holds no stabiliser yet: the odd–even mode meets only M/Δt.
+        for (key, value) in [
+            ("sph.hourglass", sf.hourglass.unwrap_or(0.0)),
+            ("sph.artificial_viscosity", alpha),
+        ] {
+            if value > 0.0 {
+                return Err(Error::invalid(
+                    key,
+                    format!("the implicit step does not take this stabiliser yet (given {value}); give 0, or time.integrator = \"explicit\""),
+                ));
+            }
+        }
+        hourglass = 0.0;
+    }
 
     let initial = match &file.initial {
         None => Initial::Rest,
@@ -533,6 +549,7 @@ pub(super) fn sph(
             safety,
             fixed_dt,
             fiber_update,
+            integrator,
         },
         end,
         initial,
@@ -541,4 +558,58 @@ pub(super) fn sph(
         snapshot_interval,
         max_steps,
     })
+}
+
+/// `time.integrator` and the implicit step's settings (named errors for settings that only the
+/// implicit step reads, given to the explicit one).
+fn integrator(tf: &schema::TimeFile, walls: &[schema::WallFile]) -> Result<Integrator> {
+    let implicit = tf.integrator == Some(schema::IntegratorName::Implicit);
+    if !implicit {
+        for (key, given) in [
+            ("time.update", tf.update.is_some()),
+            ("time.xi", tf.xi.is_some()),
+            ("time.cg_tolerance", tf.cg_tolerance.is_some()),
+            ("time.cg_max_iterations", tf.cg_max_iterations.is_some()),
+        ] {
+            if given {
+                return Err(Error::invalid(
+                    key,
+                    "is a setting of the implicit step: give time.integrator = \"implicit\"",
+                ));
+            }
+        }
+        return Ok(Integrator::Explicit);
+    }
+    if !walls.is_empty() {
+        return Err(Error::invalid(
+            "time.integrator",
+            format!(
+                "\"implicit\" does not take walls yet ({} given): it runs periodic and free-surface scenes",
+                walls.len()
+            ),
+        ));
+    }
+    let update = super::element::stress_update(tf.update, tf.xi, "time")?;
+    let tolerance = tf.cg_tolerance.unwrap_or(1e-8);
+    if !(tolerance > 0.0 && tolerance < 1.0) {
+        return Err(Error::range(
+            "time.cg_tolerance",
+            tolerance,
+            "0 < cg_tolerance < 1 (relative residual)",
+        ));
+    }
+    let max_iterations = tf.cg_max_iterations.unwrap_or(2000);
+    if !(1..=10_000_000).contains(&max_iterations) {
+        return Err(Error::range(
+            "time.cg_max_iterations",
+            max_iterations as f64,
+            "an integer from 1 to 1e7",
+        ));
+    }
+    Ok(Integrator::Implicit(ImplicitSettings {
+        update,
+        tolerance,
+        max_iterations: max_iterations as usize,
+        retries: 3,
+    }))
 }

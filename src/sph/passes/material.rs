@@ -9,6 +9,33 @@ use crate::sph::particles::Particles;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
+/// How the material pass integrates its step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MaterialStep {
+    /// The stress update (seed Eq. 7): explicit, or regularised with the fibers' end state.
+    pub update: StressUpdate,
+    /// The run's first increment (τ⁰ = 0: ξτ = 0, ξη = 1/2 for the regularised update).
+    pub first: bool,
+    /// FΔ = exp(LΔt), exact for a constant L over the step (the implicit step's large steps),
+    /// instead of the series I + LΔt + (LΔt)²/2.
+    pub exact: bool,
+}
+
+impl MaterialStep {
+    /// The explicit step: the VUMAT update and the second-order series.
+    pub const EXPLICIT: MaterialStep = MaterialStep {
+        update: StressUpdate::Explicit,
+        first: false,
+        exact: false,
+    };
+}
+
+/// exp(A) of a 3×3 matrix (nalgebra's scaling and squaring with Padé approximants).
+pub fn exp3(a: DMat3) -> DMat3 {
+    let m = nalgebra::Matrix3::from_column_slice(&a.to_cols_array()).exp();
+    DMat3::from_cols_slice(m.as_slice())
+}
+
 /// Updates τ, the fibers (when `affine`), ρ and P of every particle over the step `dt` (s) from
 /// its velocity gradient, and writes σ/ρ² into `s`; `drho` is the δ-SPH density rate, kg/m³/s.
 pub fn material(
@@ -17,6 +44,7 @@ pub fn material(
     drho: &[f64],
     material: &Material,
     affine: bool,
+    step: MaterialStep,
     dt: f64,
 ) {
     let law = material.viscosity;
@@ -33,15 +61,35 @@ pub fn material(
         let li = l[i];
         let d = Sym3::sym(&li);
         let ldt = li * dt;
-        let finc = DMat3::IDENTITY + ldt + ldt * ldt * 0.5;
-        // Explicit (VUMAT-style) update: the stiffness of the fibers at the start of the step.
-        let start = crate::material::Fibers {
-            directions: dirs,
-            weights: w,
+        let finc = if step.exact {
+            exp3(ldt)
+        } else {
+            DMat3::IDENTITY + ldt + ldt * ldt * 0.5
         };
-        *tau = StressUpdate::Explicit.stress(&law, false, *tau, start, start, d);
-        if affine {
+        if affine && step.update.needs_end_state() && !dirs.is_empty() {
+            // Regularised update: the stiffness at the start and at the end of the step.
+            let old = dirs.to_vec();
             crate::material::fibers::affine_update(dirs, &finc);
+            let start = crate::material::Fibers {
+                directions: &old,
+                weights: w,
+            };
+            let end = crate::material::Fibers {
+                directions: dirs,
+                weights: w,
+            };
+            *tau = step.update.stress(&law, step.first, *tau, start, end, d);
+        } else {
+            // Explicit (VUMAT-style) update: the stiffness of the fibers at the start of the
+            // step (also the end state of fibers that do not move).
+            let start = crate::material::Fibers {
+                directions: dirs,
+                weights: w,
+            };
+            *tau = step.update.stress(&law, step.first, *tau, start, start, d);
+            if affine {
+                crate::material::fibers::affine_update(dirs, &finc);
+            }
         }
         *rho = *rho / finc.determinant() + dt * drho[i];
         *pr = crate::material::penalty_pressure(k, rho0[i] / *rho);
