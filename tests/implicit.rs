@@ -6,7 +6,7 @@
 use fibersph::material::Sym3;
 use fibersph::scene;
 use fibersph::sph::implicit::{add_bulk, solve, BlockJacobi, Mandel, Pairs, ViscousOperator};
-use fibersph::sph::kernel::WendlandC2;
+use fibersph::sph::kernel::{Kernel, WendlandC2};
 use glam::{DMat3, DQuat, DVec3};
 
 /// A deterministic pseudo-random number in [−1, 1) from an integer (splitmix64).
@@ -39,7 +39,33 @@ fn setup(dt: f64) -> (fibersph::sph::solver::Solver, Vec<Mandel>) {
         ],
     )
     .unwrap();
-    let mut solver = fibersph::sim::setup::solver(&s).unwrap();
+    prepare(&s, dt)
+}
+
+/// The same material between walls: a 6 × 6 × 6 box periodic in x and z, jittered by 0.2 dx,
+/// on a stick floor under a moving slip lid, and the tangents at `dt`.
+fn walled(dt: f64) -> (fibersph::sph::solver::Solver, Vec<Mandel>) {
+    let s = scene::load(
+        "couette",
+        &[
+            "geometry.max=[0.006,0.006,0.006]".into(),
+            "walls[1].position=[0,0.006,0]".into(),
+            "walls[1].contact=\"slip\"".into(),
+            "particles.jitter=0.2".into(),
+            "material.model=\"anisotropic\"".into(),
+            "material.eta11=1.0e4".into(),
+            "material.eta22=50.0".into(),
+            "material.eta12=10.0".into(),
+            "material.bulk_modulus=1.0e5".into(),
+            "fibers.directions=[[1,0,0],[0,1,0],[0.5,0.5,0.7]]".into(),
+        ],
+    )
+    .unwrap();
+    prepare(&s, dt)
+}
+
+fn prepare(s: &scene::Scene, dt: f64) -> (fibersph::sph::solver::Solver, Vec<Mandel>) {
+    let mut solver = fibersph::sim::setup::solver(s).unwrap();
     {
         let p = &mut solver.state.particles;
         let np = p.np;
@@ -87,17 +113,24 @@ fn dense(op: &ViscousOperator<'_, WendlandC2>, n: usize) -> faer::Mat<f64> {
 #[test]
 fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_blocks() {
     let dt = 1e-3; // s: the viscous terms are ~1e3 times M/Δt, a stiff step
-    let (solver, c) = setup(dt);
+    check_operator(setup(dt), dt);
+    check_operator(walled(dt), dt);
+}
+
+fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt: f64) {
+    assert_eq!(solver.boundary.ghosts.is_empty(), solver.walls().is_empty());
     let p = &solver.state.particles;
     let n = p.len();
     let pairs = Pairs::<WendlandC2>::new(
         p,
         &solver.grad.b,
         &solver.state.lists,
+        &solver.boundary.ghosts,
+        &solver.boundary.ghost_lists,
         &solver.domain,
         solver.config.h,
     );
-    let op = ViscousOperator::new(&pairs, &c, 1.0 / dt);
+    let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
     let a = dense(&op, n);
     let scale = (0..3 * n).map(|i| a[(i, i)]).fold(0.0, f64::max);
     let mut asym = 0.0f64;
@@ -127,7 +160,7 @@ fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_bloc
     );
     // The preconditioner's blocks are A's diagonal blocks.
     let mut d = vec![DMat3::ZERO; n];
-    pairs.diagonal(&c, 1.0 / dt, &mut d);
+    pairs.diagonal(&c, &[], 1.0 / dt, &mut d);
     let mut worst = 0.0f64;
     for (k, b) in d.iter().enumerate() {
         for r in 0..3 {
@@ -137,6 +170,27 @@ fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_bloc
         }
     }
     assert!(worst < 1e-12 * scale, "diagonal blocks off by {worst:e}");
+    // With hourglass control the operator stays symmetric, and positive definite.
+    let mu_half: Vec<f64> = p.lambda_min.iter().map(|l| 0.25 * 0.1 * l).collect();
+    let op = ViscousOperator::new(&pairs, &c, &mu_half, 1.0 / dt);
+    let a = dense(&op, n);
+    let mut asym = 0.0f64;
+    for i in 0..3 * n {
+        for j in 0..i {
+            asym = asym.max((a[(i, j)] - a[(j, i)]).abs());
+        }
+    }
+    assert!(
+        asym < 1e-12 * scale,
+        "asymmetry with hourglass control {asym:e} of {scale:e}"
+    );
+    let sym = faer::Mat::<f64>::from_fn(3 * n, 3 * n, |i, j| 0.5 * (a[(i, j)] + a[(j, i)]));
+    let eig = sym.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+    let lo = eig.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        lo >= m_min / dt - 1e-12 * scale,
+        "smallest eigenvalue with hourglass control {lo:e}"
+    );
 }
 
 #[test]
@@ -148,6 +202,8 @@ fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves
         p,
         &solver.grad.b,
         &solver.state.lists,
+        &solver.boundary.ghosts,
+        &solver.boundary.ghost_lists,
         &solver.domain,
         solver.config.h,
     );
@@ -172,7 +228,8 @@ fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves
         })
         .collect();
     let mut f = vec![DVec3::ZERO; n];
-    pairs.force(&s, &mut f);
+    let sm: Vec<DMat3> = s.iter().map(|s| s.to_mat3()).collect();
+    pairs.force(&sm, &mut f);
     let work: f64 = v.iter().zip(&f).map(|(v, f)| v.dot(*f)).sum();
     let vol: Vec<f64> = (0..n).map(|i| p.m[i] / p.rho[i]).collect();
     let power: f64 = (0..n).map(|i| vol[i] * s[i].ddot(Sym3::sym(&l[i]))).sum();
@@ -189,6 +246,42 @@ fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves
     let total: DVec3 = f.iter().copied().sum();
     let fmag: f64 = f.iter().map(|f| f.length()).sum();
     assert!(total.length() < 1e-13 * fmag, "net internal force {total}");
+    // Between walls the ghosts' share comes back to their sources through the adjoint: the
+    // identity holds with the ghosts' linear velocity maps in G.
+    let (solver, _) = walled(1e-3);
+    let p = &solver.state.particles;
+    let n = p.len();
+    let pairs = Pairs::<WendlandC2>::new(
+        p,
+        &solver.grad.b,
+        &solver.state.lists,
+        &solver.boundary.ghosts,
+        &solver.boundary.ghost_lists,
+        &solver.domain,
+        solver.config.h,
+    );
+    let v = p.v.clone();
+    let mut l = vec![DMat3::ZERO; n];
+    pairs.gradient(&v, &mut l);
+    let mut f = vec![DVec3::ZERO; n];
+    pairs.force(&sm[..n], &mut f);
+    let work: f64 = v.iter().zip(&f).map(|(v, f)| v.dot(*f)).sum();
+    let vol: Vec<f64> = (0..n).map(|i| p.m[i] / p.rho[i]).collect();
+    let power: f64 = (0..n).map(|i| vol[i] * s[i].ddot(Sym3::sym(&l[i]))).sum();
+    let mag: f64 = (0..n)
+        .map(|i| (vol[i] * s[i].ddot(Sym3::sym(&l[i]))).abs())
+        .sum();
+    eprintln!(
+        "between walls ({} ghosts): work {work:.6e} against −Σ V S:L = {:.6e}",
+        solver.boundary.ghosts.len(),
+        -power
+    );
+    assert!(!solver.boundary.ghosts.is_empty());
+    assert!(
+        (work + power).abs() < 1e-12 * mag,
+        "adjoint identity between walls: {work:e} vs {:e}",
+        -power
+    );
 }
 
 #[test]
@@ -201,12 +294,14 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
         p,
         &solver.grad.b,
         &solver.state.lists,
+        &solver.boundary.ghosts,
+        &solver.boundary.ghost_lists,
         &solver.domain,
         solver.config.h,
     );
-    let op = ViscousOperator::new(&pairs, &c, 1.0 / dt);
+    let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
     let mut d = vec![DMat3::ZERO; n];
-    pairs.diagonal(&c, 1.0 / dt, &mut d);
+    pairs.diagonal(&c, &[], 1.0 / dt, &mut d);
     let pre = BlockJacobi::new(&d);
     let rhs: Vec<DVec3> = (0..n).map(|i| rvec(90_000 + i as u64) * 1e-5).collect();
     let mut v = vec![DVec3::ZERO; n];
@@ -383,4 +478,143 @@ fn an_implicit_solve_over_its_budget_is_retried_with_smaller_steps_then_stops_th
         .pop()
         .expect("a last snapshot");
     fibersph::output::snapshot::Snapshot::read(&last).unwrap();
+}
+
+/// The odd–even (checkerboard) velocity v = (−1)^(a+b+c) e_x on a perfect lattice is a null
+/// vector of the corrected gradient (every odd offset has its opposite), so the viscous
+/// operator does not see it: vᵀAv = Σ m|v|²/Δt. Hourglass control gives it the energy of its
+/// pair residuals e_ij = v_j − v_i (L = 0): vᵀAv − Σ m|v|²/Δt = 2E = ½ Σ_i Σ_j w_ij |v_j − v_i|²,
+/// a lattice sum with w_ij = −2 μ_ij V² (dW/dr)/r, μ_ij = c_hg (λ_min,i + λ_min,j)/4.
+#[test]
+fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pair_energy() {
+    let dt = 1e-3;
+    let s = scene::load(
+        "at-rest",
+        &[
+            "geometry.max=[0.006,0.006,0.006]".into(),
+            "particles.jitter=0".into(),
+            "sph.kernel=\"wendland-c2\"".into(),
+            "material.bulk_modulus=1.0e5".into(),
+        ],
+    )
+    .unwrap();
+    let mut solver = fibersph::sim::setup::solver(&s).unwrap();
+    solver.stage_gradient();
+    let p = &solver.state.particles;
+    let n = p.len();
+    let law = solver.material.viscosity;
+    let c: Vec<Mandel> = (0..n).map(|i| law.mandel_stiffness(p.fibers(i))).collect();
+    let pairs = Pairs::<WendlandC2>::new(
+        p,
+        &solver.grad.b,
+        &solver.state.lists,
+        &solver.boundary.ghosts,
+        &solver.boundary.ghost_lists,
+        &solver.domain,
+        solver.config.h,
+    );
+    let dx = solver.config.dx;
+    let v: Vec<DVec3> =
+        p.x.iter()
+            .map(|x| {
+                let k = (x / dx - 0.5).round();
+                let odd = (k.x + k.y + k.z) as i64 % 2 != 0;
+                DVec3::X * if odd { -1.0 } else { 1.0 }
+            })
+            .collect();
+    let mut l = vec![DMat3::ZERO; n];
+    pairs.gradient(&v, &mut l);
+    let lmax = l
+        .iter()
+        .map(|m| m.abs().to_cols_array().iter().copied().fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    assert!(lmax < 1e-9, "G v = {lmax:e} for the checkerboard");
+    let quad = |op: &ViscousOperator<'_, WendlandC2>| {
+        let mut av = vec![DVec3::ZERO; n];
+        op.apply_vec(&v, &mut av);
+        let inertia: f64 = (0..n).map(|k| p.m[k] * v[k].length_squared() / dt).sum();
+        (
+            v.iter().zip(&av).map(|(a, b)| a.dot(*b)).sum::<f64>() - inertia,
+            inertia,
+        )
+    };
+    let (off, inertia) = quad(&ViscousOperator::new(&pairs, &c, &[], 1.0 / dt));
+    assert!(
+        off.abs() < 1e-9 * inertia,
+        "viscous energy of the checkerboard {off:e}"
+    );
+    let mu_half: Vec<f64> = p.lambda_min.iter().map(|l| 0.25 * 0.1 * l).collect();
+    let (on, _) = quad(&ViscousOperator::new(&pairs, &c, &mu_half, 1.0 / dt));
+    // The lattice sum over every pair within the support.
+    let h = solver.config.h;
+    let mut expected = 0.0;
+    for i in 0..n {
+        for j in 0..n {
+            let r = solver.domain.separation(p.x[i], p.x[j]);
+            let d = r.length();
+            if i != j && d < 2.0 * h {
+                let vol = p.m[i] / p.rho[i] * (p.m[j] / p.rho[j]);
+                let w = -2.0 * (mu_half[i] + mu_half[j]) * vol * WendlandC2::f(d, h);
+                expected += 0.5 * w * (v[j] - v[i]).length_squared();
+            }
+        }
+    }
+    eprintln!("checkerboard: hourglass energy {on:.6e} against the lattice sum {expected:.6e}, viscous {off:.2e}, inertia {inertia:.3e}");
+    assert!((on / expected - 1.0).abs() < 1e-12, "{on} vs {expected}");
+}
+
+/// Start-up Couette flow at 20 particles across with the implicit step at Δt = 2e-5 s, seven
+/// times the explicit viscous limit (2.9e-6 s), against the series solution at 0.05, 0.1, 0.2,
+/// 0.5 and 1 diffusion times H²/ν, within the explicit test's 2% of U (measured 1.68%, 0.83%,
+/// 0.49%, 0.07% and 1e-5; backward Euler's first-order time error on top of the explicit run's
+/// spatial error, 0.26% at 0.05: at Δt = 1e-5 the same rows read 1.19%, 0.59%, 0.35%), and the
+/// wall shear μU/H on each plate at steady state within the explicit test's 1%. Hourglass
+/// control (the default) holds the odd–even mode: without it the profile ends as a staircase
+/// of layer pairs moving together (measured, 2.5% of U at steady state).
+#[test]
+fn implicit_couette_start_up_follows_the_series_solution_and_the_wall_shear() {
+    let sets: Vec<String> = vec!["time.integrator=\"implicit\"".into(), "time.dt=2e-5".into()];
+    let o = run_scene("couette", &sets);
+    let i = o
+        .columns
+        .iter()
+        .position(|c| *c == "profile_error")
+        .unwrap();
+    let t_diff = 0.02f64.powi(2) / (100.0 / 1500.0);
+    for frac in [0.05, 0.1, 0.2, 0.5, 1.0] {
+        let row = o
+            .history
+            .iter()
+            .min_by(|a, b| {
+                (a.time - frac * t_diff)
+                    .abs()
+                    .total_cmp(&(b.time - frac * t_diff).abs())
+            })
+            .unwrap();
+        assert!((row.time / t_diff - frac).abs() < 0.02);
+        let e = row.extra[i];
+        eprintln!("t = {frac} H²/ν: profile error {e:.5}");
+        assert!(e < 0.02, "profile error {e} at {frac} H^2/nu");
+    }
+    let forces = o.solver.wall_forces();
+    let expected = 100.0 * 0.001 / 0.02 * 0.006 * 0.006;
+    eprintln!("wall forces {forces:?} against ±{expected:e} N");
+    assert!(
+        (forces[0].x / expected - 1.0).abs() < 0.01 && (forces[1].x / expected + 1.0).abs() < 0.01,
+        "{forces:?}"
+    );
+}
+
+/// Body-force Poiseuille flow to steady state with the implicit step (Δt = 4e-4 s, 140 times the
+/// explicit viscous limit): the centre line at gH²/(8ν) within the explicit test's 2% (measured
+/// +0.97%; the explicit step reads +0.07% with its ghosts' quadratic first-layer term, which
+/// the implicit step's linear mirror leaves out).
+#[test]
+fn implicit_poiseuille_reaches_the_steady_centerline_velocity() {
+    let sets: Vec<String> = vec!["time.integrator=\"implicit\"".into(), "time.dt=4e-4".into()];
+    let o = run_scene("poiseuille", &sets);
+    let err = metric(&o, "centerline_velocity_error");
+    eprintln!("centre-line error {err:+.5}");
+    assert!(err.abs() < 0.02, "centre-line error {err}");
+    assert_eq!(o.summary["leaks"], 0);
 }

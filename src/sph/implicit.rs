@@ -21,10 +21,14 @@
 //! [`faer::matrix_free::LinOp`]); [`BlockJacobi`] is its 3×3 block-diagonal preconditioner with
 //! the exact diagonal blocks.
 //!
-//! Fluid particles only: the wall ghosts enter G as affine maps of their sources' velocities in a
-//! later step.
+//! The wall ghosts enter G as affine maps of their sources' velocities, v_g = A_g v_src + c_g
+//! (stick, slip and Coulomb mirrors and their corner and symmetry images, without the explicit
+//! step's quadratic first-layer term): A_g in the operator, whose adjoint carries each ghost's
+//! share back to its source, and the walls' motion c_g in the right-hand side. The ghosts carry
+//! no stress of their own: the walls' reaction, pressure included, is the adjoint's.
 
 use crate::material::Sym3;
+use crate::sph::boundary::ghosts::{GhostSource, Ghosts};
 use crate::sph::domain::Domain;
 use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
@@ -62,19 +66,16 @@ pub fn add_bulk(c: &mut Mandel, bulk_modulus: f64, j: f64, dt: f64) {
     }
 }
 
-/// The block sym(e_a ⊗ g) : C : sym(e_b ⊗ g) (Pa·s/m²), the stiffness a particle's velocity
-/// meets through one column g (1/m) of G.
-fn block(c: &Mandel, g: DVec3) -> DMat3 {
-    let d = [
-        Sym3::sym(&outer(DVec3::X, g)).to_mandel(),
-        Sym3::sym(&outer(DVec3::Y, g)).to_mandel(),
-        Sym3::sym(&outer(DVec3::Z, g)).to_mandel(),
-    ];
+/// The block D_a : C : D_b (Pa·s/m²) of the velocity increments whose velocity-gradient
+/// increments are `cols` (δL = cols[a] for δv = e_a, 1/m), D = sym(δL).
+fn block_cols(c: &Mandel, cols: &[DMat3; 3]) -> DMat3 {
+    let d = cols.map(|m| Sym3::sym(&m).to_mandel());
     let mut q = [[0.0; 3]; 3];
     for a in 0..3 {
-        let cd: Vec<f64> = (0..6)
-            .map(|r| (0..6).map(|s| c[r][s] * d[a][s]).sum())
-            .collect();
+        let mut cd = [0.0; 6];
+        for (r, x) in cd.iter_mut().enumerate() {
+            *x = (0..6).map(|s| c[r][s] * d[a][s]).sum();
+        }
         for b in 0..3 {
             q[b][a] = (0..6).map(|r| cd[r] * d[b][r]).sum();
         }
@@ -82,8 +83,56 @@ fn block(c: &Mandel, g: DVec3) -> DMat3 {
     DMat3::from_cols_array_2d(&q)
 }
 
+/// A compressed-row index: the entries `idx[start[r]..start[r + 1]]` of row r.
+#[derive(Debug, Clone, Default)]
+struct Rows {
+    start: Vec<u32>,
+    idx: Vec<u32>,
+}
+
+impl Rows {
+    fn of(&self, r: usize) -> &[u32] {
+        &self.idx[self.start[r] as usize..self.start[r + 1] as usize]
+    }
+
+    /// Row `to` lists every `from` whose entries (`entries(from)`) hold it, in the order of
+    /// `from` (a counting sort: deterministic).
+    fn transpose<'e>(nfrom: usize, nto: usize, entries: impl Fn(usize) -> &'e [u32]) -> Rows {
+        let mut start = vec![0u32; nto + 1];
+        for f in 0..nfrom {
+            for &t in entries(f) {
+                start[t as usize + 1] += 1;
+            }
+        }
+        for r in 0..nto {
+            start[r + 1] += start[r];
+        }
+        let mut fill = start.clone();
+        let mut idx = vec![0u32; start[nto] as usize];
+        for f in 0..nfrom {
+            for &t in entries(f) {
+                idx[fill[t as usize] as usize] = f as u32;
+                fill[t as usize] += 1;
+            }
+        }
+        Rows { start, idx }
+    }
+}
+
+/// The wall ghosts as the operator sees them: their velocities affine maps of their sources'
+/// (v_g = A_g v_src + c_g, [`Ghosts::va`], [`Ghosts::vc`]), their volumes, and the two index
+/// maps the adjoint needs: which fluid particles see each ghost, and each particle's ghosts.
+struct WallPairs<'a> {
+    g: &'a Ghosts,
+    src: GhostSource<'a>,
+    lists: &'a NeighborList,
+    vol: Vec<f64>,
+    seen_by: Rows,
+    own: Rows,
+}
+
 /// What the operator reads of the particle set: positions, masses, volumes, the kernel
-/// correction B (from the gradient pass) and the neighbour lists.
+/// correction B (from the gradient pass), the neighbour lists and the wall ghosts.
 pub struct Pairs<'a, K: Kernel> {
     fluid: Fluid<'a>,
     x: &'a [DVec3],
@@ -91,6 +140,7 @@ pub struct Pairs<'a, K: Kernel> {
     vol: Vec<f64>,
     b: &'a [DMat3],
     lists: &'a NeighborList,
+    walls: Option<WallPairs<'a>>,
     domain: &'a Domain,
     h: f64,
     kernel: PhantomData<K>,
@@ -98,16 +148,31 @@ pub struct Pairs<'a, K: Kernel> {
 
 impl<'a, K: Kernel> Pairs<'a, K> {
     /// The pairs of the particles `p` with the kernel corrections `b` (B_i = M_i⁻ᵀ, the
-    /// gradient pass's) over `lists`, smoothing length `h` (m).
+    /// gradient pass's, ghosts included) over `lists`, and the wall `ghosts` over
+    /// `ghost_lists` (fluid → ghost), smoothing length `h` (m).
     pub fn new(
         p: &'a Particles,
         b: &'a [DMat3],
         lists: &'a NeighborList,
+        ghosts: &'a Ghosts,
+        ghost_lists: &'a NeighborList,
         domain: &'a Domain,
         h: f64,
     ) -> Self {
         let fluid = Fluid::new(p, &[], &[]);
         let vol = (0..p.len()).map(|i| fluid.vol(i)).collect();
+        let walls = (!ghosts.is_empty()).then(|| {
+            let src = GhostSource::new(ghosts, p);
+            let n = p.len();
+            WallPairs {
+                vol: (0..ghosts.len()).map(|k| src.vol(k)).collect(),
+                seen_by: Rows::transpose(n, ghosts.len(), |i| ghost_lists.of(i)),
+                own: Rows::transpose(ghosts.len(), n, |k| std::slice::from_ref(&ghosts.src[k])),
+                g: ghosts,
+                src,
+                lists: ghost_lists,
+            }
+        });
         Pairs {
             fluid,
             x: &p.x,
@@ -115,6 +180,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             vol,
             b,
             lists,
+            walls,
             domain,
             h,
             kernel: PhantomData,
@@ -131,7 +197,8 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         self.x.is_empty()
     }
 
-    /// The corrected velocity gradients L = G v (1/s) of the velocities `v` (m/s).
+    /// The linear part of the corrected velocity gradients L = G v (1/s) of the velocities `v`
+    /// (m/s): the ghosts at A_g v_src (their walls' motion c_g is [`Self::wall_gradient`]).
     pub fn gradient(&self, v: &[DVec3], out: &mut [DMat3]) {
         out.par_iter_mut().enumerate().for_each(|(i, l)| {
             let mut g = DMat3::ZERO;
@@ -145,14 +212,72 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     g += outer((v[j] - v[i]) * self.vol[j], r * f);
                 },
             );
+            if let Some(w) = &self.walls {
+                for_each_pair::<K, _>(
+                    &w.src,
+                    w.lists.of(i),
+                    self.x[i],
+                    self.domain,
+                    self.h,
+                    |k, r, _, f| {
+                        let vg = w.g.va[k] * v[w.g.src[k] as usize];
+                        g += outer((vg - v[i]) * w.vol[k], r * f);
+                    },
+                );
+            }
             *l = g * self.b[i].transpose();
         });
     }
 
-    /// The internal force f(S) = −Gᵀ V S (N) of the symmetric stresses `s` (Pa).
-    pub fn force(&self, s: &[Sym3], out: &mut [DVec3]) {
+    /// The part of L that the walls' motion gives, Σ_g V_g c_g ⊗ B_i ∇W_ig (1/s), into `out`.
+    pub fn wall_gradient(&self, out: &mut [DMat3]) {
+        out.par_iter_mut().enumerate().for_each(|(i, l)| {
+            let mut g = DMat3::ZERO;
+            if let Some(w) = &self.walls {
+                for_each_pair::<K, _>(
+                    &w.src,
+                    w.lists.of(i),
+                    self.x[i],
+                    self.domain,
+                    self.h,
+                    |k, r, _, f| {
+                        g += outer(w.g.vc[k] * w.vol[k], r * f);
+                    },
+                );
+            }
+            *l = g * self.b[i].transpose();
+        });
+    }
+
+    /// The internal force f(S) = −Gᵀ V S (N) of the stresses `s` (Pa; any 3×3 field, the
+    /// hourglass term's is not symmetric), G the linear
+    /// part of the gradient: the pairs' terms, and through each ghost g of a source k
+    /// −V_g A_gᵀ Σ_i V_i S_i B_i ∇_i W_ig over the particles i that see it.
+    pub fn force(&self, s: &[DMat3], out: &mut [DVec3]) {
+        // q_g = Σ_i V_i S_i B_i ∇_i W_ig over the fluid particles that see ghost g.
+        let q: Vec<DVec3> = match &self.walls {
+            None => Vec::new(),
+            Some(w) => (0..w.g.len())
+                .into_par_iter()
+                .map(|k| {
+                    let xg = w.g.x[k];
+                    let mut q = DVec3::ZERO;
+                    let r2max = K::support(self.h) * K::support(self.h);
+                    for &i in w.seen_by.of(k) {
+                        let i = i as usize;
+                        let r = self.domain.separation(self.x[i], xg);
+                        let r2 = r.length_squared();
+                        if r2 < r2max {
+                            let f = K::f(r2.sqrt(), self.h);
+                            q += s[i] * (self.b[i] * (r * f)) * self.vol[i];
+                        }
+                    }
+                    q
+                })
+                .collect(),
+        };
         out.par_iter_mut().enumerate().for_each(|(k, fk)| {
-            let sb_k = s[k].to_mat3() * self.b[k];
+            let sb_k = s[k] * self.b[k];
             let mut f = DVec3::ZERO;
             for_each_pair::<K, _>(
                 &self.fluid,
@@ -161,20 +286,119 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 self.domain,
                 self.h,
                 |j, r, _, w| {
-                    f += (s[j].to_mat3() * self.b[j] + sb_k) * (r * (w * self.vol[j]));
+                    f += (s[j] * self.b[j] + sb_k) * (r * (w * self.vol[j]));
                 },
             );
-            *fk = f * self.vol[k];
+            let mut scatter = DVec3::ZERO;
+            if let Some(w) = &self.walls {
+                let mut grad = DVec3::ZERO;
+                for_each_pair::<K, _>(
+                    &w.src,
+                    w.lists.of(k),
+                    self.x[k],
+                    self.domain,
+                    self.h,
+                    |g, r, _, f| {
+                        grad += r * (f * w.vol[g]);
+                    },
+                );
+                f += sb_k * grad;
+                for &g in w.own.of(k) {
+                    let g = g as usize;
+                    scatter += w.g.va[g].transpose() * q[g] * w.vol[g];
+                }
+            }
+            *fk = f * self.vol[k] - scatter;
         });
     }
 
+    /// The walls' reaction to the stresses `s` (Pa): the force the fluid exerts on each wall
+    /// through each particle's ghosts, written into `out` (N, particle-major, `walls` per
+    /// particle; zero for particles without ghosts). The fluid's force from ghost g is
+    /// V_g (I − A_gᵀ) q_g, q_g = Σ_i V_i S_i B_i ∇_i W_ig (the own-ghost and the adjoint's terms
+    /// of [`Self::force`]): twice q_g for a stick mirror, its normal part twice for a slip one.
+    pub fn wall_reactions(&self, s: &[DMat3], walls: usize, out: &mut [DVec3]) {
+        out.fill(DVec3::ZERO);
+        let Some(w) = &self.walls else {
+            return;
+        };
+        let r2max = K::support(self.h) * K::support(self.h);
+        out.par_chunks_mut(walls.max(1))
+            .enumerate()
+            .for_each(|(k, row)| {
+                for &g in w.own.of(k) {
+                    let g = g as usize;
+                    let mut q = DVec3::ZERO;
+                    for &i in w.seen_by.of(g) {
+                        let i = i as usize;
+                        let r = self.domain.separation(self.x[i], w.g.x[g]);
+                        let r2 = r.length_squared();
+                        if r2 < r2max {
+                            q += s[i] * (self.b[i] * (r * K::f(r2.sqrt(), self.h))) * self.vol[i];
+                        }
+                    }
+                    let on_fluid = (q - w.g.va[g].transpose() * q) * w.vol[g];
+                    row[w.g.wall[g] as usize] -= on_fluid;
+                }
+            });
+    }
+
+    /// Hourglass control in the implicit step's variational form: the energy
+    /// E = ¼ Σ_i Σ_j w_ij |e_ij|² of the pairs' residuals e_ij = (v_j − v_i) + ½(L_i + L_j)
+    /// (x_i − x_j) (the explicit term's, [`crate::sph::passes::forces::hourglass_term`], zero for
+    /// linear fields), w_ij = −2 μ_ij V_i V_j (dW/dr)/r with μ_ij = c_hg (λ_min,i + λ_min,j)/4 the
+    /// stiffness-scaled viscosity of the resolved modes (Pa·s, `mu_half` = c_hg λ_min/4 per
+    /// particle). Its force −∂E/∂v = d + f(T/V), with d_i = Σ_j w_ij e_ij (N, the explicit
+    /// term's pair sum) and T_i = ½ Σ_j w_ij e_ij ⊗ (x_i − x_j) (N·m) carried through L by the
+    /// adjoint, is linear in v (for given L) and its operator symmetric positive semi-definite:
+    /// it holds the odd–even mode that G cannot see. Fluid pairs only. Writes d into `d` and
+    /// T/V (Pa) into `t` for the velocities `v` and gradients `l`.
+    pub fn hourglass(
+        &self,
+        mu_half: &[f64],
+        v: &[DVec3],
+        l: &[DMat3],
+        d: &mut [DVec3],
+        t: &mut [DMat3],
+    ) {
+        d.par_iter_mut()
+            .zip(t.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (d, t))| {
+                let (mut di, mut ti) = (DVec3::ZERO, DMat3::ZERO);
+                for_each_pair::<K, _>(
+                    &self.fluid,
+                    self.lists.of(i),
+                    self.x[i],
+                    self.domain,
+                    self.h,
+                    |j, r, _, f| {
+                        let e = v[j] - v[i] + (l[i] + l[j]) * r * 0.5;
+                        let w = -2.0 * (mu_half[i] + mu_half[j]) * self.vol[i] * self.vol[j] * f;
+                        di += e * w;
+                        ti += outer(e * (0.5 * w), r);
+                    },
+                );
+                *d = di;
+                *t = ti * (1.0 / self.vol[i]);
+            });
+    }
+
     /// The exact 3×3 diagonal blocks of M/Δt + Gᵀ V C G for the tangents `c`, kg/s;
-    /// `inertia` = S/Δt (1/s, S the mass scaling), so that the inertia term is m S/Δt.
-    pub fn diagonal(&self, c: &[Mandel], inertia: f64, out: &mut [DMat3]) {
+    /// `inertia` = S/Δt (1/s, S the mass scaling), so that the inertia term is m S/Δt. (A
+    /// particle that sees a ghost of k sees k itself wherever the ghost is k's mirror in a
+    /// plane; elsewhere the block leaves out the rare term of a ghost seen without its source.)
+    /// With hourglass control (`mu_half` not empty) the blocks gain its direct part Σ_j w_kj I
+    /// only (the preconditioner is then approximate).
+    pub fn diagonal(&self, c: &[Mandel], mu_half: &[f64], inertia: f64, out: &mut [DMat3]) {
         out.par_iter_mut().enumerate().for_each(|(k, d)| {
-            // L_k's own column: −Σ_j V_j g_kj; a neighbour i's: V_k g_ik, g_ik = −B_i ∇_k W_ki.
-            let mut own = DVec3::ZERO;
             let mut sum = DMat3::ZERO;
+            let mut hg = 0.0;
+            // L_k's own columns: −δv ⊗ Σ V g over every neighbour, plus A_g δv ⊗ V_g g_kg for
+            // its own ghosts.
+            let mut total = DVec3::ZERO;
+            let mut own = [DMat3::ZERO; 3];
+            // A neighbour i's: δv ⊗ V_k g_ik, plus A_g δv ⊗ V_g g_ig for the ghosts of k it sees.
             for_each_pair::<K, _>(
                 &self.fluid,
                 self.lists.of(k),
@@ -182,16 +406,68 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 self.domain,
                 self.h,
                 |i, r, _, w| {
-                    let grad = r * w;
-                    own += self.b[k] * grad * self.vol[i];
-                    let g = self.b[i] * grad * -self.vol[k];
-                    sum += block(&c[i], g) * self.vol[i];
+                    total += self.b[k] * (r * w) * self.vol[i];
+                    if !mu_half.is_empty() {
+                        hg -= 2.0 * (mu_half[i] + mu_half[k]) * self.vol[i] * self.vol[k] * w;
+                    }
+                    let gik = self.b[i] * (r * w) * -self.vol[k];
+                    let mut cols = [
+                        outer(DVec3::X, gik),
+                        outer(DVec3::Y, gik),
+                        outer(DVec3::Z, gik),
+                    ];
+                    if let Some(wp) = &self.walls {
+                        for_each_pair::<K, _>(
+                            &wp.src,
+                            wp.lists.of(i),
+                            self.x[i],
+                            self.domain,
+                            self.h,
+                            |g, rg, _, fg| {
+                                if wp.g.src[g] as usize == k {
+                                    add_ghost_cols(
+                                        &mut cols,
+                                        wp.g.va[g],
+                                        self.b[i] * (rg * fg) * wp.vol[g],
+                                    );
+                                }
+                            },
+                        );
+                    }
+                    sum += block_cols(&c[i], &cols) * self.vol[i];
                 },
             );
-            *d = DMat3::from_diagonal(DVec3::splat(self.m[k] * inertia))
+            if let Some(wp) = &self.walls {
+                for_each_pair::<K, _>(
+                    &wp.src,
+                    wp.lists.of(k),
+                    self.x[k],
+                    self.domain,
+                    self.h,
+                    |g, r, _, f| {
+                        let gkg = self.b[k] * (r * f) * wp.vol[g];
+                        total += gkg;
+                        if wp.g.src[g] as usize == k {
+                            add_ghost_cols(&mut own, wp.g.va[g], gkg);
+                        }
+                    },
+                );
+            }
+            for (a, col) in own.iter_mut().enumerate() {
+                *col -= outer(DVec3::AXES[a], total);
+            }
+            *d = DMat3::from_diagonal(DVec3::splat(self.m[k] * inertia + hg))
                 + sum
-                + block(&c[k], -own) * self.vol[k];
+                + block_cols(&c[k], &own) * self.vol[k];
         });
+    }
+}
+
+/// Adds the columns (A e_a) ⊗ g of a ghost with the velocity map A seen through g (1/m).
+#[inline(always)]
+fn add_ghost_cols(cols: &mut [DMat3; 3], a: DMat3, g: DVec3) {
+    for (col, e) in cols.iter_mut().zip([a.x_axis, a.y_axis, a.z_axis]) {
+        *col += outer(e, g);
     }
 }
 
@@ -203,47 +479,67 @@ pub struct ViscousOperator<'a, K: Kernel> {
     pub c: &'a [Mandel],
     /// S/Δt, 1/s (S the mass scaling, Δt the step): the inertia term is m S/Δt.
     pub inertia: f64,
+    /// c_hg λ_min/4 per particle, Pa·s (empty: no hourglass control; [`Pairs::hourglass`]).
+    pub mu_half: &'a [f64],
     scratch: Mutex<ApplyScratch>,
 }
 
-/// One application's buffers: the velocities in, L, C : D and the result.
+/// One application's buffers: the velocities in, L, C : D (plus the hourglass T/V), the
+/// hourglass pair sums d and T/V, and the result.
 #[derive(Default)]
 struct ApplyScratch {
     v: Vec<DVec3>,
     l: Vec<DMat3>,
-    s: Vec<Sym3>,
+    s: Vec<DMat3>,
+    d: Vec<DVec3>,
+    t: Vec<DMat3>,
     out: Vec<DVec3>,
 }
 
 impl<'a, K: Kernel> ViscousOperator<'a, K> {
-    pub fn new(pairs: &'a Pairs<'a, K>, c: &'a [Mandel], inertia: f64) -> Self {
+    pub fn new(pairs: &'a Pairs<'a, K>, c: &'a [Mandel], mu_half: &'a [f64], inertia: f64) -> Self {
         ViscousOperator {
             pairs,
             c,
             inertia,
+            mu_half,
             scratch: Mutex::new(Default::default()),
         }
     }
 
     /// A v (N·s/m · m/s = kg/s · m/s) of the velocities `v`.
     pub fn apply_vec(&self, v: &[DVec3], out: &mut [DVec3]) {
-        let n = v.len();
-        let mut l = vec![DMat3::ZERO; n];
-        let mut s = vec![Sym3::ZERO; n];
-        self.apply_with(v, out, &mut l, &mut s);
+        let mut sc = ApplyScratch::default();
+        self.apply_with(v, out, &mut sc);
     }
 
-    fn apply_with(&self, v: &[DVec3], out: &mut [DVec3], l: &mut [DMat3], s: &mut [Sym3]) {
-        self.pairs.gradient(v, l);
-        s.par_iter_mut()
-            .zip(l.par_iter())
+    fn apply_with(&self, v: &[DVec3], out: &mut [DVec3], sc: &mut ApplyScratch) {
+        let n = v.len();
+        sc.l.resize(n, DMat3::ZERO);
+        sc.s.resize(n, DMat3::ZERO);
+        self.pairs.gradient(v, &mut sc.l);
+        sc.s.par_iter_mut()
+            .zip(sc.l.par_iter())
             .zip(self.c.par_iter())
-            .for_each(|((s, l), c)| *s = mandel_apply(c, Sym3::sym(l)));
-        self.pairs.force(s, out);
+            .for_each(|((s, l), c)| *s = mandel_apply(c, Sym3::sym(l)).to_mat3());
+        let hg = !self.mu_half.is_empty();
+        if hg {
+            sc.d.resize(n, DVec3::ZERO);
+            sc.t.resize(n, DMat3::ZERO);
+            self.pairs
+                .hourglass(self.mu_half, v, &sc.l, &mut sc.d, &mut sc.t);
+            sc.s.par_iter_mut()
+                .zip(sc.t.par_iter())
+                .for_each(|(s, t)| *s += *t);
+        }
+        self.pairs.force(&sc.s, out);
         let m = self.pairs.m;
-        out.par_iter_mut()
-            .enumerate()
-            .for_each(|(k, o)| *o = v[k] * (m[k] * self.inertia) - *o);
+        out.par_iter_mut().enumerate().for_each(|(k, o)| {
+            *o = v[k] * (m[k] * self.inertia) - *o;
+            if hg {
+                *o -= sc.d[k];
+            }
+        });
     }
 }
 
@@ -292,20 +588,21 @@ impl<K: Kernel> LinOp<f64> for ViscousOperator<'_, K> {
         _stack: &mut MemStack,
     ) {
         let mut guard = self.scratch.lock().unwrap();
-        let ApplyScratch { v, l, s, out: o } = &mut *guard;
-        let n = self.pairs.len();
-        l.resize(n, DMat3::ZERO);
-        s.resize(n, Sym3::ZERO);
-        o.resize(n, DVec3::ZERO);
+        let sc = &mut *guard;
         for c in 0..rhs.ncols() {
-            to_vecs(rhs.col(c).as_mat(), v);
-            self.apply_with(v, o, l, s);
+            let mut v = std::mem::take(&mut sc.v);
+            let mut o = std::mem::take(&mut sc.out);
+            to_vecs(rhs.col(c).as_mat(), &mut v);
+            o.resize(v.len(), DVec3::ZERO);
+            self.apply_with(&v, &mut o, sc);
             from_vecs(
-                o,
+                &o,
                 faer::reborrow::ReborrowMut::rb_mut(&mut out)
                     .col_mut(c)
                     .as_mat_mut(),
             );
+            sc.v = v;
+            sc.out = o;
         }
     }
     fn conj_apply(

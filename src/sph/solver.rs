@@ -331,14 +331,39 @@ impl Solver {
             let st = &mut self.state;
             let p = &st.particles;
             let mut l = vec![glam::DMat3::ZERO; p.len()];
-            with_kernel!(self.config.kernel, K => super::implicit::Pairs::<K>::new(
-                p,
-                &self.grad.b,
-                &st.lists,
-                &self.domain,
-                self.config.h,
-            )
-            .gradient(&v1, &mut l));
+            let mut wall_force = vec![glam::DVec3::ZERO; p.len() * self.boundary.walls.len()];
+            let b = &self.boundary;
+            with_kernel!(self.config.kernel, K => {
+                let pairs = super::implicit::Pairs::<K>::new(
+                    p,
+                    &self.grad.b,
+                    &st.lists,
+                    &b.ghosts,
+                    &b.ghost_lists,
+                    &self.domain,
+                    self.config.h,
+                );
+                let mut l0 = vec![glam::DMat3::ZERO; p.len()];
+                pairs.gradient(&v1, &mut l);
+                pairs.wall_gradient(&mut l0);
+                for (l, l0) in l.iter_mut().zip(&l0) {
+                    *l += *l0;
+                }
+                if !b.ghosts.is_empty() {
+                    // The walls' reaction to the solved end-of-step stress C : D¹ + σ_h.
+                    let sc = &self.implicit;
+                    let s1: Vec<glam::DMat3> = (0..p.len())
+                        .map(|i| {
+                            (sc.hist[i] + super::implicit::mandel_apply(&sc.c[i], Sym3::sym(&l[i])))
+                                .to_mat3()
+                        })
+                        .collect();
+                    pairs.wall_reactions(&s1, b.walls.len(), &mut wall_force);
+                }
+            });
+            if !self.boundary.ghosts.is_empty() {
+                self.boundary.wall_force = wall_force;
+            }
             let p = &mut st.particles;
             p.l = l;
             for ((a, v1), v0) in p.a.iter_mut().zip(&v1).zip(&v0) {
@@ -400,22 +425,52 @@ impl Solver {
         sc.force.resize(n, glam::DVec3::ZERO);
         sc.rhs.resize(n, glam::DVec3::ZERO);
         sc.diag.resize(n, glam::DMat3::ZERO);
+        let b = &self.boundary;
         with_kernel!(self.config.kernel, K => {
             let pairs = super::implicit::Pairs::<K>::new(
                 p,
                 &self.grad.b,
                 &st.lists,
+                &b.ghosts,
+                &b.ghost_lists,
                 &self.domain,
                 self.config.h,
             );
-            pairs.force(&sc.hist, &mut sc.force);
+            // The walls' motion: L gains l0 = Σ_g V_g c_g ⊗ B∇W, and σ¹ gains C : sym(l0).
+            let mut l0 = vec![glam::DMat3::ZERO; n];
+            if !b.ghosts.is_empty() {
+                pairs.wall_gradient(&mut l0);
+            }
+            let mut hist: Vec<glam::DMat3> = sc
+                .hist
+                .iter()
+                .zip(&sc.c)
+                .zip(&l0)
+                .map(|((h, c), l0)| (*h + super::implicit::mandel_apply(c, Sym3::sym(l0))).to_mat3())
+                .collect();
+            // Hourglass control at the smallest stiffness c_hg λ_min/4 per particle; its
+            // residuals of the walls' motion alone (v = 0, L = l0) go to the right-hand side.
+            let mu_half: Vec<f64> = if self.config.hourglass > 0.0 {
+                p.lambda_min.iter().map(|l| 0.25 * self.config.hourglass * l).collect()
+            } else {
+                Vec::new()
+            };
+            let mut d0 = vec![glam::DVec3::ZERO; n];
+            if !mu_half.is_empty() && !b.ghosts.is_empty() {
+                let mut t0 = vec![glam::DMat3::ZERO; n];
+                pairs.hourglass(&mu_half, &vec![glam::DVec3::ZERO; n], &l0, &mut d0, &mut t0);
+                for (h, t) in hist.iter_mut().zip(&t0) {
+                    *h += *t;
+                }
+            }
+            pairs.force(&hist, &mut sc.force);
             // M v⁰ S/Δt + M g + f(σ_h): gravity on the physical mass.
             for (k, rhs) in sc.rhs.iter_mut().enumerate() {
-                *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k];
+                *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k] + d0[k];
             }
-            pairs.diagonal(&sc.c, inertia, &mut sc.diag);
+            pairs.diagonal(&sc.c, &mu_half, inertia, &mut sc.diag);
             let pre = super::implicit::BlockJacobi::new(&sc.diag);
-            let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, inertia);
+            let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, &mu_half, inertia);
             super::implicit::solve(
                 &op,
                 &pre,

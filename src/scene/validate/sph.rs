@@ -187,7 +187,7 @@ pub(super) fn sph(
             "0 <= alpha <= 10 (0 = off)",
         ));
     }
-    let mut hourglass = sf.hourglass.unwrap_or(DEFAULT_HOURGLASS);
+    let hourglass = sf.hourglass.unwrap_or(DEFAULT_HOURGLASS);
     if !(0.0..=1.0).contains(&hourglass) {
         return Err(Error::range(
             "sph.hourglass",
@@ -332,13 +332,11 @@ pub(super) fn sph(
         Some(n) if n >= 1 => Some(n as u64),
         Some(n) => return Err(Error::range("time.max_steps", n as f64, "an integer >= 1")),
     };
-    let integrator = integrator(tf, &file.walls)?;
+    let integrator = integrator(tf)?;
     if matches!(integrator, Integrator::Implicit(_)) {
-        // The implicit operator holds no stabiliser yet: the odd–even mode meets only M/Δt.
-        for (key, value) in [
-            ("sph.hourglass", sf.hourglass.unwrap_or(0.0)),
-            ("sph.artificial_viscosity", alpha),
-        ] {
+        // The implicit operator holds hourglass control (in its variational form), not the
+        // artificial viscosity.
+        for (key, value) in [("sph.artificial_viscosity", alpha)] {
             if value > 0.0 {
                 return Err(Error::invalid(
                     key,
@@ -346,7 +344,6 @@ pub(super) fn sph(
                 ));
             }
         }
-        hourglass = 0.0;
     }
 
     let initial = match &file.initial {
@@ -562,7 +559,7 @@ pub(super) fn sph(
 
 /// `time.integrator` and the implicit step's settings (named errors for settings that only the
 /// implicit step reads, given to the explicit one).
-fn integrator(tf: &schema::TimeFile, walls: &[schema::WallFile]) -> Result<Integrator> {
+fn integrator(tf: &schema::TimeFile) -> Result<Integrator> {
     let implicit = tf.integrator == Some(schema::IntegratorName::Implicit);
     if !implicit {
         for (key, given) in [
@@ -579,15 +576,6 @@ fn integrator(tf: &schema::TimeFile, walls: &[schema::WallFile]) -> Result<Integ
             }
         }
         return Ok(Integrator::Explicit);
-    }
-    if !walls.is_empty() {
-        return Err(Error::invalid(
-            "time.integrator",
-            format!(
-                "\"implicit\" does not take walls yet ({} given): it runs periodic and free-surface scenes",
-                walls.len()
-            ),
-        ));
     }
     let update = super::element::stress_update(tf.update, tf.xi, "time")?;
     let tolerance = tf.cg_tolerance.unwrap_or(1e-8);

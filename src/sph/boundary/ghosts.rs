@@ -71,6 +71,22 @@ pub struct Ghosts {
     pub other: Vec<u16>,
     /// Stick fraction of a corner image's second reflection.
     pub beta2: Vec<f64>,
+    /// The ghost's velocity as an affine map of its source's, v_g = A v_src + c, without the
+    /// first layer's quadratic stick term: A (`va`, dimensionless) and c (`vc`, m/s), for the
+    /// implicit step ([`crate::sph::implicit`]).
+    pub va: Vec<DMat3>,
+    pub vc: Vec<DVec3>,
+}
+
+/// The affine velocity map of a mirror in the plane with unit normal `n` of a wall moving at
+/// `vw` (m/s) with stick fraction `beta`: v ↦ β(2v_w − v) + (1 − β)(v − 2((v − v_w)·n)n), as
+/// (A, c).
+fn mirror_map(n: DVec3, vw: DVec3, beta: f64) -> (DMat3, DVec3) {
+    let reflect = DMat3::IDENTITY - outer(n, n) * 2.0;
+    (
+        DMat3::IDENTITY * -beta + reflect * (1.0 - beta),
+        vw * (2.0 * beta) + n * (2.0 * vw.dot(n) * (1.0 - beta)),
+    )
 }
 
 /// No second wall.
@@ -206,6 +222,8 @@ impl Ghosts {
         g.jac = vec![1.0; n];
         g.reflect = vec![DMat3::IDENTITY; n];
         g.dist = vec![0.0; n];
+        g.va = vec![DMat3::IDENTITY; n];
+        g.vc = vec![DVec3::ZERO; n];
         // A ghost moves by at most twice its source's displacement (under skin/2 < reach)
         // between builds, and its preimages' creases are within 2 × reach of it.
         g.crease = (0..n)
@@ -251,10 +269,12 @@ impl Ghosts {
             .zip(g.reflect.par_iter_mut())
             .zip(g.dist.par_iter_mut())
             .zip(g.beta2.par_iter_mut())
+            .zip(g.va.par_iter_mut().zip(g.vc.par_iter_mut()))
             .enumerate()
             .for_each_init(
                 PreimageScratch::default,
-                |scratch, (k, (((((((x, v), normal), beta), jac), reflect), dist), beta2))| {
+                |scratch,
+                 (k, ((((((((x, v), normal), beta), jac), reflect), dist), beta2), (va, vc)))| {
                     let i = src[k] as usize;
                     let w = &walls[wall[k] as usize];
                     let c = &creases[wall[k] as usize];
@@ -291,6 +311,7 @@ impl Ghosts {
                     let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
                     *beta = p.wall_beta[i * nw + wall[k] as usize];
                     *v = stick * *beta + slip * (1.0 - *beta);
+                    (*va, *vc) = mirror_map(n, vw, *beta);
                     *normal = n;
                     *dist = pr.distance;
                     *reflect = DMat3::IDENTITY;
@@ -300,6 +321,8 @@ impl Ghosts {
                         y -= n2 * (2.0 * (y - o).dot(n2));
                         let slip2 = *v - n2 * (2.0 * (*v - vw).dot(n2));
                         *v = (vw * 2.0 - *v) * *beta + slip2 * (1.0 - *beta);
+                        let (a2, c2) = mirror_map(n2, vw, *beta);
+                        (*va, *vc) = (a2 * *va, a2 * *vc + c2);
                         *reflect = DMat3::IDENTITY - outer(n2, n2) * 2.0;
                         *beta2 = *beta;
                     }
@@ -314,6 +337,8 @@ impl Ghosts {
                         *beta2 = p.wall_beta[i * nw + b];
                         let slip2 = *v - n2 * (2.0 * (*v - vb).dot(n2));
                         *v = (vb * 2.0 - *v) * *beta2 + slip2 * (1.0 - *beta2);
+                        let (a2, c2) = mirror_map(n2, vb, *beta2);
+                        (*va, *vc) = (a2 * *va, a2 * *vc + c2);
                         *reflect = DMat3::IDENTITY - outer(n2, n2) * 2.0;
                     }
                     if crease[k] && other[k] == NO_WALL {
@@ -331,8 +356,9 @@ impl Ghosts {
                                 let ps = s.probe(xg, t);
                                 xg -= ps.normal * (2.0 * ps.distance);
                                 *v -= ps.normal * (2.0 * v.dot(ps.normal));
-                                *reflect = (DMat3::IDENTITY - outer(ps.normal, ps.normal) * 2.0)
-                                    * *reflect;
+                                let rs = DMat3::IDENTITY - outer(ps.normal, ps.normal) * 2.0;
+                                *reflect = rs * *reflect;
+                                (*va, *vc) = (rs * *va, rs * *vc);
                             }
                         }
                         *x = domain.wrap(xg);
