@@ -618,3 +618,30 @@ fn implicit_poiseuille_reaches_the_steady_centerline_velocity() {
     assert!(err.abs() < 0.02, "centre-line error {err}");
     assert_eq!(o.summary["leaks"], 0);
 }
+
+/// `fibersph check` for an implicit run: the implicit limits, the binding one, and the explicit
+/// step it replaces. The squeeze's plunger closes at 1 mm/s, so the tool limit is 0.25 h over
+/// that speed exactly; the step is the smallest limit, and the derived mass scaling is 1.
+#[test]
+fn check_prints_the_implicit_step_its_binding_limit_and_the_explicit_step_it_replaces() {
+    let s = scene::load("squeeze-flow", &["time.integrator=\"implicit\"".into()]).unwrap();
+    let (solver, pf) = fibersph::sim::preflight::preflight(&s).unwrap();
+    let lim = pf.implicit_limits.expect("implicit limits");
+    let h = solver.config.h;
+    assert!(
+        (lim.tool / (0.25 * h / 1e-3) - 1.0).abs() < 1e-12,
+        "{lim:?}"
+    );
+    let smallest = lim.flow.min(lim.orientation).min(lim.tool);
+    assert_eq!(pf.dt, smallest);
+    assert_eq!(pf.binding_limit, lim.binding().0);
+    assert_eq!(solver.config.mass_scaling, 1.0);
+    let text = pf.to_string();
+    let explicit = pf.dt_limits.binding().1;
+    eprintln!("{text}");
+    assert!(pf.dt > 100.0 * explicit, "{} vs {explicit}", pf.dt);
+    assert!(
+        text.contains("replaces the explicit") && text.contains(&format!("tool {:e} s", lim.tool)),
+        "{text}"
+    );
+}

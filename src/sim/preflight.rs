@@ -45,7 +45,7 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
     if matches!(s.config.integrator, Integrator::Implicit(_)) {
         // The velocity gradient of the initial state (the step's first pass repeats it).
         s.stage_gradient();
-        let lim = timestep::implicit_limits(s.particles(), &s.config);
+        let lim = timestep::implicit_limits(s.particles(), &s.config, s.tool_speed());
         let (binding, dt) = lim.binding();
         let dt = match s.config.fixed_dt {
             Some(dt) => dt,
@@ -113,9 +113,10 @@ impl std::fmt::Display for Preflight {
             let (name, explicit) = self.dt_limits.binding();
             writeln!(
                 f,
-                "implicit step limits: flow {:e} s, orientation {:e} s; the implicit step {:e} s replaces the explicit {:e} s ({name} limit), {:.1} times larger",
+                "implicit step limits: flow {:e} s, orientation {:e} s, tool {:e} s; the implicit step {:e} s replaces the explicit {:e} s ({name} limit), {:.1} times larger",
                 lim.flow,
                 lim.orientation,
+                lim.tool,
                 self.dt,
                 explicit,
                 self.dt / explicit

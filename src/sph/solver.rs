@@ -273,7 +273,8 @@ impl Solver {
         self.stage_gradient();
         let limits = self.limits();
         let (mut binding, lim) =
-            timestep::implicit_limits(&self.state.particles, &self.config).binding();
+            timestep::implicit_limits(&self.state.particles, &self.config, self.tool_speed())
+                .binding();
         let mut dt = match self.config.fixed_dt {
             Some(dt) => {
                 binding = Binding::Fixed;
@@ -480,6 +481,15 @@ impl Solver {
                 settings.max_iterations,
             )
         })
+    }
+
+    /// The fastest a tool (a moving wall) can move, m/s: its prescribed motion's top speed.
+    pub fn tool_speed(&self) -> f64 {
+        self.boundary
+            .walls
+            .iter()
+            .map(|w| w.motion.max_speed())
+            .fold(0.0, f64::max)
     }
 
     /// The start of a step at time `t` (s): the walls move, and the lists are rebuilt where the

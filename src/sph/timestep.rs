@@ -35,17 +35,20 @@ pub enum Binding {
     Flow,
     /// The implicit step's orientation limit max ‖L‖ Δt ≤ C.
     Orientation,
+    /// The implicit step's tool limit: a moving wall moves at most C_flow h a step.
+    Tool,
 }
 
 impl Binding {
     /// Every binding, in the order of their codes in the snapshot history.
-    pub const ALL: [Binding; 6] = [
+    pub const ALL: [Binding; 7] = [
         Binding::Acoustic,
         Binding::Viscous,
         Binding::Force,
         Binding::Fixed,
         Binding::Flow,
         Binding::Orientation,
+        Binding::Tool,
     ];
 
     /// The name used in history.csv, summary.json and messages.
@@ -57,6 +60,7 @@ impl Binding {
             Binding::Fixed => "fixed",
             Binding::Flow => "flow",
             Binding::Orientation => "orientation",
+            Binding::Tool => "tool",
         }
     }
 
@@ -152,30 +156,38 @@ pub fn choose(limits: DtLimits, config: &SolverConfig) -> StepInfo {
 pub const C_FLOW: f64 = 0.25;
 /// The implicit step's bound on the velocity gradient's change of the fibers, max ‖L‖ Δt ≤
 /// C_orientation (‖·‖ the Frobenius norm; FΔ = exp(LΔt) is exact for a constant L, the bound
-/// keeps L's change over the step, which the step does not see, small).
-pub const C_ORIENTATION: f64 = 0.1;
+/// keeps the change of the fibers' stiffness over the step, which the step's one tangent does
+/// not follow, small). Measured on the lubricated squeeze to h0/h = 2 at η11/η12 = 1e3: at 0.1
+/// (30 steps) D1/D2 +13% and the press force −29%; at 0.025 (110 steps) +0.85% and +1.8%.
+pub const C_ORIENTATION: f64 = 0.025;
 
-/// The implicit step's limits, s: the flow (particles move at most C_flow h) and the fibers'
-/// rotation (‖L‖Δt ≤ C_orientation). Infinite where nothing moves.
+/// The implicit step's limits, s: the flow (particles move at most C_flow h), the fibers'
+/// rotation (‖L‖Δt ≤ C_orientation) and the tools (a moving wall moves at most C_flow h).
+/// Infinite where nothing moves.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct ImplicitLimits {
     pub flow: f64,
     pub orientation: f64,
+    pub tool: f64,
 }
 
 impl ImplicitLimits {
     /// The smallest limit and which it is.
     pub fn binding(&self) -> (Binding, f64) {
-        if self.orientation < self.flow {
-            (Binding::Orientation, self.orientation)
-        } else {
-            (Binding::Flow, self.flow)
+        let mut b = (Binding::Flow, self.flow);
+        if self.orientation < b.1 {
+            b = (Binding::Orientation, self.orientation);
         }
+        if self.tool < b.1 {
+            b = (Binding::Tool, self.tool);
+        }
+        b
     }
 }
 
-/// The implicit limits of the particles' current velocities and velocity gradients.
-pub fn implicit_limits(p: &Particles, config: &SolverConfig) -> ImplicitLimits {
+/// The implicit limits of the particles' current velocities and velocity gradients, and of the
+/// fastest tool, `tool_speed` (m/s).
+pub fn implicit_limits(p: &Particles, config: &SolverConfig, tool_speed: f64) -> ImplicitLimits {
     let vmax = par_max(&p.v, |v| v.length());
     let lmax = (0..p.len())
         .into_par_iter()
@@ -194,5 +206,6 @@ pub fn implicit_limits(p: &Particles, config: &SolverConfig) -> ImplicitLimits {
     ImplicitLimits {
         flow: lim(C_FLOW * config.h, vmax),
         orientation: lim(C_ORIENTATION, lmax),
+        tool: lim(C_FLOW * config.h, tool_speed),
     }
 }
