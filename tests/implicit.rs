@@ -468,16 +468,20 @@ fn an_implicit_solve_over_its_budget_is_retried_with_smaller_steps_then_stops_th
         text.contains("time.cg_max_iterations = 1") && text.contains("retried 3 times"),
         "{text}"
     );
-    // Its history and its last snapshot are kept, and readable.
-    let rows = csv::Reader::from_path(failed.join("history.csv"))
-        .unwrap()
-        .records()
-        .count();
-    assert!(rows >= 1);
-    let (_, last) = fibersph::output::snapshot::list_snapshots(&failed)
-        .pop()
-        .expect("a last snapshot");
-    fibersph::output::snapshot::Snapshot::read(&last).unwrap();
+    // Its history holds the failed solve's row (its residual and retries), and a last snapshot
+    // written at the stop (index 1, after the initial one) is readable.
+    let mut rd = csv::Reader::from_path(failed.join("history.csv")).unwrap();
+    let h = rd.headers().unwrap().clone();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 2, "the initial row and the failed step's");
+    let last = &rows[1];
+    assert_eq!(last[col("cg_retries")].parse::<f64>().unwrap(), 3.0);
+    assert!(last[col("cg_residual")].parse::<f64>().unwrap() > 1e-8);
+    let snaps = fibersph::output::snapshot::list_snapshots(&failed);
+    let (index, path) = snaps.last().expect("a last snapshot");
+    assert_eq!(*index, 1, "{snaps:?}");
+    fibersph::output::snapshot::Snapshot::read(path).unwrap();
 }
 
 /// The odd–even (checkerboard) velocity v = (−1)^(a+b+c) e_x on a perfect lattice is a null
@@ -644,4 +648,116 @@ fn check_prints_the_implicit_step_its_binding_limit_and_the_explicit_step_it_rep
         text.contains("replaces the explicit") && text.contains(&format!("tool {:e} s", lim.tool)),
         "{text}"
     );
+}
+
+/// The implicit path is reproducible bit for bit: with one and two threads (the pair loops
+/// gather, and CG's reductions run in one order), and from a snapshot (the step reads nothing a
+/// snapshot does not store: the warm start is the stored velocity, the first-increment rule
+/// the stored step count). Between walls, jittered, with fibers and hourglass control.
+#[test]
+fn the_implicit_path_repeats_bitwise_across_threads_and_from_a_restart() {
+    let sets: Vec<String> = [
+        "time.integrator=\"implicit\"",
+        "time.dt=1e-4",
+        "time.end=8e-4",
+        "output.snapshot_interval=4e-4",
+        "particles.jitter=0.2",
+        "material.model=\"anisotropic\"",
+        "material.eta11=1.0e3",
+        "material.eta22=50.0",
+        "material.eta12=10.0",
+        "fibers.directions=[[1,0,0],[0,1,0],[0.5,0.5,0.7]]",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let s = scene::load("couette", &sets).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let run =
+        |threads: usize, out: Option<std::path::PathBuf>, restart: Option<std::path::PathBuf>| {
+            let opts = fibersph::sim::run::RunOptions {
+                out,
+                threads,
+                restart,
+            };
+            match fibersph::sim::run::run(&s, &opts) {
+                Ok(o) => o,
+                Err(e) => panic!("{e}"),
+            }
+        };
+    let full = dir.path().join("full");
+    let a = run(2, Some(full.clone()), None);
+    // With the same snapshots: writing one re-sorts the particles as a restart does.
+    let b = run(1, Some(dir.path().join("one-thread")), None);
+    let bits3 = |v: &[DVec3]| -> Vec<[u64; 3]> {
+        v.iter().map(|a| a.to_array().map(f64::to_bits)).collect()
+    };
+    let same = |p: &fibersph::sph::particles::Particles,
+                q: &fibersph::sph::particles::Particles,
+                what: &str| {
+        assert_eq!(p.id, q.id, "{what}: ids");
+        assert_eq!(bits3(&p.x), bits3(&q.x), "{what}: positions");
+        assert_eq!(bits3(&p.v), bits3(&q.v), "{what}: velocities");
+        assert_eq!(p.rho, q.rho, "{what}: densities");
+        assert_eq!(p.tau, q.tau, "{what}: stresses");
+        assert_eq!(bits3(&p.fiber_dir), bits3(&q.fiber_dir), "{what}: fibers");
+    };
+    same(
+        &a.solver.state.particles,
+        &b.solver.state.particles,
+        "1 and 2 threads",
+    );
+    // A copy of the run's first two snapshots, continued from the second.
+    let cut = dir.path().join("cut");
+    std::fs::create_dir_all(cut.join("snapshots")).unwrap();
+    let snaps = fibersph::output::snapshot::list_snapshots(&full);
+    assert!(snaps.len() >= 3, "{snaps:?}");
+    for (_, p) in &snaps[..2] {
+        std::fs::copy(p, cut.join("snapshots").join(p.file_name().unwrap())).unwrap();
+    }
+    let from = cut.join("snapshots").join(snaps[1].1.file_name().unwrap());
+    let c = run(2, Some(cut.clone()), Some(from));
+    same(
+        &a.solver.state.particles,
+        &c.solver.state.particles,
+        "restart",
+    );
+    assert_eq!(a.solver.state.step, c.solver.state.step);
+}
+
+/// The lubricated squeeze to h0/h = 2 (planar fibers within ±30°, 4 across, the scene's derived
+/// K, real inertia S = 1) with the implicit step's default limits at η11/η12 = 10 and 100,
+/// against the exact homogeneous solution within the explicit test's bounds (D1/D2 3%, press
+/// force 10%). Measured: D1/D2 +1.03% and +1.39%, the force −0.43% and −4.5%, in 38 and 41 steps
+/// (the explicit step takes 12,016 at η11/η12 = 10 with S = 15.1). Not asserted: at
+/// η11/η12 = 1000 the default step (59 steps) reads D1/D2 +3.8% and the force −6.2%, over the
+/// shape's bound (README, "Implicit step").
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn implicit_lubricated_squeeze_matches_the_homogeneous_solution_at_eta11_over_eta12_10_and_100() {
+    for ratio in [10.0, 100.0] {
+        let sets: Vec<String> = vec![
+            "time.integrator=\"implicit\"".into(),
+            format!("material.eta11={:e}", 10.0 * ratio),
+            "time.cg_max_iterations=20000".into(),
+        ];
+        let o = run_scene("squeeze-flow", &sets);
+        let (shape, force) = (
+            metric(&o, "d1_over_d2_error"),
+            metric(&o, "press_force_error"),
+        );
+        eprintln!(
+            "η11/η12 = {ratio}: D1/D2 {shape:+.4}, press force {force:+.4}, {} steps",
+            o.summary["steps"]
+        );
+        assert!(
+            shape.abs() < 0.03,
+            "D1/D2 error {shape} at η11/η12 = {ratio}"
+        );
+        assert!(
+            force.abs() < 0.10,
+            "press force error {force} at η11/η12 = {ratio}"
+        );
+        assert_eq!(o.summary["leaks"], 0);
+    }
 }
