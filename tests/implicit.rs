@@ -92,6 +92,19 @@ fn prepare(s: &scene::Scene, dt: f64) -> (fibersph::sph::solver::Solver, Vec<Man
     (solver, c)
 }
 
+/// The implicit operator's pairs of the solver's particles after its gradient pass.
+fn pairs_of(solver: &fibersph::sph::solver::Solver) -> Pairs<'_, WendlandC2> {
+    Pairs::new(
+        &solver.state.particles,
+        &solver.grad.b,
+        &solver.state.lists,
+        &solver.boundary.ghosts,
+        &solver.boundary.ghost_lists,
+        &solver.domain,
+        solver.config.h,
+    )
+}
+
 /// A applied to every unit vector: the dense 3N × 3N matrix, kg/s.
 fn dense(op: &ViscousOperator<'_, WendlandC2>, n: usize) -> faer::Mat<f64> {
     let mut a = faer::Mat::<f64>::zeros(3 * n, 3 * n);
@@ -121,15 +134,7 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
     assert_eq!(solver.boundary.ghosts.is_empty(), solver.walls().is_empty());
     let p = &solver.state.particles;
     let n = p.len();
-    let pairs = Pairs::<WendlandC2>::new(
-        p,
-        &solver.grad.b,
-        &solver.state.lists,
-        &solver.boundary.ghosts,
-        &solver.boundary.ghost_lists,
-        &solver.domain,
-        solver.config.h,
-    );
+    let pairs = pairs_of(&solver);
     let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
     let a = dense(&op, n);
     let scale = (0..3 * n).map(|i| a[(i, i)]).fold(0.0, f64::max);
@@ -198,15 +203,7 @@ fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves
     let (solver, _) = setup(1e-3);
     let p = &solver.state.particles;
     let n = p.len();
-    let pairs = Pairs::<WendlandC2>::new(
-        p,
-        &solver.grad.b,
-        &solver.state.lists,
-        &solver.boundary.ghosts,
-        &solver.boundary.ghost_lists,
-        &solver.domain,
-        solver.config.h,
-    );
+    let pairs = pairs_of(&solver);
     // The operator's G is the gradient pass's corrected velocity gradient.
     let v = p.v.clone();
     let mut l = vec![DMat3::ZERO; n];
@@ -251,15 +248,7 @@ fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves
     let (solver, _) = walled(1e-3);
     let p = &solver.state.particles;
     let n = p.len();
-    let pairs = Pairs::<WendlandC2>::new(
-        p,
-        &solver.grad.b,
-        &solver.state.lists,
-        &solver.boundary.ghosts,
-        &solver.boundary.ghost_lists,
-        &solver.domain,
-        solver.config.h,
-    );
+    let pairs = pairs_of(&solver);
     let v = p.v.clone();
     let mut l = vec![DMat3::ZERO; n];
     pairs.gradient(&v, &mut l);
@@ -290,15 +279,7 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
     let (solver, c) = setup(dt);
     let p = &solver.state.particles;
     let n = p.len();
-    let pairs = Pairs::<WendlandC2>::new(
-        p,
-        &solver.grad.b,
-        &solver.state.lists,
-        &solver.boundary.ghosts,
-        &solver.boundary.ghost_lists,
-        &solver.domain,
-        solver.config.h,
-    );
+    let pairs = pairs_of(&solver);
     let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
     let mut d = vec![DMat3::ZERO; n];
     pairs.diagonal(&c, &[], 1.0 / dt, &mut d);
@@ -508,15 +489,7 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
     let n = p.len();
     let law = solver.material.viscosity;
     let c: Vec<Mandel> = (0..n).map(|i| law.mandel_stiffness(p.fibers(i))).collect();
-    let pairs = Pairs::<WendlandC2>::new(
-        p,
-        &solver.grad.b,
-        &solver.state.lists,
-        &solver.boundary.ghosts,
-        &solver.boundary.ghost_lists,
-        &solver.domain,
-        solver.config.h,
-    );
+    let pairs = pairs_of(&solver);
     let dx = solver.config.dx;
     let v: Vec<DVec3> =
         p.x.iter()

@@ -329,43 +329,33 @@ impl Solver {
         // change of velocity.
         let t1 = Instant::now();
         {
-            let st = &mut self.state;
-            let p = &st.particles;
-            let mut l = vec![glam::DMat3::ZERO; p.len()];
-            let mut wall_force = vec![glam::DVec3::ZERO; p.len() * self.boundary.walls.len()];
-            let b = &self.boundary;
+            let n = self.state.particles.len();
+            let mut l = vec![glam::DMat3::ZERO; n];
+            let mut wall_force = vec![glam::DVec3::ZERO; n * self.boundary.walls.len()];
             with_kernel!(self.config.kernel, K => {
-                let pairs = super::implicit::Pairs::<K>::new(
-                    p,
-                    &self.grad.b,
-                    &st.lists,
-                    &b.ghosts,
-                    &b.ghost_lists,
-                    &self.domain,
-                    self.config.h,
-                );
-                let mut l0 = vec![glam::DMat3::ZERO; p.len()];
+                let pairs = self.implicit_pairs::<K>();
+                let mut l0 = vec![glam::DMat3::ZERO; n];
                 pairs.gradient(&v1, &mut l);
                 pairs.wall_gradient(&mut l0);
                 for (l, l0) in l.iter_mut().zip(&l0) {
                     *l += *l0;
                 }
-                if !b.ghosts.is_empty() {
+                if !self.boundary.ghosts.is_empty() {
                     // The walls' reaction to the solved end-of-step stress C : D¹ + σ_h.
                     let sc = &self.implicit;
-                    let s1: Vec<glam::DMat3> = (0..p.len())
+                    let s1: Vec<glam::DMat3> = (0..n)
                         .map(|i| {
                             (sc.hist[i] + super::implicit::mandel_apply(&sc.c[i], Sym3::sym(&l[i])))
                                 .to_mat3()
                         })
                         .collect();
-                    pairs.wall_reactions(&s1, b.walls.len(), &mut wall_force);
+                    pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
                 }
             });
             if !self.boundary.ghosts.is_empty() {
                 self.boundary.wall_force = wall_force;
             }
-            let p = &mut st.particles;
+            let p = &mut self.state.particles;
             p.l = l;
             for ((a, v1), v0) in p.a.iter_mut().zip(&v1).zip(&v0) {
                 *a = (*v1 - *v0) / dt;
@@ -407,9 +397,11 @@ impl Solver {
         v1: &mut [glam::DVec3],
     ) -> Result<super::implicit::SolveInfo, super::implicit::SolveInfo> {
         let affine = self.config.fiber_update == crate::material::FiberUpdate::Affine;
+        // The scratch is taken out for the solve, so that the operator can borrow the solver.
+        let mut scratch = std::mem::take(&mut self.implicit);
+        let sc = &mut scratch;
         let st = &self.state;
         let p = &st.particles;
-        let sc = &mut self.implicit;
         super::implicit::tangents(
             p,
             &self.material,
@@ -427,16 +419,8 @@ impl Solver {
         sc.rhs.resize(n, glam::DVec3::ZERO);
         sc.diag.resize(n, glam::DMat3::ZERO);
         let b = &self.boundary;
-        with_kernel!(self.config.kernel, K => {
-            let pairs = super::implicit::Pairs::<K>::new(
-                p,
-                &self.grad.b,
-                &st.lists,
-                &b.ghosts,
-                &b.ghost_lists,
-                &self.domain,
-                self.config.h,
-            );
+        let result = with_kernel!(self.config.kernel, K => {
+            let pairs = self.implicit_pairs::<K>();
             // The walls' motion: L gains l0 = Σ_g V_g c_g ⊗ B∇W, and σ¹ gains C : sym(l0).
             let mut l0 = vec![glam::DMat3::ZERO; n];
             if !b.ghosts.is_empty() {
@@ -480,7 +464,24 @@ impl Solver {
                 settings.tolerance,
                 settings.max_iterations,
             )
-        })
+        });
+        self.implicit = scratch;
+        result
+    }
+
+    /// The implicit operator's view of the particles now: the lists, the gradient pass's kernel
+    /// corrections and the wall ghosts.
+    fn implicit_pairs<K: super::kernel::Kernel>(&self) -> super::implicit::Pairs<'_, K> {
+        let b = &self.boundary;
+        super::implicit::Pairs::new(
+            &self.state.particles,
+            &self.grad.b,
+            &self.state.lists,
+            &b.ghosts,
+            &b.ghost_lists,
+            &self.domain,
+            self.config.h,
+        )
     }
 
     /// The fastest a tool (a moving wall) can move, m/s: its prescribed motion's top speed.
