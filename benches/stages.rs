@@ -4,6 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use fibersph::sim::bench::{solver, BenchOptions};
+use fibersph::sph::passes::material::MaterialStep;
 use std::hint::black_box;
 
 fn stages(c: &mut Criterion) {
@@ -23,7 +24,9 @@ fn stages(c: &mut Criterion) {
         g.sample_size(20);
         g.bench_function("neighbors", |b| b.iter(|| s.stage_neighbors()));
         g.bench_function("gradient", |b| b.iter(|| s.stage_gradient()));
-        g.bench_function("material", |b| b.iter(|| s.stage_material(black_box(dt))));
+        g.bench_function("material", |b| {
+            b.iter(|| s.stage_material(black_box(dt), MaterialStep::EXPLICIT))
+        });
         g.bench_function("forces", |b| b.iter(|| s.stage_forces()));
         g.bench_function("integrate", |b| {
             b.iter(|| s.stage_integrate(black_box(0.0)))

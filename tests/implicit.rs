@@ -198,6 +198,26 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
     );
 }
 
+/// Σ_k v_k · f(S)_k, Σ_i V_i S_i : L_i, Σ_i |V_i S_i : L_i| and f(S) for the velocities `v`,
+/// their gradients `l` and the stresses `s`.
+fn adjoint_gap(
+    pairs: &Pairs<'_, WendlandC2>,
+    p: &fibersph::sph::particles::Particles,
+    v: &[DVec3],
+    s: &[Sym3],
+    l: &[DMat3],
+) -> (f64, f64, f64, Vec<DVec3>) {
+    let n = v.len();
+    let mut f = vec![DVec3::ZERO; n];
+    let sm: Vec<DMat3> = s.iter().map(|s| s.to_mat3()).collect();
+    pairs.force(&sm, &mut f);
+    let work: f64 = v.iter().zip(&f).map(|(v, f)| v.dot(*f)).sum();
+    let term = |i: usize| p.m[i] / p.rho[i] * s[i].ddot(Sym3::sym(&l[i]));
+    let power: f64 = (0..n).map(term).sum();
+    let mag: f64 = (0..n).map(|i| term(i).abs()).sum();
+    (work, power, mag, f)
+}
+
 #[test]
 fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves_momentum() {
     let (solver, _) = setup(1e-3);
@@ -224,15 +244,7 @@ fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves
             Sym3::new(a.x, a.y, a.z, b.x, b.y, b.z)
         })
         .collect();
-    let mut f = vec![DVec3::ZERO; n];
-    let sm: Vec<DMat3> = s.iter().map(|s| s.to_mat3()).collect();
-    pairs.force(&sm, &mut f);
-    let work: f64 = v.iter().zip(&f).map(|(v, f)| v.dot(*f)).sum();
-    let vol: Vec<f64> = (0..n).map(|i| p.m[i] / p.rho[i]).collect();
-    let power: f64 = (0..n).map(|i| vol[i] * s[i].ddot(Sym3::sym(&l[i]))).sum();
-    let mag: f64 = (0..n)
-        .map(|i| (vol[i] * s[i].ddot(Sym3::sym(&l[i]))).abs())
-        .sum();
+    let (work, power, mag, f) = adjoint_gap(&pairs, p, &v, &s, &l);
     eprintln!("work {work:.6e} against −Σ V S:L = {:.6e}", -power);
     assert!(
         (work + power).abs() < 1e-12 * mag,
@@ -252,14 +264,7 @@ fn the_implicit_divergence_is_the_negative_adjoint_of_the_gradient_and_conserves
     let v = p.v.clone();
     let mut l = vec![DMat3::ZERO; n];
     pairs.gradient(&v, &mut l);
-    let mut f = vec![DVec3::ZERO; n];
-    pairs.force(&sm[..n], &mut f);
-    let work: f64 = v.iter().zip(&f).map(|(v, f)| v.dot(*f)).sum();
-    let vol: Vec<f64> = (0..n).map(|i| p.m[i] / p.rho[i]).collect();
-    let power: f64 = (0..n).map(|i| vol[i] * s[i].ddot(Sym3::sym(&l[i]))).sum();
-    let mag: f64 = (0..n)
-        .map(|i| (vol[i] * s[i].ddot(Sym3::sym(&l[i]))).abs())
-        .sum();
+    let (work, power, mag, _) = adjoint_gap(&pairs, p, &v, &s[..n], &l);
     eprintln!(
         "between walls ({} ghosts): work {work:.6e} against −Σ V S:L = {:.6e}",
         solver.boundary.ghosts.len(),

@@ -254,7 +254,7 @@ impl Solver {
         let mut info = self.next_dt();
         info.dt = info.dt.min(dt_cap);
         let dt = info.dt;
-        self.stage_material(dt);
+        self.stage_material(dt, passes::material::MaterialStep::EXPLICIT);
         self.stage_ghost_stress();
         self.stage_forces();
         self.boundary.relax_friction(&mut self.state.particles);
@@ -362,22 +362,14 @@ impl Solver {
             }
         }
         self.stage.gradient += t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        let affine = self.config.fiber_update == crate::material::FiberUpdate::Affine;
-        passes::material::material(
-            &mut self.state.particles,
-            &mut self.s,
-            &self.grad.drho,
-            &self.material,
-            affine,
+        self.stage_material(
+            dt,
             passes::material::MaterialStep {
                 update: settings.update,
                 first: self.state.step == 0,
                 exact: true,
             },
-            dt,
         );
-        self.stage.material += t2.elapsed().as_secs_f64();
         self.stage_integrate(dt);
         self.end(dt);
         StepInfo {
@@ -613,8 +605,8 @@ impl Solver {
         self.stage.gradient += t0.elapsed().as_secs_f64();
     }
 
-    /// Stage: the material pass with step `dt`.
-    pub fn stage_material(&mut self, dt: f64) {
+    /// Stage: the material pass with step `dt` (s), integrated as `step` says.
+    pub fn stage_material(&mut self, dt: f64, step: passes::material::MaterialStep) {
         let t0 = Instant::now();
         let affine = self.config.fiber_update == crate::material::FiberUpdate::Affine;
         passes::material::material(
@@ -623,7 +615,7 @@ impl Solver {
             &self.grad.drho,
             &self.material,
             affine,
-            passes::material::MaterialStep::EXPLICIT,
+            step,
             dt,
         );
         self.stage.material += t0.elapsed().as_secs_f64();
