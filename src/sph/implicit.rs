@@ -18,12 +18,13 @@
 //! A is symmetric for any C with major symmetry, and positive definite where every C_i is
 //! positive semi-definite on symmetric tensors (M/Δt > 0 covers the null space of G, the
 //! lattice's odd–even modes). [`ViscousOperator`] applies it without assembling it (a faer
-//! [`faer::matrix_free::LinOp`]); [`BlockJacobi`] is its 3×3 block-diagonal preconditioner with
-//! the exact diagonal blocks.
+//! [`faer::matrix_free::LinOp`]); [`BlockJacobi`] is its 3×3 block-diagonal preconditioner
+//! (A's exact diagonal blocks without hourglass control, [`Pairs::diagonal`]).
 //!
 //! The wall ghosts enter G as affine maps of their sources' velocities, v_g = A_g v_src + c_g
-//! (stick, slip and Coulomb mirrors and their corner and symmetry images, without the explicit
-//! step's quadratic first-layer term): A_g in the operator, whose adjoint carries each ghost's
+//! (stick and slip mirrors and their corner and symmetry images, without the explicit step's
+//! quadratic first-layer term; a Coulomb wall's stick fraction enters the same map, but its
+//! relaxation is the explicit force pass's, so scenes refuse Coulomb walls here): A_g in the operator, whose adjoint carries each ghost's
 //! share back to its source, and the walls' motion c_g in the right-hand side. The ghosts carry
 //! no stress of their own: the walls' reaction, pressure included, is the adjoint's.
 
@@ -34,6 +35,7 @@ use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
 use crate::sph::pairs::{for_each_pair, outer, Fluid, NeighborSource};
 use crate::sph::particles::Particles;
+use crate::sph::passes::forces::hourglass_term;
 use faer::dyn_stack::{MemStack, StackReq};
 use faer::matrix_free::{LinOp, Precond};
 use faer::{MatMut, MatRef, Par};
@@ -129,6 +131,9 @@ struct WallPairs<'a> {
     vol: Vec<f64>,
     seen_by: Rows,
     own: Rows,
+    /// Σ_g V_g ∇_k W_kg over each particle's ghost neighbours, 1/m (it does not depend on the
+    /// velocities: computed once, not at every application).
+    grad: Vec<DVec3>,
 }
 
 /// What the operator reads of the particle set: positions, masses, volumes, the kernel
@@ -164,8 +169,27 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         let walls = (!ghosts.is_empty()).then(|| {
             let src = GhostSource::new(ghosts, p);
             let n = p.len();
+            let gvol: Vec<f64> = (0..ghosts.len()).map(|k| src.vol(k)).collect();
+            let grad = (0..n)
+                .into_par_iter()
+                .map(|k| {
+                    let mut grad = DVec3::ZERO;
+                    for_each_pair::<K, _>(
+                        &src,
+                        ghost_lists.of(k),
+                        p.x[k],
+                        domain,
+                        h,
+                        |g, r, _, f| {
+                            grad += r * (f * gvol[g]);
+                        },
+                    );
+                    grad
+                })
+                .collect();
             WallPairs {
-                vol: (0..ghosts.len()).map(|k| src.vol(k)).collect(),
+                grad,
+                vol: gvol,
                 seen_by: Rows::transpose(n, ghosts.len(), |i| ghost_lists.of(i)),
                 own: Rows::transpose(ghosts.len(), n, |k| std::slice::from_ref(&ghosts.src[k])),
                 g: ghosts,
@@ -254,26 +278,11 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// part of the gradient: the pairs' terms, and through each ghost g of a source k
     /// −V_g A_gᵀ Σ_i V_i S_i B_i ∇_i W_ig over the particles i that see it.
     pub fn force(&self, s: &[DMat3], out: &mut [DVec3]) {
-        // q_g = Σ_i V_i S_i B_i ∇_i W_ig over the fluid particles that see ghost g.
         let q: Vec<DVec3> = match &self.walls {
             None => Vec::new(),
             Some(w) => (0..w.g.len())
                 .into_par_iter()
-                .map(|k| {
-                    let xg = w.g.x[k];
-                    let mut q = DVec3::ZERO;
-                    let r2max = K::support(self.h) * K::support(self.h);
-                    for &i in w.seen_by.of(k) {
-                        let i = i as usize;
-                        let r = self.domain.separation(self.x[i], xg);
-                        let r2 = r.length_squared();
-                        if r2 < r2max {
-                            let f = K::f(r2.sqrt(), self.h);
-                            q += s[i] * (self.b[i] * (r * f)) * self.vol[i];
-                        }
-                    }
-                    q
-                })
+                .map(|g| self.ghost_q(w, s, g))
                 .collect(),
         };
         out.par_iter_mut().enumerate().for_each(|(k, fk)| {
@@ -291,18 +300,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             );
             let mut scatter = DVec3::ZERO;
             if let Some(w) = &self.walls {
-                let mut grad = DVec3::ZERO;
-                for_each_pair::<K, _>(
-                    &w.src,
-                    w.lists.of(k),
-                    self.x[k],
-                    self.domain,
-                    self.h,
-                    |g, r, _, f| {
-                        grad += r * (f * w.vol[g]);
-                    },
-                );
-                f += sb_k * grad;
+                f += sb_k * w.grad[k];
                 for &g in w.own.of(k) {
                     let g = g as usize;
                     scatter += w.g.va[g].transpose() * q[g] * w.vol[g];
@@ -322,25 +320,32 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         let Some(w) = &self.walls else {
             return;
         };
-        let r2max = K::support(self.h) * K::support(self.h);
         out.par_chunks_mut(walls.max(1))
             .enumerate()
             .for_each(|(k, row)| {
                 for &g in w.own.of(k) {
                     let g = g as usize;
-                    let mut q = DVec3::ZERO;
-                    for &i in w.seen_by.of(g) {
-                        let i = i as usize;
-                        let r = self.domain.separation(self.x[i], w.g.x[g]);
-                        let r2 = r.length_squared();
-                        if r2 < r2max {
-                            q += s[i] * (self.b[i] * (r * K::f(r2.sqrt(), self.h))) * self.vol[i];
-                        }
-                    }
+                    let q = self.ghost_q(w, s, g);
                     let on_fluid = (q - w.g.va[g].transpose() * q) * w.vol[g];
                     row[w.g.wall[g] as usize] -= on_fluid;
                 }
             });
+    }
+
+    /// q_g = Σ_i V_i S_i B_i ∇_i W_ig (Pa·m², the stresses `s`) over the fluid particles that
+    /// see ghost `g`: the share of its source's force that the ghost carries back.
+    fn ghost_q(&self, w: &WallPairs<'_>, s: &[DMat3], g: usize) -> DVec3 {
+        let r2max = K::support(self.h) * K::support(self.h);
+        let mut q = DVec3::ZERO;
+        for &i in w.seen_by.of(g) {
+            let i = i as usize;
+            let r = self.domain.separation(self.x[i], w.g.x[g]);
+            let r2 = r.length_squared();
+            if r2 < r2max {
+                q += s[i] * (self.b[i] * (r * K::f(r2.sqrt(), self.h))) * self.vol[i];
+            }
+        }
+        q
     }
 
     /// Hourglass control in the implicit step's variational form: the energy
@@ -374,9 +379,17 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     self.h,
                     |j, r, _, f| {
                         let e = v[j] - v[i] + (l[i] + l[j]) * r * 0.5;
-                        let w = -2.0 * (mu_half[i] + mu_half[j]) * self.vol[i] * self.vol[j] * f;
-                        di += e * w;
-                        ti += outer(e * (0.5 * w), r);
+                        // w_ij e_ij: the explicit pair term, per unit mass of i, times m_i.
+                        let we = hourglass_term(
+                            e,
+                            mu_half[i] + mu_half[j],
+                            self.m[j],
+                            self.fluid.rho(i),
+                            self.fluid.rho(j),
+                            f,
+                        ) * self.m[i];
+                        di += we;
+                        ti += outer(we * 0.5, r);
                     },
                 );
                 *d = di;
@@ -691,8 +704,6 @@ pub fn tangents(
 ) {
     let law = material.viscosity;
     let k = material.bulk_modulus;
-    let (xi_tau, xi_eta) = update.weights(first);
-    let inv = 1.0 / (1.0 - xi_tau);
     let n = p.len();
     c.resize(n, [[0.0; 6]; 6]);
     hist.resize(n, Sym3::ZERO);
@@ -701,33 +712,34 @@ pub fn tangents(
         .enumerate()
         .for_each(|(i, (c, h))| {
             let start = p.fibers(i);
-            let mut eta = law.mandel_stiffness(start);
-            if xi_eta < 1.0 {
-                let mut dirs = start.directions.to_vec();
-                if affine {
-                    let finc = crate::sph::passes::material::exp3(p.l[i] * dt);
-                    crate::material::fibers::affine_update(&mut dirs, &finc);
-                }
-                let end = law.mandel_stiffness(crate::material::Fibers {
+            // The predicted end state, which only the regularised update reads.
+            let mut dirs = Vec::new();
+            if update.needs_end_state() && affine {
+                dirs = start.directions.to_vec();
+                let finc = crate::sph::passes::material::exp3(p.l[i] * dt);
+                crate::material::fibers::affine_update(&mut dirs, &finc);
+            }
+            let end = if dirs.is_empty() {
+                start
+            } else {
+                crate::material::Fibers {
                     directions: &dirs,
                     weights: start.weights,
-                });
-                for (row, end_row) in eta.iter_mut().zip(&end) {
-                    for (x, e) in row.iter_mut().zip(end_row) {
-                        *x = xi_eta * *x + (1.0 - xi_eta) * e;
-                    }
                 }
-            }
-            for row in eta.iter_mut() {
-                for x in row.iter_mut() {
-                    *x *= inv;
-                }
-            }
+            };
+            // The update is affine in the rate: its columns on the Mandel basis (with τ⁰ = 0)
+            // are the tangent, its value at zero rate the history term.
+            let cols: [[f64; 6]; 6] = std::array::from_fn(|col| {
+                let basis = Sym3::mandel_basis(col);
+                update
+                    .stress(&law, first, Sym3::ZERO, start, end, basis)
+                    .to_mandel()
+            });
+            *c = std::array::from_fn(|row| std::array::from_fn(|col| cols[col][row]));
             let j = p.j(i);
-            add_bulk(&mut eta, k, j, dt);
-            *c = eta;
+            add_bulk(c, k, j, dt);
             let p0 = crate::material::penalty_pressure(k, j);
-            *h = Sym3::IDENTITY * -p0 - p.tau[i] * (xi_tau * inv);
+            *h = update.stress(&law, first, p.tau[i], start, end, Sym3::ZERO) - Sym3::IDENTITY * p0;
         });
 }
 
