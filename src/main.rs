@@ -115,6 +115,13 @@ enum Command {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+        /// Time integration: explicit (its own step) or implicit (backward Euler, one CG
+        /// solve a step at the fixed step --dt).
+        #[arg(long, value_enum, default_value_t = BenchIntegrator::Explicit)]
+        integrator: BenchIntegrator,
+        /// The implicit step, s.
+        #[arg(long, default_value_t = fibersph::sim::bench::IMPLICIT_DT)]
+        dt: f64,
     },
     /// Run one material point through the scene's loading segments.
     Element {
@@ -149,6 +156,12 @@ enum ExportFormat {
 enum BenchModel {
     Newtonian,
     Anisotropic,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+enum BenchIntegrator {
+    Explicit,
+    Implicit,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy)]
@@ -346,7 +359,12 @@ fn run(cli: Cli) -> Result<()> {
             h_factor,
             threads,
             json,
+            integrator,
+            dt,
         } => {
+            if !(dt > 0.0 && dt <= 1.0) {
+                return Err(Error::range("--dt", dt, "0 < dt <= 1 s"));
+            }
             if !(0.8..=3.0).contains(&h_factor) {
                 return Err(Error::range("--h-factor", h_factor, "0.8 <= h_factor <= 3"));
             }
@@ -371,6 +389,13 @@ fn run(cli: Cli) -> Result<()> {
                 },
                 h_factor,
                 threads: threads.unwrap_or(0),
+                integrator: match integrator {
+                    BenchIntegrator::Explicit => fibersph::config::Integrator::Explicit,
+                    BenchIntegrator::Implicit => fibersph::config::Integrator::Implicit(
+                        fibersph::config::ImplicitSettings::DEFAULT,
+                    ),
+                },
+                dt,
             };
             let r = fibersph::sim::bench::run(&opts)?;
             if json {
@@ -387,6 +412,18 @@ fn run(cli: Cli) -> Result<()> {
                 println!("particle-steps/s: {:.4e}, pair interactions/s: {:.4e}, ns per particle-step: {:.1}", r.particle_steps_per_second, r.pair_interactions_per_second, r.ns_per_particle_step);
                 let s = &r.stage_ns_per_particle_step;
                 println!("stage ns per particle-step: neighbours {:.1}, gradient {:.1}, material {:.1}, forces {:.1}, integrate {:.1}", s.neighbors, s.gradient, s.material, s.forces, s.integrate);
+                println!(
+                    "integrator {}, dt {:.4e} s, explicit force pass: {:.4e} pairs/s",
+                    r.integrator, r.dt, r.force_pass_pairs_per_second
+                );
+                if let (Some(it), Some(apps), Some(rate), Some(ratio)) = (
+                    r.cg_iterations_per_step,
+                    r.operator_applications_per_step,
+                    r.operator_pairs_per_second,
+                    r.operator_to_force_pass,
+                ) {
+                    println!("CG iterations per step: {it:.1}, operator applications per step: {apps:.1}, operator: {rate:.4e} pairs/s ({ratio:.3} of the force pass's rate)");
+                }
             }
             Ok(())
         }

@@ -460,3 +460,50 @@ fn a_step_budget_refuses_a_run_that_predicts_more_and_stops_one_that_takes_more(
             > 2
     );
 }
+
+/// `fibersph bench --integrator implicit --json` reports the solve's cost: CG iterations a step,
+/// operator applications a step (one per CG iteration and one for the initial residual, as
+/// faer's CG applies it), and the operator's rate in ordered pairs within the support, with
+/// its ratio to the explicit force pass's rate on the same box.
+#[test]
+fn bench_reports_the_implicit_solve_its_iterations_and_the_operator_pair_rate() {
+    let o = fibersph(&[
+        "bench",
+        "--particles",
+        "4096",
+        "--steps",
+        "2",
+        "--integrator",
+        "implicit",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["integrator"], "implicit");
+    // The mean step: the run's time over its steps, the fixed step to round-off.
+    let dt = r["dt"].as_f64().unwrap();
+    assert!(
+        (dt / fibersph::sim::bench::IMPLICIT_DT - 1.0).abs() < 1e-12,
+        "{r}"
+    );
+    let it = r["cg_iterations_per_step"].as_f64().unwrap();
+    let apps = r["operator_applications_per_step"].as_f64().unwrap();
+    assert!(it >= 1.0, "{r}");
+    assert_eq!(apps, it + 1.0, "{r}");
+    let rate = r["operator_pairs_per_second"].as_f64().unwrap();
+    let force = r["force_pass_pairs_per_second"].as_f64().unwrap();
+    assert!(rate > 0.0 && force > 0.0, "{r}");
+    assert!(
+        (r["operator_to_force_pass"].as_f64().unwrap() - rate / force).abs() < 1e-9 * rate / force
+    );
+    // The explicit benchmark has no solve.
+    let o = fibersph(&["bench", "--particles", "512", "--steps", "1", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["integrator"], "explicit");
+    assert!(r["cg_iterations_per_step"].is_null(), "{r}");
+    // A step that is not a step is a named error.
+    let o = fibersph(&["bench", "--integrator", "implicit", "--dt", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--dt"), "{}", stderr(&o));
+}

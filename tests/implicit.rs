@@ -311,6 +311,71 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
     assert!(err < 1e-8 * norm, "CG solution off by {err:e}");
 }
 
+#[test]
+fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_solves_with_it() {
+    use fibersph::sph::coarse::{TwoLevel, COARSE_CELL};
+    let dt = 1e-3;
+    for (solver, c) in [setup(dt), walled(dt)] {
+        let p = &solver.state.particles;
+        let n = p.len();
+        let pairs = pairs_of(&solver);
+        let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
+        let mut d = vec![DMat3::ZERO; n];
+        pairs.diagonal(&c, &[], 1.0 / dt, &mut d);
+        let tl = TwoLevel::new(&pairs, &d, &c, 1.0 / dt, COARSE_CELL * solver.config.h)
+            .expect("the coarse matrix factors");
+        let na = tl.aggregates();
+        assert!(na > 1 && na < n, "{na} aggregates of {n} particles");
+        // The reference: Pᵀ A P from the dense operator, P the aggregates' translations.
+        let a = dense(&op, n);
+        let agg = tl.aggregate_of();
+        let pm = faer::Mat::<f64>::from_fn(3 * n, 3 * na, |r, col| {
+            f64::from(agg[r / 3] as usize == col / 3 && r % 3 == col % 3)
+        });
+        let reference = pm.transpose() * &a * &pm;
+        let coarse = tl.coarse_dense();
+        let scale = (0..3 * na).map(|i| reference[(i, i)]).fold(0.0, f64::max);
+        let mut err = 0.0f64;
+        for r in 0..3 * na {
+            for col in 0..3 * na {
+                err = err.max((coarse[(r, col)] - reference[(r, col)]).abs());
+            }
+        }
+        eprintln!(
+            "{} ghosts, {n} particles, {na} aggregates: A_c against P^T A P {err:.2e} of {scale:.2e}",
+            solver.boundary.ghosts.len()
+        );
+        // The same sums in another order: round-off of the largest entry.
+        assert!(
+            err < 1e-12 * scale,
+            "coarse matrix off by {err:e} of {scale:e}"
+        );
+        // CG with it solves the system as the dense Cholesky solve does (its iterations are
+        // printed, not asserted: the coarse space does not cut them, see sph::coarse).
+        let rhs: Vec<DVec3> = (0..n).map(|i| rvec(90_000 + i as u64) * 1e-5).collect();
+        let mut v = vec![DVec3::ZERO; n];
+        let info = solve(&op, &tl, &rhs, &mut v, 1e-12, 1000).expect("CG converges");
+        let mut vj = vec![DVec3::ZERO; n];
+        let jacobi = solve(&op, &BlockJacobi::new(&d), &rhs, &mut vj, 1e-12, 1000).unwrap();
+        let b = faer::Mat::<f64>::from_fn(3 * n, 1, |i, _| rhs[i / 3][i % 3]);
+        use faer::linalg::solvers::Solve;
+        let x = a.llt(faer::Side::Lower).expect("dense Cholesky").solve(&b);
+        let (mut e, mut norm) = (0.0f64, 0.0f64);
+        for (k, vk) in v.iter().enumerate() {
+            for c in 0..3 {
+                e = e.max((vk[c] - x[(3 * k + c, 0)]).abs());
+                norm = norm.max(x[(3 * k + c, 0)].abs());
+            }
+        }
+        eprintln!(
+            "CG iterations: two-level {}, block Jacobi {}; against the dense solve {e:.2e} of {norm:.2e}",
+            info.iterations, jacobi.iterations
+        );
+        // As the block-Jacobi test: the residual 1e-12 times cond(A) ~ 1e3.
+        assert!(e < 1e-8 * norm, "two-level CG off by {e:e}");
+    }
+}
+
 fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome {
     let s = scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
     let opts = fibersph::sim::run::RunOptions {
@@ -599,6 +664,55 @@ fn implicit_poiseuille_reaches_the_steady_centerline_velocity() {
     eprintln!("centre-line error {err:+.5}");
     assert!(err.abs() < 0.02, "centre-line error {err}");
     assert_eq!(o.summary["leaks"], 0);
+}
+
+/// Poiseuille flow from rest with the implicit step's own limits (no `time.dt`): at rest the
+/// flow and orientation limits are infinite, and the step grows from the explicit one,
+/// Δt ≤ t + Δt_explicit (its first step is the explicit step, then at most doubling the time),
+/// so the start-up is resolved; the run (to 0.012 s: 13 steps, every one bound by the start)
+/// reaches the steady centre line within the fixed-step test's 2%.
+#[test]
+fn an_implicit_run_from_rest_grows_its_step_from_the_explicit_one() {
+    let sets: Vec<String> = vec!["time.integrator=\"implicit\"".into()];
+    let s = scene::load("poiseuille", &sets).unwrap();
+    let (solver, pf) = fibersph::sim::preflight::preflight(&s).unwrap();
+    let explicit = pf.dt_limits.binding().1 * solver.config.safety;
+    assert!(pf.start_steps > 0, "{pf}");
+    let o = run_scene("poiseuille", &sets);
+    let h = &o.history;
+    // history row 0 is the initial state; row k ends step k.
+    assert_eq!(h[1].binding.as_str(), "start");
+    assert!(
+        (h[1].dt / explicit - 1.0).abs() < 1e-12,
+        "{} against {explicit}",
+        h[1].dt
+    );
+    let mut grew = 0;
+    for w in h.windows(2).skip(1) {
+        assert!(
+            w[1].dt <= w[0].time + explicit * (1.0 + 1e-12),
+            "step {}: {} after t = {}",
+            w[1].step,
+            w[1].dt,
+            w[0].time
+        );
+        grew += usize::from(w[1].binding.as_str() == "start");
+    }
+    eprintln!(
+        "{} steps, {} of them bound by the start; last dt {:e} s",
+        h.len() - 1,
+        grew + 1,
+        h.last().unwrap().dt
+    );
+    // The run takes the steps `check` predicts (the end caps the last one).
+    assert!(
+        h.len() as u64 - 1 <= pf.predicted_steps,
+        "{} steps, {pf}",
+        h.len() - 1
+    );
+    let err = metric(&o, "centerline_velocity_error");
+    eprintln!("centre-line error {err:+.5}");
+    assert!(err.abs() < 0.02, "centre-line error {err}");
 }
 
 /// `fibersph check` for an implicit run: the implicit limits, the binding one, and the explicit

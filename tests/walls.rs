@@ -1266,9 +1266,11 @@ fn plate_mold(extra: &[&str]) -> f64 {
 }
 
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn the_stl_plate_mold_presses_the_charge_towards_a_sharp_step() {
-    // The first quarter of the stroke (the fast tier), with the mass scaling the whole stroke
-    // derives (a shorter run would derive a smaller one): the start of the long-tier run.
+    // The first quarter of the stroke, with the mass scaling the whole stroke derives (a
+    // shorter run would derive a smaller one): the start of the whole-stroke run below, in the
+    // long tier with it since the fast tier's budget went to the implicit step's tests.
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/molds/plate-step.toml");
     let full = scene::load(path, &[]).unwrap();
     let fibersph::scene::SceneSetup::Sph(setup) = &full.setup else {

@@ -94,6 +94,30 @@ pub struct ImplicitSettings {
     pub max_iterations: usize,
     /// Times a failed solve is retried with a quarter of the step before the run stops.
     pub retries: u32,
+    /// CG's preconditioner.
+    pub preconditioner: PreconditionerName,
+}
+
+/// The implicit step's preconditioner (`time.preconditioner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PreconditionerName {
+    /// 3×3 block Jacobi (the default).
+    Jacobi,
+    /// Block Jacobi plus the aggregation coarse correction ([`crate::sph::coarse`]).
+    TwoLevel,
+}
+
+impl ImplicitSettings {
+    /// The defaults of `[time]`: the explicit update (ξτ = 0, ξη = 1), CG to 1e-8 within 2000
+    /// iterations, three retries, block Jacobi.
+    pub const DEFAULT: ImplicitSettings = ImplicitSettings {
+        update: crate::material::StressUpdate::Explicit,
+        tolerance: 1e-8,
+        max_iterations: 2000,
+        retries: 3,
+        preconditioner: PreconditionerName::Jacobi,
+    };
 }
 
 impl SolverConfig {

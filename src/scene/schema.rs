@@ -352,6 +352,9 @@ pub struct TimeFile {
     /// The implicit solve's iteration budget (default 2000).
     #[serde(default)]
     pub cg_max_iterations: Option<i64>,
+    /// The implicit solve's preconditioner: `"jacobi"` (default) or `"two-level"`.
+    #[serde(default)]
+    pub preconditioner: Option<crate::config::PreconditionerName>,
 }
 
 /// Time integrators.

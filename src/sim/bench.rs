@@ -23,7 +23,16 @@ pub struct BenchOptions {
     pub kernel: KernelName,
     pub h_factor: f64,
     pub threads: usize,
+    /// The time integration: explicit (the step from its limits) or implicit (the fixed step
+    /// `dt`).
+    pub integrator: crate::config::Integrator,
+    /// The implicit step, s.
+    pub dt: f64,
 }
+
+/// The implicit benchmark's default step, s: about 30 times the box's explicit viscous limit
+/// (2.9e-6 s at η11 = 1000 Pa·s), so that CG does the work of a real implicit step.
+pub const IMPLICIT_DT: f64 = 1e-4;
 
 impl Default for BenchOptions {
     fn default() -> Self {
@@ -35,6 +44,8 @@ impl Default for BenchOptions {
             kernel: KernelName::WendlandC2,
             h_factor: 1.3,
             threads: 0,
+            integrator: crate::config::Integrator::Explicit,
+            dt: IMPLICIT_DT,
         }
     }
 }
@@ -67,6 +78,23 @@ pub struct BenchReport {
     pub ns_per_particle_step: f64,
     pub stage_ns_per_particle_step: StageNs,
     pub neighbor_rebuilds: u64,
+    /// `"explicit"` or `"implicit"`.
+    pub integrator: &'static str,
+    /// The mean step, s.
+    pub dt: f64,
+    /// The explicit force pass's rate: ordered pairs within the support per second of its
+    /// pass (for the implicit benchmark, measured on the same box with explicit steps).
+    pub force_pass_pairs_per_second: f64,
+    /// Implicit only: CG iterations per step.
+    pub cg_iterations_per_step: Option<f64>,
+    /// Implicit only: operator applications per step (CG's iterations and its initial
+    /// residual).
+    pub operator_applications_per_step: Option<f64>,
+    /// Implicit only: ordered pairs within the support times operator applications, per
+    /// second of the applications.
+    pub operator_pairs_per_second: Option<f64>,
+    /// Implicit only: `operator_pairs_per_second` over `force_pass_pairs_per_second`.
+    pub operator_to_force_pass: Option<f64>,
 }
 
 /// A periodic cube of about `n` particles (side rounded) with a shear wave, ready to step.
@@ -143,11 +171,67 @@ pub fn solver(opts: &BenchOptions) -> Solver {
         gravity: DVec3::ZERO,
         mass_scaling: 1.0,
         safety: 1.0,
-        fixed_dt: None,
+        fixed_dt: match opts.integrator {
+            crate::config::Integrator::Explicit => None,
+            crate::config::Integrator::Implicit(_) => Some(opts.dt),
+        },
         fiber_update: FiberUpdate::Affine,
-        integrator: crate::config::Integrator::Explicit,
+        integrator: opts.integrator,
     };
     Solver::new(particles, domain, material, config)
+}
+
+/// What one timed run of the box did.
+struct Timed {
+    solver: Solver,
+    wall: f64,
+    rebuilds: u64,
+    time: f64,
+    iterations: usize,
+    applications: usize,
+    apply_seconds: f64,
+}
+
+/// The named error of a failed implicit solve (the benchmark's box at its step).
+fn failed(s: &Solver) -> Result<()> {
+    match &s.failure {
+        Some(f) => Err(crate::Error::SolveFailed {
+            step: s.state.step,
+            time: s.state.time,
+            message: format!("{f} (fibersph bench: try a smaller --dt)"),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Builds the box, takes one warm-up step outside the timing (first-touch of every array),
+/// then times `opts.steps` steps.
+fn timed(opts: &BenchOptions) -> Result<Timed> {
+    let mut s = solver(opts);
+    s.advance(f64::INFINITY);
+    failed(&s)?;
+    s.stage = Default::default();
+    let rebuilds = s.state.rebuilds;
+    let time = s.state.time;
+    let (mut iterations, mut applications, mut apply_seconds) = (0, 0, 0.0);
+    let t0 = std::time::Instant::now();
+    for _ in 0..opts.steps {
+        s.advance(f64::INFINITY);
+        failed(&s)?;
+        let st = s.implicit_stats;
+        iterations += st.iterations;
+        applications += st.applications;
+        apply_seconds += st.apply_seconds;
+    }
+    Ok(Timed {
+        wall: t0.elapsed().as_secs_f64(),
+        rebuilds: s.state.rebuilds - rebuilds,
+        time: s.state.time - time,
+        iterations,
+        applications,
+        apply_seconds,
+        solver: s,
+    })
 }
 
 /// Runs the benchmark.
@@ -157,22 +241,30 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
         .build()
         .map_err(|e| crate::Error::Usage(format!("{} worker threads: {e}", opts.threads)))?;
     pool.install(|| {
-        let mut s = solver(opts);
-        // One warm-up step outside the timing (first-touch of every array).
-        s.advance(f64::INFINITY);
-        s.stage = Default::default();
-        let rebuilds0 = s.state.rebuilds;
-        let t0 = std::time::Instant::now();
-        for _ in 0..opts.steps {
-            s.advance(f64::INFINITY);
-        }
-        let wall = t0.elapsed().as_secs_f64();
+        let run = timed(opts)?;
+        let implicit = matches!(opts.integrator, crate::config::Integrator::Implicit(_));
+        let s = &run.solver;
+        let wall = run.wall;
         let n = s.state.particles.len();
-        let ps = n as f64 * opts.steps as f64;
+        let steps = opts.steps as f64;
+        let ps = n as f64 * steps;
         let nb = s.neighbors_in_support();
+        let pairs = n as f64 * nb;
         let passes = 2;
         let st = s.stage;
         let ns = |x: f64| x * 1e9 / ps;
+        // The explicit force pass's pair rate, on this run or on explicit steps of the box.
+        let force_seconds = if implicit {
+            let explicit = BenchOptions {
+                integrator: crate::config::Integrator::Explicit,
+                ..opts.clone()
+            };
+            timed(&explicit)?.solver.stage.forces
+        } else {
+            st.forces
+        };
+        let force_rate = pairs * steps / force_seconds;
+        let operator_rate = implicit.then(|| pairs * run.applications as f64 / run.apply_seconds);
         Ok(BenchReport {
             particles: n,
             steps: opts.steps,
@@ -198,7 +290,14 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
                 forces: ns(st.forces),
                 integrate: ns(st.integrate),
             },
-            neighbor_rebuilds: s.state.rebuilds - rebuilds0,
+            neighbor_rebuilds: run.rebuilds,
+            integrator: if implicit { "implicit" } else { "explicit" },
+            dt: run.time / steps,
+            force_pass_pairs_per_second: force_rate,
+            cg_iterations_per_step: implicit.then(|| run.iterations as f64 / steps),
+            operator_applications_per_step: implicit.then(|| run.applications as f64 / steps),
+            operator_pairs_per_second: operator_rate,
+            operator_to_force_pass: operator_rate.map(|r| r / force_rate),
         })
     })
 }

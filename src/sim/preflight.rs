@@ -31,6 +31,9 @@ pub struct Preflight {
     /// `binding_limit` are then the implicit step's, and `dt_limits` the explicit step's it
     /// replaces.
     pub implicit_limits: Option<ImplicitLimits>,
+    /// The implicit step's start from rest: the steps that grow it from the explicit step
+    /// (Δt ≤ t + Δt_explicit) to `dt`, counted in `predicted_steps` (0 otherwise).
+    pub start_steps: u64,
     pub warnings: Vec<String>,
 }
 
@@ -42,6 +45,7 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
     let end = sph.end;
     let mut warnings = Vec::new();
     let mut implicit_limits = None;
+    let mut start_steps = 0;
     if matches!(s.config.integrator, Integrator::Implicit(_)) {
         // The velocity gradient of the initial state (the step's first pass repeats it).
         s.stage_gradient();
@@ -51,6 +55,11 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
             Some(dt) => dt,
             None => (s.config.safety * dt).min(end),
         };
+        if s.config.fixed_dt.is_none() {
+            // t doubles a step from the explicit step until t + Δt_explicit reaches dt.
+            let explicit = info.dt;
+            start_steps = (dt / explicit).log2().ceil().max(0.0) as u64;
+        }
         info.dt = dt;
         info.binding = if s.config.fixed_dt.is_some() {
             Binding::Fixed
@@ -84,12 +93,13 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
         dt_limits: info.limits,
         dt: info.dt,
         binding_limit: info.binding,
-        predicted_steps: (end / info.dt).ceil() as u64,
+        predicted_steps: (end / info.dt).ceil() as u64 + start_steps,
         memory_bytes: setup::memory_estimate(p.len(), p.np, s.state.lists.mean_len()),
         h: s.config.h,
         sound_speed: s.sound_speed(),
         numerics: sph.numerics.clone(),
         implicit_limits,
+        start_steps,
         warnings,
     };
     Ok((s, pf))
@@ -121,6 +131,13 @@ impl std::fmt::Display for Preflight {
                 explicit,
                 self.dt / explicit
             )?;
+            if self.start_steps > 0 {
+                writeln!(
+                    f,
+                    "implicit start: the step grows from the explicit one (dt <= t + dt_explicit), {} steps to reach it",
+                    self.start_steps
+                )?;
+            }
         }
         write!(
             f,

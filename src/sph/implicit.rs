@@ -87,19 +87,23 @@ fn block_cols(c: &Mandel, cols: &[DMat3; 3]) -> DMat3 {
 
 /// A compressed-row index: the entries `idx[start[r]..start[r + 1]]` of row r.
 #[derive(Debug, Clone, Default)]
-struct Rows {
+pub(crate) struct Rows {
     start: Vec<u32>,
     idx: Vec<u32>,
 }
 
 impl Rows {
-    fn of(&self, r: usize) -> &[u32] {
+    pub(crate) fn of(&self, r: usize) -> &[u32] {
         &self.idx[self.start[r] as usize..self.start[r + 1] as usize]
     }
 
     /// Row `to` lists every `from` whose entries (`entries(from)`) hold it, in the order of
     /// `from` (a counting sort: deterministic).
-    fn transpose<'e>(nfrom: usize, nto: usize, entries: impl Fn(usize) -> &'e [u32]) -> Rows {
+    pub(crate) fn transpose<'e>(
+        nfrom: usize,
+        nto: usize,
+        entries: impl Fn(usize) -> &'e [u32],
+    ) -> Rows {
         let mut start = vec![0u32; nto + 1];
         for f in 0..nfrom {
             for &t in entries(f) {
@@ -285,8 +289,14 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 .map(|g| self.ghost_q(w, s, g))
                 .collect(),
         };
+        // S_j B_j once per particle, not once per pair.
+        let sb: Vec<DMat3> = s
+            .par_iter()
+            .zip(self.b.par_iter())
+            .map(|(s, b)| *s * *b)
+            .collect();
         out.par_iter_mut().enumerate().for_each(|(k, fk)| {
-            let sb_k = s[k] * self.b[k];
+            let sb_k = sb[k];
             let mut f = DVec3::ZERO;
             for_each_pair::<K, _>(
                 &self.fluid,
@@ -295,7 +305,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 self.domain,
                 self.h,
                 |j, r, _, w| {
-                    f += (s[j] * self.b[j] + sb_k) * (r * (w * self.vol[j]));
+                    f += (sb[j] + sb_k) * (r * (w * self.vol[j]));
                 },
             );
             let mut scatter = DVec3::ZERO;
@@ -476,6 +486,83 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     }
 }
 
+impl<K: Kernel> Pairs<'_, K> {
+    /// The velocity gradient at particle `i` of each aggregate's translations: for the
+    /// velocities v_j = u_{agg(j)} (piecewise constant over the aggregates `agg`, the ghosts at
+    /// A_g u_{agg(src)}), L_i = Σ_I Σ_a u_{I,a} Γ_{I,a}; returns the aggregates I whose Γ_I is
+    /// not zero and the Mandel vectors of sym(Γ_{I,a}) (1/m · m/s per m/s: 1/m), the rows of
+    /// the coarse operator's Galerkin product Pᵀ Gᵀ V C G P ([`crate::sph::coarse`]).
+    pub fn aggregate_gradients(&self, i: usize, agg: &[u32]) -> (Vec<u32>, Vec<[[f64; 6]; 3]>) {
+        let mut ids: Vec<u32> = Vec::new();
+        let mut cols: Vec<[DMat3; 3]> = Vec::new();
+        let mut add = |id: u32, c: [DMat3; 3], sign: f64| {
+            let k = match ids.iter().position(|&x| x == id) {
+                Some(k) => k,
+                None => {
+                    ids.push(id);
+                    cols.push([DMat3::ZERO; 3]);
+                    ids.len() - 1
+                }
+            };
+            for (a, m) in c.iter().enumerate() {
+                cols[k][a] += *m * sign;
+            }
+        };
+        let axes = |w: DVec3| [outer(DVec3::X, w), outer(DVec3::Y, w), outer(DVec3::Z, w)];
+        let own = agg[i];
+        for_each_pair::<K, _>(
+            &self.fluid,
+            self.lists.of(i),
+            self.x[i],
+            self.domain,
+            self.h,
+            |j, r, _, f| {
+                if agg[j] != own {
+                    let w = self.b[i] * (r * f) * self.vol[j];
+                    add(agg[j], axes(w), 1.0);
+                    add(own, axes(w), -1.0);
+                }
+            },
+        );
+        if let Some(wp) = &self.walls {
+            for_each_pair::<K, _>(
+                &wp.src,
+                wp.lists.of(i),
+                self.x[i],
+                self.domain,
+                self.h,
+                |g, r, _, f| {
+                    let w = self.b[i] * (r * f) * wp.vol[g];
+                    let mut c = [DMat3::ZERO; 3];
+                    add_ghost_cols(&mut c, wp.g.va[g], w);
+                    add(agg[wp.g.src[g] as usize], c, 1.0);
+                    add(own, axes(w), -1.0);
+                },
+            );
+        }
+        let m = cols
+            .iter()
+            .map(|c| c.map(|m| Sym3::sym(&m).to_mandel()))
+            .collect();
+        (ids, m)
+    }
+
+    /// The particles' masses, kg.
+    pub fn masses(&self) -> &[f64] {
+        self.m
+    }
+
+    /// The particles' volumes, m³.
+    pub fn volumes(&self) -> &[f64] {
+        &self.vol
+    }
+
+    /// The particles' positions, m.
+    pub fn positions(&self) -> &[DVec3] {
+        self.x
+    }
+}
+
 /// Adds the columns (A e_a) ⊗ g of a ghost with the velocity map A seen through g (1/m).
 #[inline(always)]
 fn add_ghost_cols(cols: &mut [DMat3; 3], a: DMat3, g: DVec3) {
@@ -507,6 +594,9 @@ struct ApplyScratch {
     d: Vec<DVec3>,
     t: Vec<DMat3>,
     out: Vec<DVec3>,
+    /// Applications through faer's [`LinOp::apply`] and their wall time, s.
+    applications: usize,
+    seconds: f64,
 }
 
 impl<'a, K: Kernel> ViscousOperator<'a, K> {
@@ -602,6 +692,7 @@ impl<K: Kernel> LinOp<f64> for ViscousOperator<'_, K> {
     ) {
         let mut guard = self.scratch.lock().unwrap();
         let sc = &mut *guard;
+        let t0 = std::time::Instant::now();
         for c in 0..rhs.ncols() {
             let mut v = std::mem::take(&mut sc.v);
             let mut o = std::mem::take(&mut sc.out);
@@ -617,6 +708,8 @@ impl<K: Kernel> LinOp<f64> for ViscousOperator<'_, K> {
             sc.v = v;
             sc.out = o;
         }
+        sc.applications += rhs.ncols();
+        sc.seconds += t0.elapsed().as_secs_f64();
     }
     fn conj_apply(
         &self,
@@ -755,6 +848,9 @@ pub struct ImplicitStats {
     pub seconds: f64,
     /// Solves retried with a quarter of the step.
     pub retries: u32,
+    /// Operator applications of the step's solves, and their wall time, s.
+    pub applications: usize,
+    pub apply_seconds: f64,
 }
 
 /// What a CG solve did: iterations and the final residual relative to the right-hand side.
@@ -762,14 +858,17 @@ pub struct ImplicitStats {
 pub struct SolveInfo {
     pub iterations: usize,
     pub rel_residual: f64,
+    /// Operator applications (CG's, the initial residual's included) and their wall time, s.
+    pub applications: usize,
+    pub apply_seconds: f64,
 }
 
-/// Solves A v = `rhs` (N) by block-Jacobi preconditioned CG (faer), warm-started from `v`
+/// Solves A v = `rhs` (N) by preconditioned CG (faer), warm-started from `v`
 /// (m/s), to `rel_tolerance` of |rhs| within `max_iters`. A solve that does not converge is an
 /// error carrying its iterations and residual.
-pub fn solve<K: Kernel>(
+pub fn solve<K: Kernel, P: Precond<f64>>(
     op: &ViscousOperator<'_, K>,
-    precond: &BlockJacobi,
+    precond: &P,
     rhs: &[DVec3],
     v: &mut [DVec3],
     rel_tolerance: f64,
@@ -787,6 +886,8 @@ pub fn solve<K: Kernel>(
         return Ok(SolveInfo {
             iterations: 0,
             rel_residual: 0.0,
+            applications: 0,
+            apply_seconds: 0.0,
         });
     }
     let mut b = faer::Mat::<f64>::zeros(n, 1);
@@ -817,18 +918,19 @@ pub fn solve<K: Kernel>(
     for (v, o) in v.iter_mut().zip(&out) {
         *v = *o * scale;
     }
+    let (applications, apply_seconds) = {
+        let sc = op.scratch.lock().unwrap();
+        (sc.applications, sc.seconds)
+    };
+    let info = |iterations, rel_residual| SolveInfo {
+        iterations,
+        rel_residual,
+        applications,
+        apply_seconds,
+    };
     match result {
-        Ok(info) => Ok(SolveInfo {
-            iterations: info.iter_count,
-            rel_residual: info.rel_residual,
-        }),
-        Err(CgError::NoConvergence { rel_residual, .. }) => Err(SolveInfo {
-            iterations: max_iters,
-            rel_residual,
-        }),
-        Err(_) => Err(SolveInfo {
-            iterations: 0,
-            rel_residual: f64::NAN,
-        }),
+        Ok(r) => Ok(info(r.iter_count, r.rel_residual)),
+        Err(CgError::NoConvergence { rel_residual, .. }) => Err(info(max_iters, rel_residual)),
+        Err(_) => Err(info(0, f64::NAN)),
     }
 }

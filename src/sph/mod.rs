@@ -11,6 +11,7 @@
 //! - [`solver`]: the step; [`diagnostics`]: what a run reports of the state.
 
 pub mod boundary;
+pub mod coarse;
 pub mod diagnostics;
 pub mod implicit;
 pub mod kernel;

@@ -280,16 +280,33 @@ impl Solver {
                 binding = Binding::Fixed;
                 dt
             }
-            None => self.config.safety * lim,
+            None => {
+                // From rest the flow and orientation limits are infinite: the step grows from
+                // the explicit one, t + Δt_explicit (restart-safe: a function of the state).
+                let start = t + timestep::choose(limits, &self.config).dt;
+                if start < self.config.safety * lim {
+                    binding = Binding::Start;
+                    start
+                } else {
+                    self.config.safety * lim
+                }
+            }
         };
         dt = dt.min(dt_cap);
         let t0 = Instant::now();
         let v0 = self.state.particles.v.clone();
         let mut v1 = v0.clone();
         let mut retries = 0;
+        let (mut applications, mut apply_seconds) = (0, 0.0);
         let result = loop {
             v1.copy_from_slice(&v0);
-            match self.implicit_solve(dt, settings, &v0, &mut v1) {
+            let r = self.implicit_solve(dt, settings, &v0, &mut v1);
+            let info = match &r {
+                Ok(info) | Err(info) => info,
+            };
+            applications += info.applications;
+            apply_seconds += info.apply_seconds;
+            match r {
                 Ok(info) => break Ok(info),
                 Err(_) if retries < settings.retries => {
                     retries += 1;
@@ -307,6 +324,8 @@ impl Solver {
             residual: info.rel_residual,
             seconds: t0.elapsed().as_secs_f64(),
             retries,
+            applications,
+            apply_seconds,
         };
         if !converged {
             self.failure = Some(format!(
@@ -446,16 +465,25 @@ impl Solver {
                 *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k] + d0[k];
             }
             pairs.diagonal(&sc.c, &mu_half, inertia, &mut sc.diag);
-            let pre = super::implicit::BlockJacobi::new(&sc.diag);
             let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, &mu_half, inertia);
-            super::implicit::solve(
-                &op,
-                &pre,
-                &sc.rhs,
-                v1,
-                settings.tolerance,
-                settings.max_iterations,
-            )
+            let two_level = match settings.preconditioner {
+                crate::config::PreconditionerName::TwoLevel => super::coarse::TwoLevel::new(
+                    &pairs,
+                    &sc.diag,
+                    &sc.c,
+                    inertia,
+                    super::coarse::COARSE_CELL * self.config.h,
+                ),
+                crate::config::PreconditionerName::Jacobi => None,
+            };
+            let (tol, budget) = (settings.tolerance, settings.max_iterations);
+            match &two_level {
+                Some(pre) => super::implicit::solve(&op, pre, &sc.rhs, v1, tol, budget),
+                None => {
+                    let pre = super::implicit::BlockJacobi::new(&sc.diag);
+                    super::implicit::solve(&op, &pre, &sc.rhs, v1, tol, budget)
+                }
+            }
         });
         self.implicit = scratch;
         result

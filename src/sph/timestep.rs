@@ -37,11 +37,14 @@ pub enum Binding {
     Orientation,
     /// The implicit step's tool limit: a moving wall moves at most C_flow h a step.
     Tool,
+    /// The implicit step's start: Δt ≤ t + Δt_explicit, so that a run from rest grows its
+    /// step from the explicit one, at most doubling the time a step.
+    Start,
 }
 
 impl Binding {
     /// Every binding, in the order of their codes in the snapshot history.
-    pub const ALL: [Binding; 7] = [
+    pub const ALL: [Binding; 8] = [
         Binding::Acoustic,
         Binding::Viscous,
         Binding::Force,
@@ -49,6 +52,7 @@ impl Binding {
         Binding::Flow,
         Binding::Orientation,
         Binding::Tool,
+        Binding::Start,
     ];
 
     /// The name used in history.csv, summary.json and messages.
@@ -61,6 +65,7 @@ impl Binding {
             Binding::Flow => "flow",
             Binding::Orientation => "orientation",
             Binding::Tool => "tool",
+            Binding::Start => "start",
         }
     }
 

@@ -581,6 +581,7 @@ fn integrator(tf: &schema::TimeFile) -> Result<Integrator> {
             ("time.xi", tf.xi.is_some()),
             ("time.cg_tolerance", tf.cg_tolerance.is_some()),
             ("time.cg_max_iterations", tf.cg_max_iterations.is_some()),
+            ("time.preconditioner", tf.preconditioner.is_some()),
         ] {
             if given {
                 return Err(Error::invalid(
@@ -592,7 +593,9 @@ fn integrator(tf: &schema::TimeFile) -> Result<Integrator> {
         return Ok(Integrator::Explicit);
     }
     let update = super::element::stress_update(tf.update, tf.xi, "time")?;
-    let tolerance = tf.cg_tolerance.unwrap_or(1e-8);
+    let tolerance = tf
+        .cg_tolerance
+        .unwrap_or(ImplicitSettings::DEFAULT.tolerance);
     if !(tolerance > 0.0 && tolerance < 1.0) {
         return Err(Error::range(
             "time.cg_tolerance",
@@ -600,7 +603,9 @@ fn integrator(tf: &schema::TimeFile) -> Result<Integrator> {
             "0 < cg_tolerance < 1 (relative residual)",
         ));
     }
-    let max_iterations = tf.cg_max_iterations.unwrap_or(2000);
+    let max_iterations = tf
+        .cg_max_iterations
+        .unwrap_or(ImplicitSettings::DEFAULT.max_iterations as i64);
     if !(1..=10_000_000).contains(&max_iterations) {
         return Err(Error::range(
             "time.cg_max_iterations",
@@ -612,6 +617,9 @@ fn integrator(tf: &schema::TimeFile) -> Result<Integrator> {
         update,
         tolerance,
         max_iterations: max_iterations as usize,
-        retries: 3,
+        retries: ImplicitSettings::DEFAULT.retries,
+        preconditioner: tf
+            .preconditioner
+            .unwrap_or(ImplicitSettings::DEFAULT.preconditioner),
     }))
 }

@@ -1,0 +1,263 @@
+//! The implicit step's two-level preconditioner: the 3×3 block-Jacobi smoother plus an
+//! additive coarse correction on aggregates of a cell grid,
+//!
+//!   M⁻¹ = D⁻¹ + P A_c⁻¹ Pᵀ,  A_c = Pᵀ A P,
+//!
+//! where P is the plain (unsmoothed) aggregation prolongation: every particle takes the
+//! translation u_I of its aggregate I, the particles within one cell of side
+//! [`COARSE_CELL`] × h (Vaněk, Mandel & Brezina 1996 for aggregation; Notay 2010 for plain
+//! aggregation; additive two-level Schwarz, Toselli & Widlund 2005, §3.2). The Galerkin product
+//! is assembled exactly for the step's viscous and penalty part and its inertia,
+//! A_c = Pᵀ (S M/Δt) P + Σ_i V_i Γ_iᵀ C_i Γ_i with Γ_i the velocity gradient at i of the
+//! aggregates' translations ([`super::implicit::Pairs::aggregate_gradients`], the walls' ghost
+//! maps included); the hourglass energy is left out of A_c (it is a fraction c_hg λ_min/λ of
+//! the viscous part). A_c is symmetric positive definite (inertia plus a sum of positive
+//! semi-definite terms), so M⁻¹ is, and CG keeps its guarantees; it is factored once a step by
+//! faer's sparse Cholesky.
+//!
+//! What it buys (README, "Implicit step"): on the center-gated disk it keeps CG's iterations
+//! flat over the resolution (median 54, 57, 56 a step at 4, 6, 8 particles across the gap
+//! with cells of 2h, 57 at 8 across with the 4h cells used, against block Jacobi's 54, 62,
+//! 69), and 12% less solve time a step at 8 across; on the small
+//! lubricated squeeze at η11/η12 = 1e3 it takes more iterations than block Jacobi (about 1300
+//! against 1000 late in the squeeze, with 12 aggregates), so it is an option
+//! (`time.preconditioner = "two-level"`), not the default. What it cannot reach: the modes
+//! that the corrected gradient G does not see (the lattice's odd–even family with a smooth
+//! envelope), whose only stiffness is the inertia S m/Δt and the hourglass energy while block
+//! Jacobi scales them by the viscous diagonal; a coarse space of smooth translations does not
+//! represent them. On a jittered periodic box (512 particles, η11/η12 = 1e3, Δt = 1e-3 s)
+//! the preconditioned condition number drops from 1462 to 328 with hourglass control (951
+//! without), the translations and smooth modes removed, while the odd–even family stays at the
+//! bottom of the spectrum.
+
+use super::implicit::{Pairs, Rows};
+use super::kernel::Kernel;
+use faer::dyn_stack::{MemStack, StackReq};
+use faer::linalg::solvers::Solve;
+use faer::matrix_free::{LinOp, Precond};
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{MatMut, MatRef, Par};
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+use super::implicit::{BlockJacobi, Mandel};
+
+/// The side of an aggregate's cell, in smoothing lengths h. Measured on the disk at 8 across
+/// the gap (30,856 particles, the first 0.03 s): 2h, 3h and 4h take 56, 56 and 57 CG
+/// iterations a step (median), and the coarse set-up 0.50, 0.12 and 0.07 s a step.
+pub const COARSE_CELL: f64 = 4.0;
+
+/// The aggregates a particle's gradient sees and the Mandel vectors of its Γ_{I,a}, 1/m.
+type AggregateGradients = (Vec<u32>, Vec<[[f64; 6]; 3]>);
+
+/// Block Jacobi plus the additive coarse correction P A_c⁻¹ Pᵀ.
+pub struct TwoLevel {
+    jacobi: BlockJacobi,
+    /// Each particle's aggregate.
+    agg: Vec<u32>,
+    aggregates: usize,
+    /// A_c's lower triangle, kg/s.
+    matrix: SparseColMat<u32, f64>,
+    llt: faer::sparse::linalg::solvers::Llt<u32, f64>,
+}
+
+impl std::fmt::Debug for TwoLevel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "TwoLevel({} particles, {} aggregates)",
+            self.agg.len(),
+            self.aggregates
+        )
+    }
+}
+
+/// Each particle's aggregate: the cells of side `cell` (m) on the grid from the particles'
+/// lower corner, numbered in the order of their first particle. Returns the map and the
+/// number of aggregates.
+pub fn aggregates(x: &[DVec3], cell: f64) -> (Vec<u32>, usize) {
+    let lo = x.iter().fold(DVec3::splat(f64::INFINITY), |a, b| a.min(*b));
+    let key = |p: DVec3| {
+        let c = ((p - lo) / cell).floor();
+        (c.x as i64, c.y as i64, c.z as i64)
+    };
+    let mut ids = std::collections::HashMap::new();
+    let agg = x
+        .iter()
+        .map(|p| {
+            let n = ids.len() as u32;
+            *ids.entry(key(*p)).or_insert(n)
+        })
+        .collect();
+    (agg, ids.len())
+}
+
+impl TwoLevel {
+    /// Builds the preconditioner of A = S M/Δt + Gᵀ V C G (+ hourglass) with its diagonal
+    /// blocks `diag` (kg/s), the tangents `c` (Pa·s), `inertia` = S/Δt (1/s) and the
+    /// aggregates of cells `cell` (m) wide. `None` when the coarse matrix does not factor
+    /// (round-off on a near-singular A_c): the step then uses block Jacobi alone.
+    pub fn new<K: Kernel>(
+        pairs: &Pairs<'_, K>,
+        diag: &[DMat3],
+        c: &[Mandel],
+        inertia: f64,
+        cell: f64,
+    ) -> Option<TwoLevel> {
+        let n = pairs.len();
+        let (agg, na) = aggregates(pairs.positions(), cell);
+        // Γ of every particle: the aggregates its gradient sees, and the Mandel vectors.
+        let grads: Vec<AggregateGradients> = (0..n)
+            .into_par_iter()
+            .map(|i| pairs.aggregate_gradients(i, &agg))
+            .collect();
+        // Row I of A_c sums over the particles whose Γ sees I (a deterministic transpose).
+        let seen = Rows::transpose(n, na, |i| &grads[i].0);
+        let vol = pairs.volumes();
+        let m = pairs.masses();
+        let mut mass = vec![0.0; na];
+        for (i, a) in agg.iter().enumerate() {
+            mass[*a as usize] += m[i] * inertia;
+        }
+        let rows: Vec<Vec<(u32, [[f64; 3]; 3])>> = (0..na)
+            .into_par_iter()
+            .map(|row| {
+                let mut out: Vec<(u32, [[f64; 3]; 3])> = vec![(row as u32, [[0.0; 3]; 3])];
+                for a in 0..3 {
+                    out[0].1[a][a] = mass[row];
+                }
+                for &i in seen.of(row) {
+                    let i = i as usize;
+                    let (ids, mv) = &grads[i];
+                    let k = ids.iter().position(|&x| x as usize == row).expect("seen");
+                    // C_i sym(Γ_{row,a}), Pa·s/m.
+                    let ci: [[f64; 6]; 3] = std::array::from_fn(|a| {
+                        std::array::from_fn(|r| (0..6).map(|s| c[i][r][s] * mv[k][a][s]).sum())
+                    });
+                    for (col, mj) in ids.iter().zip(mv) {
+                        let e = match out.iter().position(|(x, _)| x == col) {
+                            Some(e) => e,
+                            None => {
+                                out.push((*col, [[0.0; 3]; 3]));
+                                out.len() - 1
+                            }
+                        };
+                        for (blk_row, ca) in out[e].1.iter_mut().zip(&ci) {
+                            for (x, mb) in blk_row.iter_mut().zip(mj) {
+                                let d: f64 = ca.iter().zip(mb).map(|(p, q)| p * q).sum();
+                                *x += vol[i] * d;
+                            }
+                        }
+                    }
+                }
+                out.sort_by_key(|(col, _)| *col);
+                out
+            })
+            .collect();
+        let mut trip = Vec::new();
+        for (row, entries) in rows.iter().enumerate() {
+            for (col, blk) in entries {
+                let col = *col as usize;
+                if col > row {
+                    continue;
+                }
+                for (a, blk_row) in blk.iter().enumerate() {
+                    for (b, v) in blk_row.iter().enumerate() {
+                        let (r, cc) = (3 * row + a, 3 * col + b);
+                        if cc <= r {
+                            trip.push(Triplet::new(r as u32, cc as u32, *v));
+                        }
+                    }
+                }
+            }
+        }
+        let a = SparseColMat::<u32, f64>::try_new_from_triplets(3 * na, 3 * na, &trip).ok()?;
+        // The coarse factorisation runs on one thread, so that the step does not depend on
+        // the thread count.
+        faer::set_global_parallelism(Par::Seq);
+        let llt = a.sp_cholesky(faer::Side::Lower).ok()?;
+        Some(TwoLevel {
+            jacobi: BlockJacobi::new(diag),
+            agg,
+            aggregates: na,
+            matrix: a,
+            llt,
+        })
+    }
+
+    /// Each particle's aggregate.
+    pub fn aggregate_of(&self) -> &[u32] {
+        &self.agg
+    }
+
+    /// A_c as a dense symmetric matrix (3 × aggregates square, kg/s), for checks.
+    pub fn coarse_dense(&self) -> faer::Mat<f64> {
+        let n = 3 * self.aggregates;
+        let mut d = faer::Mat::<f64>::zeros(n, n);
+        let m = self.matrix.as_ref();
+        for col in 0..n {
+            for (row, v) in m.row_idx_of_col(col).zip(m.val_of_col(col)) {
+                d[(row, col)] = *v;
+                d[(col, row)] = *v;
+            }
+        }
+        d
+    }
+
+    /// The number of aggregates (the coarse space has three times as many unknowns).
+    pub fn aggregates(&self) -> usize {
+        self.aggregates
+    }
+}
+
+impl LinOp<f64> for TwoLevel {
+    fn apply_scratch(&self, _rhs_ncols: usize, _par: Par) -> StackReq {
+        StackReq::EMPTY
+    }
+    fn nrows(&self) -> usize {
+        3 * self.agg.len()
+    }
+    fn ncols(&self) -> usize {
+        3 * self.agg.len()
+    }
+    fn apply(
+        &self,
+        mut out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        par: Par,
+        stack: &mut MemStack,
+    ) {
+        self.jacobi.apply(
+            faer::reborrow::ReborrowMut::rb_mut(&mut out),
+            rhs,
+            par,
+            stack,
+        );
+        let nc = 3 * self.aggregates;
+        for c in 0..rhs.ncols() {
+            let mut rc = faer::Mat::<f64>::zeros(nc, 1);
+            for (k, a) in self.agg.iter().enumerate() {
+                for d in 0..3 {
+                    rc[(3 * *a as usize + d, 0)] += rhs[(3 * k + d, c)];
+                }
+            }
+            self.llt.solve_in_place(rc.as_mut());
+            for (k, a) in self.agg.iter().enumerate() {
+                for d in 0..3 {
+                    out[(3 * k + d, c)] += rc[(3 * *a as usize + d, 0)];
+                }
+            }
+        }
+    }
+    fn conj_apply(
+        &self,
+        out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        par: Par,
+        stack: &mut MemStack,
+    ) {
+        self.apply(out, rhs, par, stack);
+    }
+}
+
+impl Precond<f64> for TwoLevel {}
