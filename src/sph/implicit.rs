@@ -125,6 +125,57 @@ impl Rows {
     }
 }
 
+/// Every pair within the kernel support, row by row, with r (m) and (dW/dr)/r (1/m⁵ for a
+/// 3-D kernel): the positions do not move during a solve, so the operator's loops read them
+/// instead of evaluating the kernel at every application.
+#[derive(Debug, Default)]
+struct PairCache {
+    start: Vec<usize>,
+    k: Vec<u32>,
+    r: Vec<DVec3>,
+    f: Vec<f64>,
+}
+
+impl PairCache {
+    /// The rows of `rows` entries, each the pairs that `row(i, push)` pushes (deterministic:
+    /// rows are concatenated in order).
+    fn build(rows: usize, row: impl Fn(usize, &mut Vec<(u32, DVec3, f64)>) + Sync) -> Self {
+        let per: Vec<Vec<(u32, DVec3, f64)>> = (0..rows)
+            .into_par_iter()
+            .map(|i| {
+                let mut v = Vec::new();
+                row(i, &mut v);
+                v
+            })
+            .collect();
+        let total = per.iter().map(Vec::len).sum();
+        let mut c = PairCache {
+            start: Vec::with_capacity(rows + 1),
+            k: Vec::with_capacity(total),
+            r: Vec::with_capacity(total),
+            f: Vec::with_capacity(total),
+        };
+        c.start.push(0);
+        for v in per {
+            for (k, r, f) in v {
+                c.k.push(k);
+                c.r.push(r);
+                c.f.push(f);
+            }
+            c.start.push(c.k.len());
+        }
+        c
+    }
+
+    /// `g(k, r, (dW/dr)/r)` for every pair of row `i`.
+    #[inline(always)]
+    fn each(&self, i: usize, mut g: impl FnMut(usize, DVec3, f64)) {
+        for e in self.start[i]..self.start[i + 1] {
+            g(self.k[e] as usize, self.r[e], self.f[e]);
+        }
+    }
+}
+
 /// The wall ghosts as the operator sees them: their velocities affine maps of their sources'
 /// (v_g = A_g v_src + c_g, [`Ghosts::va`], [`Ghosts::vc`]), their volumes, and the two index
 /// maps the adjoint needs: which fluid particles see each ghost, and each particle's ghosts.
@@ -133,11 +184,14 @@ struct WallPairs<'a> {
     src: GhostSource<'a>,
     lists: &'a NeighborList,
     vol: Vec<f64>,
-    seen_by: Rows,
     own: Rows,
     /// Σ_g V_g ∇_k W_kg over each particle's ghost neighbours, 1/m (it does not depend on the
     /// velocities: computed once, not at every application).
     grad: Vec<DVec3>,
+    /// Each particle's ghost pairs (r = x_i − x_g).
+    pairs: PairCache,
+    /// Each ghost's fluid pairs, the particles that see it (r = x_i − x_g).
+    seen_pairs: PairCache,
 }
 
 /// What the operator reads of the particle set: positions, masses, volumes, the kernel
@@ -149,6 +203,8 @@ pub struct Pairs<'a, K: Kernel> {
     vol: Vec<f64>,
     b: &'a [DMat3],
     lists: &'a NeighborList,
+    /// The fluid pairs within the support.
+    pairs: PairCache,
     walls: Option<WallPairs<'a>>,
     domain: &'a Domain,
     h: f64,
@@ -191,15 +247,37 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     grad
                 })
                 .collect();
+            let seen_by = Rows::transpose(n, ghosts.len(), |i| ghost_lists.of(i));
+            let pairs = PairCache::build(n, |k, out| {
+                for_each_pair::<K, _>(&src, ghost_lists.of(k), p.x[k], domain, h, |g, r, _, f| {
+                    out.push((g as u32, r, f))
+                })
+            });
+            let r2max = K::support(h) * K::support(h);
+            let seen_pairs = PairCache::build(ghosts.len(), |g, out| {
+                for &i in seen_by.of(g) {
+                    let r = domain.separation(p.x[i as usize], ghosts.x[g]);
+                    let r2 = r.length_squared();
+                    if r2 < r2max {
+                        out.push((i, r, K::f(r2.sqrt(), h)));
+                    }
+                }
+            });
             WallPairs {
                 grad,
                 vol: gvol,
-                seen_by: Rows::transpose(n, ghosts.len(), |i| ghost_lists.of(i)),
+                pairs,
+                seen_pairs,
                 own: Rows::transpose(ghosts.len(), n, |k| std::slice::from_ref(&ghosts.src[k])),
                 g: ghosts,
                 src,
                 lists: ghost_lists,
             }
+        });
+        let pairs = PairCache::build(p.len(), |i, out| {
+            for_each_pair::<K, _>(&fluid, lists.of(i), p.x[i], domain, h, |j, r, _, f| {
+                out.push((j as u32, r, f))
+            })
         });
         Pairs {
             fluid,
@@ -208,6 +286,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             vol,
             b,
             lists,
+            pairs,
             walls,
             domain,
             h,
@@ -230,28 +309,14 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     pub fn gradient(&self, v: &[DVec3], out: &mut [DMat3]) {
         out.par_iter_mut().enumerate().for_each(|(i, l)| {
             let mut g = DMat3::ZERO;
-            for_each_pair::<K, _>(
-                &self.fluid,
-                self.lists.of(i),
-                self.x[i],
-                self.domain,
-                self.h,
-                |j, r, _, f| {
-                    g += outer((v[j] - v[i]) * self.vol[j], r * f);
-                },
-            );
+            self.pairs.each(i, |j, r, f| {
+                g += outer((v[j] - v[i]) * self.vol[j], r * f);
+            });
             if let Some(w) = &self.walls {
-                for_each_pair::<K, _>(
-                    &w.src,
-                    w.lists.of(i),
-                    self.x[i],
-                    self.domain,
-                    self.h,
-                    |k, r, _, f| {
-                        let vg = w.g.va[k] * v[w.g.src[k] as usize];
-                        g += outer((vg - v[i]) * w.vol[k], r * f);
-                    },
-                );
+                w.pairs.each(i, |k, r, f| {
+                    let vg = w.g.va[k] * v[w.g.src[k] as usize];
+                    g += outer((vg - v[i]) * w.vol[k], r * f);
+                });
             }
             *l = g * self.b[i].transpose();
         });
@@ -298,16 +363,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         out.par_iter_mut().enumerate().for_each(|(k, fk)| {
             let sb_k = sb[k];
             let mut f = DVec3::ZERO;
-            for_each_pair::<K, _>(
-                &self.fluid,
-                self.lists.of(k),
-                self.x[k],
-                self.domain,
-                self.h,
-                |j, r, _, w| {
-                    f += (sb[j] + sb_k) * (r * (w * self.vol[j]));
-                },
-            );
+            self.pairs.each(k, |j, r, w| {
+                f += (sb[j] + sb_k) * (r * (w * self.vol[j]));
+            });
             let mut scatter = DVec3::ZERO;
             if let Some(w) = &self.walls {
                 f += sb_k * w.grad[k];
@@ -345,16 +403,10 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// q_g = Σ_i V_i S_i B_i ∇_i W_ig (Pa·m², the stresses `s`) over the fluid particles that
     /// see ghost `g`: the share of its source's force that the ghost carries back.
     fn ghost_q(&self, w: &WallPairs<'_>, s: &[DMat3], g: usize) -> DVec3 {
-        let r2max = K::support(self.h) * K::support(self.h);
         let mut q = DVec3::ZERO;
-        for &i in w.seen_by.of(g) {
-            let i = i as usize;
-            let r = self.domain.separation(self.x[i], w.g.x[g]);
-            let r2 = r.length_squared();
-            if r2 < r2max {
-                q += s[i] * (self.b[i] * (r * K::f(r2.sqrt(), self.h))) * self.vol[i];
-            }
-        }
+        w.seen_pairs.each(g, |i, r, f| {
+            q += s[i] * (self.b[i] * (r * f)) * self.vol[i];
+        });
         q
     }
 
@@ -381,27 +433,20 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .enumerate()
             .for_each(|(i, (d, t))| {
                 let (mut di, mut ti) = (DVec3::ZERO, DMat3::ZERO);
-                for_each_pair::<K, _>(
-                    &self.fluid,
-                    self.lists.of(i),
-                    self.x[i],
-                    self.domain,
-                    self.h,
-                    |j, r, _, f| {
-                        let e = v[j] - v[i] + (l[i] + l[j]) * r * 0.5;
-                        // w_ij e_ij: the explicit pair term, per unit mass of i, times m_i.
-                        let we = hourglass_term(
-                            e,
-                            mu_half[i] + mu_half[j],
-                            self.m[j],
-                            self.fluid.rho(i),
-                            self.fluid.rho(j),
-                            f,
-                        ) * self.m[i];
-                        di += we;
-                        ti += outer(we * 0.5, r);
-                    },
-                );
+                self.pairs.each(i, |j, r, f| {
+                    let e = v[j] - v[i] + (l[i] + l[j]) * r * 0.5;
+                    // w_ij e_ij: the explicit pair term, per unit mass of i, times m_i.
+                    let we = hourglass_term(
+                        e,
+                        mu_half[i] + mu_half[j],
+                        self.m[j],
+                        self.fluid.rho(i),
+                        self.fluid.rho(j),
+                        f,
+                    ) * self.m[i];
+                    di += we;
+                    ti += outer(we * 0.5, r);
+                });
                 *d = di;
                 *t = ti * (1.0 / self.vol[i]);
             });
