@@ -820,10 +820,10 @@ fn the_implicit_path_repeats_bitwise_across_threads_and_from_a_restart() {
 /// The lubricated squeeze to h0/h = 2 (planar fibers within ±30°, 4 across, the scene's derived
 /// K, real inertia S = 1) with the implicit step's default limits at η11/η12 = 10 and 100,
 /// against the exact homogeneous solution within the explicit test's bounds (D1/D2 3%, press
-/// force 10%). Measured: D1/D2 +1.03% and +1.39%, the force −0.43% and −4.5%, in 38 and 41 steps
-/// (the explicit step takes 12,016 at η11/η12 = 10 with S = 15.1). Not asserted: at
-/// η11/η12 = 1000 the default step (59 steps) reads D1/D2 +3.8% and the force −6.2%, over the
-/// shape's bound (README, "Implicit step").
+/// force 10%). Measured (with the start from rest): D1/D2 +1.02% and +1.37%, the force −1.3%
+/// and +1.1%, in 49 and 56 steps (the explicit step takes 12,016 at η11/η12 = 10 with
+/// S = 15.1). Not asserted: at η11/η12 = 1000 the default step (75 steps) reads D1/D2 +3.4%
+/// and the force −9.4%, over the shape's bound (README, "Explicit against implicit").
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn implicit_lubricated_squeeze_matches_the_homogeneous_solution_at_eta11_over_eta12_10_and_100() {
@@ -852,4 +852,52 @@ fn implicit_lubricated_squeeze_matches_the_homogeneous_solution_at_eta11_over_et
         );
         assert_eq!(o.summary["leaks"], 0);
     }
+}
+
+/// The center-gated disk with the implicit step (4 across, real inertia S = 1, the scene's
+/// other numerics), against the references of the explicit disk tests (`tests/walls.rs`): the
+/// whole isotropic fill's front at 63% within 2% of volume conservation √(r_g² + V_in/(πb))
+/// (the front carries ±dx/2 of lattice noise, halved by the mean of two fronts), round within
+/// 3%; and the planar fibers within ±0.5° of x1, to 17% fill, more eccentric than the
+/// isotropic fluid and than 1.2 (seed Figs. 7–8). The gate pressure against Hele-Shaw's
+/// 6μQ/(πb³) ln(R/r_g) is printed, not asserted: it reads −13.9% at 63% fill, outside the
+/// explicit test's 10% (README, "Implicit step").
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn implicit_center_gated_disk_front_follows_volume_conservation_and_the_fiber_spread() {
+    let base: Vec<String> = vec![
+        "time.integrator=\"implicit\"".into(),
+        "time.mass_scaling=1".into(),
+        "output.snapshot_interval=0".into(),
+    ];
+    let mut iso = base.clone();
+    iso.push("material.model=\"newtonian\"".into());
+    let o = run_scene("center-gated-disk", &iso);
+    assert!(metric(&o, "fill_fraction") > 0.63);
+    let (front, e63, e17, gate) = (
+        metric(&o, "front_radius_error_63"),
+        metric(&o, "eccentricity_63"),
+        metric(&o, "eccentricity_17"),
+        metric(&o, "gate_pressure_error_63"),
+    );
+    eprintln!(
+        "implicit isotropic disk: front {front:+.4} at 63%, eccentricity {e17:.4} / {e63:.4}, gate pressure {gate:+.4}, {} steps, volume error {}",
+        o.summary["steps"], o.summary["volume_error_max"]
+    );
+    assert!(
+        front.abs() < 0.02,
+        "front radius error at 63% fill: {front}"
+    );
+    assert!(
+        (e63 - 1.0).abs() < 0.03,
+        "isotropic eccentricity at 63%: {e63}"
+    );
+    assert_eq!(metric(&o, "leaks"), 0.0);
+    let mut aniso = base;
+    aniso.push("time.end=0.19".into());
+    let a = run_scene("center-gated-disk", &aniso);
+    let ea = metric(&a, "eccentricity_17");
+    eprintln!("implicit disk, θ = 0.5°: eccentricity {ea:.4} at 17% fill");
+    assert!(ea > 1.2 && ea > e17, "θ = 0.5°: {ea}, isotropic {e17}");
+    assert_eq!(metric(&a, "leaks"), 0.0);
 }

@@ -68,7 +68,21 @@ fn shipped_studies_run_their_quick_versions() {
             "d1_over_d2_error",
         )
     };
+    let integrators = |integrator: &str| {
+        direct(
+            "squeeze-flow",
+            &["time.max_steps=200000", "material.eta11=100.0", integrator],
+            "d1_over_d2_error",
+        )
+    };
     for (file, expected) in [
+        (
+            "scenes/studies/integrators.toml",
+            [
+                Some(integrators("time.integrator=\"explicit\"")),
+                Some(integrators("time.integrator=\"implicit\"")),
+            ],
+        ),
         (
             "scenes/studies/shear-wave.toml",
             [

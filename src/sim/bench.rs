@@ -85,10 +85,10 @@ pub struct BenchReport {
     /// The explicit force pass's rate: ordered pairs within the support per second of its
     /// pass (for the implicit benchmark, measured on the same box with explicit steps).
     pub force_pass_pairs_per_second: f64,
-    /// Implicit only: CG iterations per step.
+    /// Implicit only: CG iterations per step (the accepted solve's).
     pub cg_iterations_per_step: Option<f64>,
     /// Implicit only: operator applications per step (CG's iterations and its initial
-    /// residual).
+    /// residual, over every solve of the step, retried ones included).
     pub operator_applications_per_step: Option<f64>,
     /// Implicit only: ordered pairs within the support times operator applications, per
     /// second of the applications.
@@ -264,7 +264,8 @@ pub fn run(opts: &BenchOptions) -> Result<BenchReport> {
             st.forces
         };
         let force_rate = pairs * steps / force_seconds;
-        let operator_rate = implicit.then(|| pairs * run.applications as f64 / run.apply_seconds);
+        let operator_rate = (implicit && run.apply_seconds > 0.0)
+            .then(|| pairs * run.applications as f64 / run.apply_seconds);
         Ok(BenchReport {
             particles: n,
             steps: opts.steps,

@@ -173,9 +173,13 @@ impl TwoLevel {
         }
         let a = SparseColMat::<u32, f64>::try_new_from_triplets(3 * na, 3 * na, &trip).ok()?;
         // The coarse factorisation runs on one thread, so that the step does not depend on
-        // the thread count.
+        // the thread count (faer reads its parallelism from a global: set for the call, then
+        // restored).
+        let par = faer::get_global_parallelism();
         faer::set_global_parallelism(Par::Seq);
-        let llt = a.sp_cholesky(faer::Side::Lower).ok()?;
+        let llt = a.sp_cholesky(faer::Side::Lower);
+        faer::set_global_parallelism(par);
+        let llt = llt.ok()?;
         Some(TwoLevel {
             jacobi: BlockJacobi::new(diag),
             agg,
