@@ -105,6 +105,22 @@ fn pairs_of(solver: &fibersph::sph::solver::Solver) -> Pairs<'_, WendlandC2> {
     )
 }
 
+/// The largest difference between `v` and the dense Cholesky solution of A x = `rhs`, and the
+/// largest entry of that solution, m/s.
+fn off_dense(a: &faer::Mat<f64>, rhs: &[DVec3], v: &[DVec3]) -> (f64, f64) {
+    use faer::linalg::solvers::Solve;
+    let b = faer::Mat::<f64>::from_fn(3 * rhs.len(), 1, |i, _| rhs[i / 3][i % 3]);
+    let x = a.llt(faer::Side::Lower).expect("dense Cholesky").solve(&b);
+    let (mut err, mut norm) = (0.0f64, 0.0f64);
+    for (k, vk) in v.iter().enumerate() {
+        for c in 0..3 {
+            err = err.max((vk[c] - x[(3 * k + c, 0)]).abs());
+            norm = norm.max(x[(3 * k + c, 0)].abs());
+        }
+    }
+    (err, norm)
+}
+
 /// A applied to every unit vector: the dense 3N × 3N matrix, kg/s.
 fn dense(op: &ViscousOperator<'_, WendlandC2>, n: usize) -> faer::Mat<f64> {
     let mut a = faer::Mat::<f64>::zeros(3 * n, 3 * n);
@@ -293,16 +309,7 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
     let mut v = vec![DVec3::ZERO; n];
     let info = solve(&op, &pre, &rhs, &mut v, 1e-12, 1000).expect("CG converges");
     let a = dense(&op, n);
-    let b = faer::Mat::<f64>::from_fn(3 * n, 1, |i, _| rhs[i / 3][i % 3]);
-    use faer::linalg::solvers::Solve;
-    let x = a.llt(faer::Side::Lower).expect("dense Cholesky").solve(&b);
-    let (mut err, mut norm) = (0.0f64, 0.0f64);
-    for (k, vk) in v.iter().enumerate() {
-        for c in 0..3 {
-            err = err.max((vk[c] - x[(3 * k + c, 0)]).abs());
-            norm = norm.max(x[(3 * k + c, 0)].abs());
-        }
-    }
+    let (err, norm) = off_dense(&a, &rhs, &v);
     eprintln!(
         "CG: {} iterations, residual {:.2e}; against the dense solve {:.2e} of {:.2e}",
         info.iterations, info.rel_residual, err, norm
@@ -357,16 +364,7 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
         let info = solve(&op, &tl, &rhs, &mut v, 1e-12, 1000).expect("CG converges");
         let mut vj = vec![DVec3::ZERO; n];
         let jacobi = solve(&op, &BlockJacobi::new(&d), &rhs, &mut vj, 1e-12, 1000).unwrap();
-        let b = faer::Mat::<f64>::from_fn(3 * n, 1, |i, _| rhs[i / 3][i % 3]);
-        use faer::linalg::solvers::Solve;
-        let x = a.llt(faer::Side::Lower).expect("dense Cholesky").solve(&b);
-        let (mut e, mut norm) = (0.0f64, 0.0f64);
-        for (k, vk) in v.iter().enumerate() {
-            for c in 0..3 {
-                e = e.max((vk[c] - x[(3 * k + c, 0)]).abs());
-                norm = norm.max(x[(3 * k + c, 0)].abs());
-            }
-        }
+        let (e, norm) = off_dense(&a, &rhs, &v);
         eprintln!(
             "CG iterations: two-level {}, block Jacobi {}; against the dense solve {e:.2e} of {norm:.2e}",
             info.iterations, jacobi.iterations
