@@ -743,12 +743,22 @@ fn check_prints_the_implicit_step_its_binding_limit_and_the_explicit_step_it_rep
 /// The implicit path is reproducible bit for bit: with one and two threads (the pair loops
 /// gather, and CG's reductions run in one order), and from a snapshot (the step reads nothing a
 /// snapshot does not store: the warm start is the stored velocity, the first-increment rule
-/// the stored step count). Between walls, jittered, with fibers and hourglass control.
+/// the stored step count, the start bound the stored time). Between walls, jittered, with
+/// fibers and hourglass control; at a fixed step, and at the step's own limits with the
+/// two-level preconditioner (every step bound by the start, the restart inside that ramp: its
+/// coarse factorisation runs on one thread).
 #[test]
 fn the_implicit_path_repeats_bitwise_across_threads_and_from_a_restart() {
+    // At a fixed step; then at the implicit step's own limits, which start from the explicit
+    // step (the start bound), with the two-level preconditioner.
+    repeats_bitwise("time.dt=1e-4");
+    repeats_bitwise("time.preconditioner=\"two-level\"");
+}
+
+fn repeats_bitwise(step: &str) {
     let sets: Vec<String> = [
         "time.integrator=\"implicit\"",
-        "time.dt=1e-4",
+        step,
         "time.end=8e-4",
         "output.snapshot_interval=4e-4",
         "particles.jitter=0.2",
@@ -813,6 +823,15 @@ fn the_implicit_path_repeats_bitwise_across_threads_and_from_a_restart() {
         "restart",
     );
     assert_eq!(a.solver.state.step, c.solver.state.step);
+    let start = a
+        .history
+        .iter()
+        .filter(|r| r.binding.as_str() == "start")
+        .count();
+    eprintln!(
+        "{step}: {} steps, {start} bound by the start",
+        a.solver.state.step
+    );
 }
 
 /// The lubricated squeeze to h0/h = 2 (planar fibers within ±30°, 4 across, the scene's derived
