@@ -181,8 +181,6 @@ impl PairCache {
 /// maps the adjoint needs: which fluid particles see each ghost, and each particle's ghosts.
 struct WallPairs<'a> {
     g: &'a Ghosts,
-    src: GhostSource<'a>,
-    lists: &'a NeighborList,
     vol: Vec<f64>,
     own: Rows,
     /// Σ_g V_g ∇_k W_kg over each particle's ghost neighbours, 1/m (it does not depend on the
@@ -195,19 +193,16 @@ struct WallPairs<'a> {
 }
 
 /// What the operator reads of the particle set: positions, masses, volumes, the kernel
-/// correction B (from the gradient pass), the neighbour lists and the wall ghosts.
+/// correction B (from the gradient pass), the pairs within the support and the wall ghosts.
 pub struct Pairs<'a, K: Kernel> {
     fluid: Fluid<'a>,
     x: &'a [DVec3],
     m: &'a [f64],
     vol: Vec<f64>,
     b: &'a [DMat3],
-    lists: &'a NeighborList,
     /// The fluid pairs within the support.
     pairs: PairCache,
     walls: Option<WallPairs<'a>>,
-    domain: &'a Domain,
-    h: f64,
     kernel: PhantomData<K>,
 }
 
@@ -230,29 +225,20 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             let src = GhostSource::new(ghosts, p);
             let n = p.len();
             let gvol: Vec<f64> = (0..ghosts.len()).map(|k| src.vol(k)).collect();
-            let grad = (0..n)
-                .into_par_iter()
-                .map(|k| {
-                    let mut grad = DVec3::ZERO;
-                    for_each_pair::<K, _>(
-                        &src,
-                        ghost_lists.of(k),
-                        p.x[k],
-                        domain,
-                        h,
-                        |g, r, _, f| {
-                            grad += r * (f * gvol[g]);
-                        },
-                    );
-                    grad
-                })
-                .collect();
             let seen_by = Rows::transpose(n, ghosts.len(), |i| ghost_lists.of(i));
             let pairs = PairCache::build(n, |k, out| {
                 for_each_pair::<K, _>(&src, ghost_lists.of(k), p.x[k], domain, h, |g, r, _, f| {
                     out.push((g as u32, r, f))
                 })
             });
+            let grad = (0..n)
+                .into_par_iter()
+                .map(|k| {
+                    let mut grad = DVec3::ZERO;
+                    pairs.each(k, |g, r, f| grad += r * (f * gvol[g]));
+                    grad
+                })
+                .collect();
             let r2max = K::support(h) * K::support(h);
             let seen_pairs = PairCache::build(ghosts.len(), |g, out| {
                 for &i in seen_by.of(g) {
@@ -270,8 +256,6 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 seen_pairs,
                 own: Rows::transpose(ghosts.len(), n, |k| std::slice::from_ref(&ghosts.src[k])),
                 g: ghosts,
-                src,
-                lists: ghost_lists,
             }
         });
         let pairs = PairCache::build(p.len(), |i, out| {
@@ -285,11 +269,8 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             m: &p.m,
             vol,
             b,
-            lists,
             pairs,
             walls,
-            domain,
-            h,
             kernel: PhantomData,
         }
     }
@@ -327,16 +308,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         out.par_iter_mut().enumerate().for_each(|(i, l)| {
             let mut g = DMat3::ZERO;
             if let Some(w) = &self.walls {
-                for_each_pair::<K, _>(
-                    &w.src,
-                    w.lists.of(i),
-                    self.x[i],
-                    self.domain,
-                    self.h,
-                    |k, r, _, f| {
-                        g += outer(w.g.vc[k] * w.vol[k], r * f);
-                    },
-                );
+                w.pairs.each(i, |k, r, f| {
+                    g += outer(w.g.vc[k] * w.vol[k], r * f);
+                });
             }
             *l = g * self.b[i].transpose();
         });
@@ -467,59 +441,38 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             let mut total = DVec3::ZERO;
             let mut own = [DMat3::ZERO; 3];
             // A neighbour i's: δv ⊗ V_k g_ik, plus A_g δv ⊗ V_g g_ig for the ghosts of k it sees.
-            for_each_pair::<K, _>(
-                &self.fluid,
-                self.lists.of(k),
-                self.x[k],
-                self.domain,
-                self.h,
-                |i, r, _, w| {
-                    total += self.b[k] * (r * w) * self.vol[i];
-                    if !mu_half.is_empty() {
-                        hg -= 2.0 * (mu_half[i] + mu_half[k]) * self.vol[i] * self.vol[k] * w;
-                    }
-                    let gik = self.b[i] * (r * w) * -self.vol[k];
-                    let mut cols = [
-                        outer(DVec3::X, gik),
-                        outer(DVec3::Y, gik),
-                        outer(DVec3::Z, gik),
-                    ];
-                    if let Some(wp) = &self.walls {
-                        for_each_pair::<K, _>(
-                            &wp.src,
-                            wp.lists.of(i),
-                            self.x[i],
-                            self.domain,
-                            self.h,
-                            |g, rg, _, fg| {
-                                if wp.g.src[g] as usize == k {
-                                    add_ghost_cols(
-                                        &mut cols,
-                                        wp.g.va[g],
-                                        self.b[i] * (rg * fg) * wp.vol[g],
-                                    );
-                                }
-                            },
-                        );
-                    }
-                    sum += block_cols(&c[i], &cols) * self.vol[i];
-                },
-            );
-            if let Some(wp) = &self.walls {
-                for_each_pair::<K, _>(
-                    &wp.src,
-                    wp.lists.of(k),
-                    self.x[k],
-                    self.domain,
-                    self.h,
-                    |g, r, _, f| {
-                        let gkg = self.b[k] * (r * f) * wp.vol[g];
-                        total += gkg;
+            self.pairs.each(k, |i, r, w| {
+                total += self.b[k] * (r * w) * self.vol[i];
+                if !mu_half.is_empty() {
+                    hg -= 2.0 * (mu_half[i] + mu_half[k]) * self.vol[i] * self.vol[k] * w;
+                }
+                let gik = self.b[i] * (r * w) * -self.vol[k];
+                let mut cols = [
+                    outer(DVec3::X, gik),
+                    outer(DVec3::Y, gik),
+                    outer(DVec3::Z, gik),
+                ];
+                if let Some(wp) = &self.walls {
+                    wp.pairs.each(i, |g, rg, fg| {
                         if wp.g.src[g] as usize == k {
-                            add_ghost_cols(&mut own, wp.g.va[g], gkg);
+                            add_ghost_cols(
+                                &mut cols,
+                                wp.g.va[g],
+                                self.b[i] * (rg * fg) * wp.vol[g],
+                            );
                         }
-                    },
-                );
+                    });
+                }
+                sum += block_cols(&c[i], &cols) * self.vol[i];
+            });
+            if let Some(wp) = &self.walls {
+                wp.pairs.each(k, |g, r, f| {
+                    let gkg = self.b[k] * (r * f) * wp.vol[g];
+                    total += gkg;
+                    if wp.g.src[g] as usize == k {
+                        add_ghost_cols(&mut own, wp.g.va[g], gkg);
+                    }
+                });
             }
             for (a, col) in own.iter_mut().enumerate() {
                 *col -= outer(DVec3::AXES[a], total);
@@ -555,35 +508,21 @@ impl<K: Kernel> Pairs<'_, K> {
         };
         let axes = |w: DVec3| [outer(DVec3::X, w), outer(DVec3::Y, w), outer(DVec3::Z, w)];
         let own = agg[i];
-        for_each_pair::<K, _>(
-            &self.fluid,
-            self.lists.of(i),
-            self.x[i],
-            self.domain,
-            self.h,
-            |j, r, _, f| {
-                if agg[j] != own {
-                    let w = self.b[i] * (r * f) * self.vol[j];
-                    add(agg[j], axes(w), 1.0);
-                    add(own, axes(w), -1.0);
-                }
-            },
-        );
+        self.pairs.each(i, |j, r, f| {
+            if agg[j] != own {
+                let w = self.b[i] * (r * f) * self.vol[j];
+                add(agg[j], axes(w), 1.0);
+                add(own, axes(w), -1.0);
+            }
+        });
         if let Some(wp) = &self.walls {
-            for_each_pair::<K, _>(
-                &wp.src,
-                wp.lists.of(i),
-                self.x[i],
-                self.domain,
-                self.h,
-                |g, r, _, f| {
-                    let w = self.b[i] * (r * f) * wp.vol[g];
-                    let mut c = [DMat3::ZERO; 3];
-                    add_ghost_cols(&mut c, wp.g.va[g], w);
-                    add(agg[wp.g.src[g] as usize], c, 1.0);
-                    add(own, axes(w), -1.0);
-                },
-            );
+            wp.pairs.each(i, |g, r, f| {
+                let w = self.b[i] * (r * f) * wp.vol[g];
+                let mut c = [DMat3::ZERO; 3];
+                add_ghost_cols(&mut c, wp.g.va[g], w);
+                add(agg[wp.g.src[g] as usize], c, 1.0);
+                add(own, axes(w), -1.0);
+            });
         }
         let m = cols
             .iter()
