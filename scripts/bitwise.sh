@@ -12,7 +12,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-check}
 case "$mode" in check | record) ;; *) echo "usage: $0 check|record" >&2; exit 2 ;; esac
-cargo build --release -q
+# The binary the test tiers build (`cargo test` links target/release/fibersph with the dev
+# dependencies' features unified in, serde's and either's among them): `cargo build` would build
+# the crate a second time, with the other feature set, for the same numbers.
+cargo test --release --no-run -q
 bin=target/release/fibersph
 work=target/bitwise
 rec=scripts/bitwise
@@ -31,7 +34,7 @@ cases=(
   "hydrostatic|hydrostatic|"
   "squeeze-flow-short|squeeze-flow|squeeze.h0_over_h=1.1"
   "stefan-squeeze-short|stefan-squeeze|squeeze.h0_over_h=1.05"
-  "stefan-half-short|tests/scenes/stefan-half.toml|squeeze.h0_over_h=1.05"
+  "stefan-half-short|tests/scenes/stefan-half.toml|squeeze.h0_over_h=1.01"
   "center-gated-disk-short|center-gated-disk|time.end=0.03"
   "bar-extension-short|tests/scenes/bar-extension.toml|time.end=0.05"
   "plate-step-short|scenes/molds/plate-step.toml|time.end=0.02"

@@ -14,8 +14,11 @@ fi
 .venv/bin/pip install -q h5py numpy matplotlib meshio
 run=target/python-check
 rm -rf "$run"
-cargo run --release -q -- run squeeze-flow --set squeeze.h0_over_h=1.05 --quiet --out "$run"
-cargo run --release -q -- export vtk "$run"
+# The binary the test tiers build (see scripts/bitwise.sh).
+cargo test --release --no-run -q
+bin=target/release/fibersph
+"$bin" run squeeze-flow --set squeeze.h0_over_h=1.05 --quiet --out "$run"
+"$bin" export vtk "$run"
 .venv/bin/python scripts/check_snapshots.py "$run"
 last=$(ls "$run"/snapshots/*.h5 | tail -1)
 .venv/bin/python scripts/orientation_map.py "$last" "$run/orientation.png"

@@ -1,7 +1,8 @@
 //! The step allocates nothing that grows with the particle count: every pass keeps its scratch
 //! between steps. A counting global allocator (this test binary's only) measures the bytes
 //! allocated by steps that do not rebuild the neighbour lists (a rebuild makes new lists, and
-//! happens every few dozen steps in these flows).
+//! happens every few dozen steps in these flows). The same allocator measures the heap's peak
+//! against `fibersph check`'s memory estimate.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -9,18 +10,35 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 struct Counting;
 
 static BYTES: AtomicUsize = AtomicUsize::new(0);
+/// Bytes live now, and the most live since the last reset.
+static LIVE: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+/// The tests measure the one global allocator: one at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn grow(by: usize) {
+    let live = LIVE.fetch_add(by, Ordering::Relaxed) + by;
+    PEAK.fetch_max(live, Ordering::Relaxed);
+}
 
 // SAFETY: defers to the system allocator and only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         BYTES.fetch_add(layout.size(), Ordering::Relaxed);
+        grow(layout.size());
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        LIVE.fetch_sub(layout.size(), Ordering::Relaxed);
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         BYTES.fetch_add(new_size, Ordering::Relaxed);
+        if new_size >= layout.size() {
+            grow(new_size - layout.size());
+        } else {
+            LIVE.fetch_sub(layout.size() - new_size, Ordering::Relaxed);
+        }
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -49,6 +67,7 @@ fn bytes_per_step(scene: &str, sets: &[&str]) -> (usize, usize) {
 
 #[test]
 fn a_step_allocates_nothing_that_grows_with_the_particle_count() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // A periodic box, and a squeeze with walls (ghosts, contact, the stick extension), each at
     // two resolutions.
     for (scene, coarse, fine) in [
@@ -73,6 +92,61 @@ fn a_step_allocates_nothing_that_grows_with_the_particle_count() {
         assert!(
             large <= small + (n1 - n0) / 2,
             "{scene}: {small} bytes per step for {n0} particles, {large} for {n1}"
+        );
+    }
+}
+
+/// `fibersph check`'s memory estimate against the heap's peak that this allocator measures over
+/// a run's first steps and a snapshot write (the writer and the resync after it are the peak),
+/// on the center-gated disk with both integrators: the estimate is to hold the run (no less
+/// than the measured peak), and to be no more than twice it, so that a user can size a
+/// machine by it. What the process holds besides (the scene, the fill lattice, the binary) is
+/// outside both, and so are the matrix kernels' buffers that faer's first CG solve reserves
+/// once per process (67 MB of heap here, sized by the cache, not by the particles, and mostly
+/// never touched): a one-step implicit run on a small scene takes them first.
+#[test]
+fn the_memory_estimate_holds_the_measured_peak_heap() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let warm = vec!["time.integrator=\"implicit\"".to_string()];
+    let mut w =
+        fibersph::sim::setup::solver(&fibersph::scene::load("couette", &warm).unwrap()).unwrap();
+    w.advance(f64::INFINITY);
+    drop(w);
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("snapshots")).unwrap();
+    for integrator in ["explicit", "implicit"] {
+        let sets = vec![
+            format!("time.integrator=\"{integrator}\""),
+            "time.mass_scaling=1".to_string(),
+        ];
+        let scene = fibersph::scene::load("center-gated-disk", &sets).unwrap();
+        let base = LIVE.load(Ordering::Relaxed);
+        PEAK.store(base, Ordering::Relaxed);
+        let (mut solver, pf) = fibersph::sim::preflight::preflight(&scene).unwrap();
+        for _ in 0..4 {
+            solver.advance(f64::INFINITY);
+        }
+        let mut written = Vec::new();
+        fibersph::sim::checkpoint::write_snapshot(
+            dir.path(),
+            "center-gated-disk",
+            &mut solver,
+            0,
+            &[],
+            &mut written,
+        )
+        .unwrap();
+        let peak = PEAK.load(Ordering::Relaxed) - base;
+        let estimate = pf.memory_bytes as usize;
+        eprintln!(
+            "{integrator}: estimate {:.1} MB, measured peak {:.1} MB ({} particles)",
+            estimate as f64 / 1e6,
+            peak as f64 / 1e6,
+            pf.particles
+        );
+        assert!(
+            peak <= estimate && estimate <= 2 * peak,
+            "{integrator}: estimate {estimate} bytes against a measured peak of {peak}"
         );
     }
 }

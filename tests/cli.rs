@@ -2,8 +2,7 @@
 
 use std::process::Command;
 
-mod common;
-use common::{fibersph, stderr, summary, whole_run_mass_scaling};
+use crate::common::{fibersph, stderr, summary, whole_run_mass_scaling};
 
 #[test]
 fn scenes_lists_every_builtin_with_a_description() {

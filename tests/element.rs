@@ -1,8 +1,6 @@
 //! The element driver against the closed forms of DESIGN §3 and the acceptance checks.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use fibersph::element::{self, exp3, explicit_stress, ElementRun};
 use fibersph::material::{Anisotropic, FiberPopulation, Sym3};
 use fibersph::scene::{self, SceneSource};

@@ -2,9 +2,7 @@
 //! the compliance, the isotropic limit, tracelessness, the single-fiber spectrum and the
 //! first-increment rule of the regularised update.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use fibersph::material::{
     Anisotropic, FiberPopulation, Fibers, Newtonian, StressUpdate, Sym3, Viscosity,
 };

@@ -2,7 +2,7 @@
 //! `tests/scenes/bad/` fails with the exact message written in its first line
 //! (`# error: MESSAGE`). Built-in scenes all load. Random corruption never panics.
 
-mod common;
+use crate::common;
 
 use fibersph::scene::{self, builtin, SceneSource};
 use fibersph::{element, Error};

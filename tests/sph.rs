@@ -3,6 +3,7 @@
 //! box at rest, momentum conservation, thread-count independence, the optional stabilisers and
 //! the time-step limits.
 
+use crate::common::{metric, run_scene};
 use fibersph::scene;
 use fibersph::sim::run::{self, RunOptions};
 use fibersph::sph::kernel::{lattice_sum, CubicSpline, Kernel, WendlandC2};
@@ -15,17 +16,6 @@ fn opts(threads: usize) -> RunOptions {
         threads,
         restart: None,
     }
-}
-
-fn run_scene(name: &str, sets: &[String]) -> run::RunOutcome {
-    let s = scene::load(name, sets).unwrap_or_else(|e| panic!("{name}: {e}"));
-    run::run(&s, &opts(0)).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
-fn metric(o: &run::RunOutcome, key: &str) -> f64 {
-    o.summary["metrics"][key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("metric {key} in {}", o.summary["metrics"]))
 }
 
 /// Overrides that put `n` particles per wavelength on the shear-wave box (6 across x and y).
@@ -348,7 +338,9 @@ fn shear_wave_accepts_any_material_and_fiber_override() {
         ],
     ] {
         let mut s: Vec<String> = sets.iter().map(|x| x.to_string()).collect();
-        s.push("time.end=3e-5".into());
+        // A few hundred steps at the stiffest case's viscous limit: enough to run every pass
+        // with the override (the physics is the other tests').
+        s.push("time.end=3e-6".into());
         let o = run_scene("shear-wave", &s);
         assert!(metric(&o, "max_speed").is_finite());
         assert!(o.summary["steps"].as_u64().unwrap() > 0);

@@ -3,8 +3,7 @@
 
 use fibersph::output::snapshot::{list_snapshots, Snapshot};
 
-mod common;
-use common::{fibersph, run_scene, stderr, summary, whole_run_mass_scaling};
+use crate::common::{fibersph, run_scene, stderr, summary, whole_run_mass_scaling};
 
 #[test]
 fn a_fixed_step_above_the_explicit_limit_diverges_and_stops_with_a_named_error() {

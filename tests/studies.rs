@@ -1,5 +1,6 @@
 //! `fibersph study`: the sweep, its records, its chart, and the shipped studies' quick versions
-//! (the first two points of each; the full studies and their timings are in the README).
+//! (the first two points of each, the disk study's first; the full studies and their timings
+//! are in the README), one test a study so that the long tier runs two at once.
 
 use fibersph::study;
 use std::path::Path;
@@ -31,16 +32,55 @@ fn direct(scene: &str, sets: &[&str], metric: &str) -> f64 {
     o.summary["metrics"][metric].as_f64().unwrap()
 }
 
-/// The shipped studies' first two points. Each point's error is the metric of a direct run of
-/// the same scene with the same overrides, to the bit (the study applies its axes' overrides and
-/// reads the named metric), except the disk's second point, whose run takes five minutes: it is
-/// the isotropic disk test's configuration (4 across, S = 15), held to that test's 2% (measured
-/// +1.6%). The first disk point (S = 60) reads +2.5% since the plunger's corner images (+0.8%
-/// before); the 4-across front carries about ±1.5% of lattice noise, and the study charts it
-/// rather than holds it.
+/// Runs a shipped study's first `expected.len()` points and checks each point's error against
+/// the metric of a direct run of the same scene with the same overrides, to the bit (the study
+/// applies its axes' overrides and reads the named metric), its record and its chart. The
+/// studies chart accuracy and do not hold it: the disk's front at 4 across is the isotropic
+/// disk tests' business (`tests/walls.rs`).
+fn check_quick(file: &str, expected: &[f64]) {
+    let (dir, o) = run_quick(file, expected.len());
+    assert_eq!(o.points.len(), expected.len(), "{file}");
+    for (k, p) in o.points.iter().enumerate() {
+        let (e, wall, psteps, steps) = p
+            .outcome
+            .clone()
+            .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
+        assert!(wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
+        let direct = expected[k];
+        assert_eq!(e.to_bits(), direct.to_bits(), "{file}: {e} vs {direct}");
+    }
+    let r = rows(dir.path());
+    assert_eq!(r.len(), expected.len());
+    assert!(r.iter().all(|x| x.iter().any(|f| f == "ok")));
+    let png = std::fs::read(dir.path().join("study.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+/// The integrators study's first two points: the squeeze at η11/η12 = 10, explicit and
+/// implicit.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn shipped_studies_run_their_quick_versions() {
+fn the_integrators_study_runs_its_quick_version() {
+    let integrators = |integrator: &str| {
+        direct(
+            "squeeze-flow",
+            &["time.max_steps=200000", "material.eta11=100.0", integrator],
+            "d1_over_d2_error",
+        )
+    };
+    check_quick(
+        "scenes/studies/integrators.toml",
+        &[
+            integrators("time.integrator=\"explicit\""),
+            integrators("time.integrator=\"implicit\""),
+        ],
+    );
+}
+
+/// The shear-wave study's first two points (h = 1.3 and 1.6 dx).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn the_shear_wave_study_runs_its_quick_version() {
     let shear = |hf: &str| {
         direct(
             "shear-wave",
@@ -54,6 +94,16 @@ fn shipped_studies_run_their_quick_versions() {
             "decay_rate_error",
         )
     };
+    check_quick(
+        "scenes/studies/shear-wave.toml",
+        &[shear("sph.h_factor=1.3"), shear("sph.h_factor=1.6")],
+    );
+}
+
+/// The squeeze study's first two points (dx = 1 mm and 0.67 mm, at η11 = 100 Pa s and S = 1000).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn the_squeeze_study_runs_its_quick_version() {
     let squeeze = |dx: &str| {
         direct(
             "squeeze-flow",
@@ -68,73 +118,32 @@ fn shipped_studies_run_their_quick_versions() {
             "d1_over_d2_error",
         )
     };
-    let integrators = |integrator: &str| {
-        direct(
-            "squeeze-flow",
-            &["time.max_steps=200000", "material.eta11=100.0", integrator],
-            "d1_over_d2_error",
-        )
-    };
-    for (file, expected) in [
-        (
-            "scenes/studies/integrators.toml",
-            [
-                Some(integrators("time.integrator=\"explicit\"")),
-                Some(integrators("time.integrator=\"implicit\"")),
-            ],
-        ),
-        (
-            "scenes/studies/shear-wave.toml",
-            [
-                Some(shear("sph.h_factor=1.3")),
-                Some(shear("sph.h_factor=1.6")),
-            ],
-        ),
-        (
-            "scenes/studies/squeeze.toml",
-            [
-                Some(squeeze("particles.dx=0.001")),
-                Some(squeeze("particles.dx=0.000666666666666667")),
-            ],
-        ),
-        (
-            "scenes/studies/disk.toml",
-            [
-                Some(direct(
-                    "center-gated-disk",
-                    &[
-                        "material.model=\"newtonian\"",
-                        "output.snapshot_interval=0",
-                        "particles.dx=0.0005",
-                        "time.mass_scaling=60.0",
-                    ],
-                    "front_radius_error_63",
-                )),
-                None,
-            ],
-        ),
-    ] {
-        let (dir, o) = run_quick(file, 2);
-        assert_eq!(o.points.len(), 2, "{file}");
-        for (k, p) in o.points.iter().enumerate() {
-            let (e, wall, psteps, steps) = p
-                .outcome
-                .clone()
-                .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
-            assert!(wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
-            match expected[k] {
-                Some(direct) => {
-                    assert_eq!(e.to_bits(), direct.to_bits(), "{file}: {e} vs {direct}")
-                }
-                None => assert!(e.abs() < 0.02, "{file}: front error {e}"),
-            }
-        }
-        let r = rows(dir.path());
-        assert_eq!(r.len(), 2);
-        assert!(r.iter().all(|x| x.iter().any(|f| f == "ok")));
-        let png = std::fs::read(dir.path().join("study.png")).unwrap();
-        assert_eq!(&png[1..4], b"PNG");
-    }
+    check_quick(
+        "scenes/studies/squeeze.toml",
+        &[
+            squeeze("particles.dx=0.001"),
+            squeeze("particles.dx=0.000666666666666667"),
+        ],
+    );
+}
+
+/// The disk study's first point only (S = 60 at 4 across): its second, S = 15, is the
+/// isotropic disk fill that `tests/walls.rs` runs, and two more full fills here (the study's
+/// and the direct one) took a quarter of the long tier's studies.
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn the_disk_study_runs_its_quick_version() {
+    let disk = direct(
+        "center-gated-disk",
+        &[
+            "material.model=\"newtonian\"",
+            "output.snapshot_interval=0",
+            "particles.dx=0.0005",
+            "time.mass_scaling=60.0",
+        ],
+        "front_radius_error_63",
+    );
+    check_quick("scenes/studies/disk.toml", &[disk]);
 }
 
 #[test]

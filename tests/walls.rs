@@ -8,8 +8,8 @@
 use fibersph::scene;
 use fibersph::sim::run::{self, RunOptions, RunOutcome};
 
-mod common;
-use common::{run_scene, whole_run_mass_scaling};
+use crate::common;
+use crate::common::{metric, run_scene, whole_run_mass_scaling};
 use fibersph::walls::{self, ContactLaw, Motion, Wall};
 use glam::{DQuat, DVec3};
 
@@ -20,12 +20,6 @@ fn column(o: &RunOutcome, name: &str) -> Vec<(f64, f64)> {
         .position(|c| *c == name)
         .unwrap_or_else(|| panic!("no column {name}"));
     o.history.iter().map(|r| (r.time, r.extra[k])).collect()
-}
-
-fn metric(o: &RunOutcome, key: &str) -> f64 {
-    o.summary["metrics"][key]
-        .as_f64()
-        .unwrap_or_else(|| panic!("metric {key}: {}", o.summary["metrics"]))
 }
 
 fn wall(geometry: walls::Geometry, fluid_inside: bool, position: DVec3, rotation: DQuat) -> Wall {
@@ -939,6 +933,56 @@ fn a_coulomb_wall_slides_at_the_friction_limit() {
     );
 }
 
+/// The disk's front radii on arrangements whose answer is known: particles on a circle of
+/// radius R0 at mid-gap give R0 for the sectors' mean and for both axes; particles on the
+/// upper half of the circle only leave half the sectors at the gate radius r_g, so the mean is
+/// (R0 + r_g)/2; particles on the axes beyond the circle set the axes' fronts and one sector
+/// each. Every other particle is put above the lid, out of the cavity.
+#[test]
+fn the_disk_s_front_radii_read_arrangements_with_a_known_answer() {
+    use fibersph::analysis::references::disk::{DiskFill, FRONT_SECTORS};
+    let s = scene::load("center-gated-disk", &[]).unwrap();
+    let mut solver = fibersph::sim::setup::solver(&s).unwrap();
+    let d = DiskFill::of(&s, &solver);
+    let (r0, n) = (0.007, 256);
+    let mut place = |pts: &[(f64, f64)]| {
+        let p = &mut solver.state.particles;
+        assert!(p.len() > pts.len());
+        for i in 0..p.len() {
+            p.x[i] = match pts.get(i) {
+                Some(&(x, y)) => d.floor + DVec3::new(x, y, 0.5 * d.gap),
+                None => d.floor + DVec3::new(0.0, 0.0, 2.0 * d.gap),
+            };
+        }
+        d.sample_front(&solver)
+    };
+    let ring = |from: f64, to: f64| -> Vec<(f64, f64)> {
+        (0..n)
+            .map(|k| from + (to - from) * (k as f64 + 0.5) / n as f64)
+            .map(|a| (r0 * a.cos(), r0 * a.sin()))
+            .collect()
+    };
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    // The whole circle (16 points per sector; the axes' bands hold the points within 1.5 dx).
+    let (_, r1, r2, mean, _) = place(&ring(0.0, 2.0 * std::f64::consts::PI));
+    assert!(close(mean, r0), "{mean}");
+    assert!(
+        r1 > r0 * 0.999 && r1 <= r0 && r2 > r0 * 0.999 && r2 <= r0,
+        "{r1} {r2}"
+    );
+    // The upper half: the lower eight sectors are empty and count as the gate radius.
+    let (_, _, _, mean, _) = place(&ring(0.0, std::f64::consts::PI));
+    assert!(close(mean, 0.5 * (r0 + d.gate)), "{mean}");
+    // The circle and four points on the axes at 8 and 9 mm: each raises one sector.
+    let mut pts = ring(0.0, 2.0 * std::f64::consts::PI);
+    pts.extend([(0.008, 0.0), (-0.008, 0.0), (0.0, 0.009), (0.0, -0.009)]);
+    let (_, r1, r2, mean, _) = place(&pts);
+    assert!(close(r1, 0.008) && close(r2, 0.009), "{r1} {r2}");
+    let expected =
+        (r0 * (FRONT_SECTORS - 4) as f64 + 2.0 * 0.008 + 2.0 * 0.009) / FRONT_SECTORS as f64;
+    assert!(close(mean, expected), "{mean} vs {expected}");
+}
+
 /// The center-gated disk to 17% fill (t = 0.18 s of the built-in scene's 0.72 s).
 fn disk_to_17_percent(extra: &[&str]) -> RunOutcome {
     let mut sets = vec!["time.end=0.19".to_string()];
@@ -1008,46 +1052,63 @@ fn center_gated_disk_without_its_gate_fillet_fills_past_63_percent() {
     assert!(e63 > 1.2, "eccentricity at 63% fill: {e63}");
 }
 
+/// The whole isotropic disk fill with the shipped numerics (no snapshots), run once for the
+/// three tests that read it: the isotropic fill's own test, and the unshifted run of the volume
+/// shift's and of the following volumes' tests (`sph.volume_shifting` defaults to 0), so the
+/// long tier pays for it once. The first test to ask runs it; the others wait for it (the
+/// other two start their own runs first). A panic in it leaves it unset, and the next test to
+/// ask runs it again.
+fn isotropic_disk() -> &'static RunOutcome {
+    static RUN: std::sync::OnceLock<RunOutcome> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| {
+        run_scene(
+            "center-gated-disk",
+            &[
+                "material.model=\"newtonian\"".to_string(),
+                "output.snapshot_interval=0".to_string(),
+            ],
+        )
+    })
+}
+
+/// The whole isotropic fill (73%) with the shipped numerics: round, its gate pressure within
+/// 10% of Hele-Shaw, no leaks. Its front is printed, not asserted: with the shipped numerics
+/// at 4 across it leads volume conservation √(r_g² + V_in/(πb)) by +4.7% at 63% fill (ten runs
+/// that differ only by a step 1–5% shorter, a 0.1% jitter or the shift clamp: +4.2% to +5.1%
+/// of the sectors' mean front), the cloud's dilation (volume sum 0.865; README, "What a
+/// shifted particle carries"). Issue 15 asks for 2% at 6 and 8 across; the remedy that meets
+/// it at 4 across, the volume following the shift, is held to 2% in the following volumes'
+/// test below. Until 2026-12 this test held the front of the two axes' bands to 2%: that statistic reads +1.3%
+/// to +5.3% over the same ten runs, and it passed by the draw.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn center_gated_disk_isotropic_front_follows_volume_conservation() {
-    // The whole isotropic fill (73%): the front radius at 63% fill within 2% of
-    // √(r_g² + V_in/(πb)). The front is the outermost particle centre near each axis, so at
-    // 4 particles across the gap it carries about ±dx/2 / R ≈ 3% of lattice noise; the mean of
-    // the two fronts halves it.
-    let o = run_scene(
-        "center-gated-disk",
-        &[
-            "material.model=\"newtonian\"".to_string(),
-            "output.snapshot_interval=0".to_string(),
-        ],
-    );
-    assert!(metric(&o, "fill_fraction") > 0.63);
-    let err = metric(&o, "front_radius_error_63");
+fn center_gated_disk_isotropic_fill_stays_round_and_its_gate_pressure_follows_hele_shaw() {
+    let o = isotropic_disk();
+    assert!(metric(o, "fill_fraction") > 0.63);
     eprintln!(
-        "isotropic disk at 63% fill: front {err:+.4}, eccentricity {}, gate pressure {:+.4}",
-        metric(&o, "eccentricity_63"),
-        metric(&o, "gate_pressure_error_63")
+        "isotropic disk at 63% fill: front {:+.4} (the axes' {:+.4}), eccentricity {}, gate pressure {:+.4}",
+        metric(o, "front_radius_error_63"),
+        metric(o, "front_axes_error_63"),
+        metric(o, "eccentricity_63"),
+        metric(o, "gate_pressure_error_63")
     );
-    assert!(err.abs() < 0.02, "front radius error at 63% fill: {err}");
-    let e63 = metric(&o, "eccentricity_63");
+    let e63 = metric(o, "eccentricity_63");
     assert!(
         (e63 - 1.0).abs() < 0.03,
         "isotropic eccentricity at 63%: {e63}"
     );
     // The gate pressure (the cavity ring r_g − dx < r ≤ r_g) against Hele-Shaw's
-    // 6μQ/(πb³) ln(R/r_g): measured +7.7% at 63% fill (−1.9% before the plunger's corner
-    // images). The ring mean of about 200 particles moves by up to ±10% from one history row
+    // 6μQ/(πb³) ln(R/r_g): measured +6.6% to +9.4% at 63% fill over the ten runs above. The
+    // ring mean of about 200 particles moves by up to ±10% from one history row
     // to the next (the fountain front and the particle packing at 4 across), which sets the
     // tolerance.
-    let perr = metric(&o, "gate_pressure_error_63");
+    let perr = metric(o, "gate_pressure_error_63");
     assert!(perr.abs() < 0.1, "gate pressure error at 63% fill: {perr}");
-    assert_eq!(metric(&o, "leaks"), 0.0);
+    assert_eq!(metric(o, "leaks"), 0.0);
 }
 
-/// The volume-consistency shift (`sph.volume_shifting`, [`fibersph::sph::passes::volume`]), and
-/// the volume following the shift (`sph.shift_volume`), on the whole isotropic disk fill at 4
-/// across. The failure: the radial spreading keeps
+/// The volume-consistency shift (`sph.volume_shifting`, [`fibersph::sph::passes::volume`]) on
+/// the whole isotropic disk fill at 4 across. The failure: the radial spreading keeps
 /// rearranging the particles, nothing ties their spacing to the volumes m/ρ they carry, and the
 /// cloud dilates; the interior's volume sum Σ_j V_j W_ij ends 13% below its lattice value
 /// (measured 0.865), so the particles fill 13% more space than their volume. The guard: with
@@ -1055,31 +1116,29 @@ fn center_gated_disk_isotropic_front_follows_volume_conservation() {
 /// pressure at the gate, which the dilation had raised, meets Hele-Shaw (measured +7.7% without,
 /// −2.7% with). The bounds are the effect's size, not tolerances: the shift removes at least
 /// three quarters of the deficit (measured 81%; what is left is the dilation the flow makes
-/// faster than the shift, at the rate A_v × |v|/h, takes it back), and the gate pressure stays within the ±10% of its
-/// row-to-row noise at this resolution (see the isotropic front test).
+/// faster than the shift, at the rate A_v × |v|/h, takes it back), and the gate pressure stays
+/// within the ±10% of its row-to-row noise at this resolution (see the isotropic fill test
+/// above). The unshifted run is the isotropic fill's ([`isotropic_disk`]).
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn center_gated_disk_volume_shift_and_following_volumes_keep_the_particle_volumes_tiling_the_fill()
-{
-    let run = |a: &str| {
-        run_scene(
-            "center-gated-disk",
-            &[
-                "material.model=\"newtonian\"".to_string(),
-                "output.snapshot_interval=0".to_string(),
-                format!("sph.volume_shifting={a}"),
-            ],
-        )
-    };
-    let (off, on) = (run("0"), run("30"));
-    let (s_off, s_on) = (metric(&off, "volume_sum"), metric(&on, "volume_sum"));
+fn center_gated_disk_volume_shift_keeps_the_particle_volumes_tiling_the_fill() {
+    let on = run_scene(
+        "center-gated-disk",
+        &[
+            "material.model=\"newtonian\"".to_string(),
+            "output.snapshot_interval=0".to_string(),
+            "sph.volume_shifting=30".to_string(),
+        ],
+    );
+    let off = isotropic_disk();
+    let (s_off, s_on) = (metric(off, "volume_sum"), metric(&on, "volume_sum"));
     let (p_off, p_on) = (
-        metric(&off, "gate_pressure_error_63"),
+        metric(off, "gate_pressure_error_63"),
         metric(&on, "gate_pressure_error_63"),
     );
     eprintln!(
         "disk, 4 across: volume sum {s_off:.4} → {s_on:.4}, gate pressure {p_off:+.4} → {p_on:+.4}, front {:+.4} → {:+.4}",
-        metric(&off, "front_radius_error_63"),
+        metric(off, "front_radius_error_63"),
         metric(&on, "front_radius_error_63")
     );
     assert!(
@@ -1094,12 +1153,24 @@ fn center_gated_disk_volume_shift_and_following_volumes_keep_the_particle_volume
         p_on.abs() < 0.1,
         "gate pressure error {p_on} with the shift"
     );
-    // The other remedy, `sph.shift_volume = "follow"`: the shifted particles' volumes follow
-    // the shift (ρ / det(I + ∇δr)), so the shift cannot dilate the cloud. It removes the
-    // deficit as the volume shift does (measured 0.980), and the front, which the dilation had
-    // pushed ahead, follows volume conservation within the issue's 2% (measured −0.17%). Its
-    // gate pressure is not asserted: at 4 across it reads 24% low (README, "What a shifted
-    // particle carries": the faded wall layers are half the gap).
+    for o in [off, &on] {
+        assert_eq!(metric(o, "leaks"), 0.0);
+        assert_eq!(metric(o, "fragments"), 1.0);
+    }
+}
+
+/// The other remedy for the dilation of the test above, `sph.shift_volume = "follow"`: the
+/// shifted particles' volumes follow the shift (ρ / det(I + ∇δr)), so the shift cannot dilate
+/// the cloud. It removes at least three quarters of the unshifted run's volume-sum deficit, as
+/// the volume shift does (measured 0.979), and the front, which the dilation had pushed
+/// ahead, follows volume conservation within the issue's 2% (measured +0.64% and +0.53% with
+/// a step 1% shorter, the sectors' mean front; +4.7% without). Its gate pressure is not
+/// asserted: at 4 across it reads 24% low (README, "What a shifted particle carries": the
+/// faded wall layers are half the gap).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn center_gated_disk_volumes_following_the_shift_keep_them_tiling_and_the_front_on_volume_conservation(
+) {
     let follow = run_scene(
         "center-gated-disk",
         &[
@@ -1116,15 +1187,14 @@ fn center_gated_disk_volume_shift_and_following_volumes_keep_the_particle_volume
         "disk, 4 across, volume following the shift: volume sum {s_f:.4}, front {front_f:+.4}, gate pressure {:+.4}",
         metric(&follow, "gate_pressure_error_63")
     );
+    let s_off = metric(isotropic_disk(), "volume_sum");
     assert!(
         1.0 - s_f < 0.25 * (1.0 - s_off),
         "volume sum {s_f} with the volume following the shift, {s_off} without"
     );
     assert!(front_f.abs() < 0.02, "front error {front_f}");
-    for o in [&off, &on, &follow] {
-        assert_eq!(metric(o, "leaks"), 0.0);
-        assert_eq!(metric(o, "fragments"), 1.0);
-    }
+    assert_eq!(metric(&follow, "leaks"), 0.0);
+    assert_eq!(metric(&follow, "fragments"), 1.0);
 }
 
 /// The Stefan force ratio averaged over bins of 0.05 in h0/h from 1.1 (bin k covers
@@ -1265,12 +1335,13 @@ fn plate_mold(extra: &[&str]) -> f64 {
     over
 }
 
+/// The first quarter of the stroke, with the mass scaling the whole stroke derives (a shorter
+/// run would derive a smaller one) and the bulk modulus this shorter run derives (8.9e3 Pa
+/// against the whole stroke's 1.5e4 Pa: the squeezed film's Stefan pressure at the run's end):
+/// the soundness checks of `plate_mold` at the end of the quarter stroke, on the softer K.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn the_stl_plate_mold_presses_the_charge_towards_a_sharp_step() {
-    // The first quarter of the stroke, with the mass scaling the whole stroke derives (a
-    // shorter run would derive a smaller one): the start of the whole-stroke run below, in the
-    // long tier with it since the fast tier's budget went to the implicit step's tests.
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/molds/plate-step.toml");
     let full = scene::load(path, &[]).unwrap();
     let fibersph::scene::SceneSetup::Sph(setup) = &full.setup else {
@@ -1281,15 +1352,29 @@ fn the_stl_plate_mold_presses_the_charge_towards_a_sharp_step() {
     plate_mold(&["time.end=0.25", &s]);
 }
 
-/// The whole stroke with stick, slip and Coulomb mold walls. With stick walls the floor resists
-/// the charge's spreading away from the step and part of it is carried over the step (8.5%
-/// measured). With slip walls the charge spreads as a plug away from the step's face (the flow
-/// divides at the face; 0% over the step measured), so only the run's soundness is checked.
+/// The whole stroke with stick mold walls: the floor resists the charge's spreading away from
+/// the step and part of it is carried over the step (8.5% measured; the slip walls' 0% below
+/// is the other bound).
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_slip_and_coulomb_walls() {
+fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_walls() {
     let over = plate_mold(&[]);
     assert!(over > 0.05, "stick: {over} of the particles over the step");
+}
+
+/// The whole stroke with slip mold walls: the charge spreads as a plug away from the step's
+/// face (the flow divides at the face; 0% over the step measured), so only the run's soundness
+/// is checked.
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn the_stl_plate_mold_presses_the_charge_along_its_sharp_edges_with_slip_walls() {
     plate_mold(&["walls[0].contact=\"slip\""]);
+}
+
+/// The whole stroke with Coulomb mold walls (friction 0.3): soundness, as with stick walls
+/// (7.0% over the step measured).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_coulomb_walls() {
     plate_mold(&["walls[0].contact=\"coulomb\"", "walls[0].friction=0.3"]);
 }

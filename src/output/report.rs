@@ -86,6 +86,7 @@ fn curve(label: &str, color: RGBColor, x: &[f64], y: &[f64], markers: bool) -> C
 const BLUE_: RGBColor = RGBColor(0, 70, 200);
 const RED_: RGBColor = RGBColor(200, 30, 30);
 const GREEN_: RGBColor = RGBColor(0, 140, 0);
+const BLACK_: RGBColor = RGBColor(0, 0, 0);
 
 /// Writes the report PNGs into `DIR/report/` and returns their paths.
 pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
@@ -206,21 +207,30 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
             h.get("front_radius_expected"),
         ) {
             let mm = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| x * 1e3).collect() };
+            let mut curves = vec![
+                curve("front along x1", BLUE_, &ms, &mm(r1), false),
+                curve("front along x2", GREEN_, &ms, &mm(r2), false),
+            ];
+            // The sectors' mean front (histories written since it was added).
+            if let Some(mean) = h.get("front_mean") {
+                let label = format!(
+                    "mean front over {} sectors",
+                    crate::analysis::references::disk::FRONT_SECTORS
+                );
+                curves.push(curve(&label, BLACK_, &ms, &mm(mean), false));
+            }
+            curves.push(curve(
+                "volume conservation √(r_g² + V_in/(πb))",
+                RED_,
+                &ms,
+                &mm(re),
+                false,
+            ));
             chart(
                 "front_radius.png",
                 "flow-front radius",
                 "radius (mm)",
-                vec![
-                    curve("front along x1", BLUE_, &ms, &mm(r1), false),
-                    curve("front along x2", GREEN_, &ms, &mm(r2), false),
-                    curve(
-                        "volume conservation √(r_g² + V_in/(πb))",
-                        RED_,
-                        &ms,
-                        &mm(re),
-                        false,
-                    ),
-                ],
+                curves,
             )?;
         }
         written.extend(disk_views(dir, &out, &t, fill)?);

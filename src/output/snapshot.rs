@@ -88,6 +88,14 @@ pub fn orientation(p: &Particles) -> Vec<Sym3> {
 }
 
 impl Snapshot {
+    /// A snapshot file's bytes per particle with `np` fibers and `nw` walls: the datasets of
+    /// [`Self::to_bytes`] (position, velocity, acceleration 3 × 24; pressure, density, mass,
+    /// reference density, λ_max 5 × 8; stress and a2 2 × 48; the velocity gradient 72; id and
+    /// vertex 2 × 8; the fibers' directions and weights 32 np; the stick fractions 8 nw).
+    pub fn bytes_per_particle(np: usize, nw: usize) -> usize {
+        3 * 24 + 5 * 8 + 2 * 48 + 72 + 2 * 8 + 32 * np + 8 * nw
+    }
+
     /// The HDF5 bytes of this snapshot.
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let p = &self.particles;

@@ -94,7 +94,17 @@ pub fn preflight(scene: &Scene) -> Result<(Solver, Preflight)> {
         dt: info.dt,
         binding_limit: info.binding,
         predicted_steps: (end / info.dt).ceil() as u64 + start_steps,
-        memory_bytes: setup::memory_estimate(p.len(), p.np, s.state.lists.mean_len()),
+        memory_bytes: setup::memory_estimate(
+            p.len(),
+            p.np,
+            s.boundary.walls.len(),
+            s.state.lists.mean_len(),
+        ) + s.boundary.ghost_bytes() as u64
+            + if implicit_limits.is_some() {
+                s.implicit_memory_bytes()
+            } else {
+                0
+            },
         h: s.config.h,
         sound_speed: s.sound_speed(),
         numerics: sph.numerics.clone(),

@@ -265,6 +265,7 @@ impl<'a> Run<'a> {
         let limits = setup.limits;
         let max_steps = setup.max_steps;
         let mut volume_warned = false;
+        let (mut fallback_steps, mut unsettled_steps, mut friction_passes) = (0u64, 0u64, 0u64);
         let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
         let mut binding_counts: Vec<(Binding, u64)> = Vec::new();
         let start = Instant::now();
@@ -281,6 +282,29 @@ impl<'a> Run<'a> {
                     time,
                     message: why,
                 });
+            }
+            // A step that fell back from the two-level preconditioner, or whose Coulomb walls'
+            // active set did not settle: warned of once, counted.
+            let st = self.solver.implicit_stats;
+            if matches!(self.solver.config.integrator, Integrator::Implicit(_)) {
+                let step = self.solver.state.step;
+                friction_passes += u64::from(st.friction_passes);
+                if !st.friction_settled {
+                    unsettled_steps += 1;
+                    if unsettled_steps == 1 {
+                        self.reporter.report(Event::Warning(&format!(
+                            "step {step}: the Coulomb walls' sliding and sticking particles did not settle within the step's friction passes, or a re-solve did not converge (the step keeps its last solved set; the wall shear may stand off the friction limit there); further such steps are counted in summary.json's `friction_unsettled_steps`"
+                        )));
+                    }
+                }
+                if st.coarse_fallback {
+                    fallback_steps += 1;
+                    if fallback_steps == 1 {
+                        self.reporter.report(Event::Warning(&format!(
+                            "step {step}: the two-level preconditioner's coarse matrix did not factor; the step was solved with block Jacobi alone (slower, same tolerance); further such steps are counted in summary.json's `coarse_fallback_steps`"
+                        )));
+                    }
+                }
             }
             dt_min = dt_min.min(info.dt);
             dt_max = dt_max.max(info.dt);
@@ -345,6 +369,9 @@ impl<'a> Run<'a> {
             dt_min,
             dt_max,
             binding_counts,
+            coarse_fallback_steps: fallback_steps,
+            friction_unsettled_steps: unsettled_steps,
+            friction_passes,
         })
     }
 
@@ -393,7 +420,7 @@ impl<'a> Run<'a> {
         let steps = solver.state.step;
         let wall = stats.wall;
         let rate = p.len() as f64 * steps as f64 / wall.max(1e-12);
-        let summary = json!({
+        let mut summary = json!({
             "scene": scene.name,
             "particles": p.len(),
             "fibers_per_particle": p.np,
@@ -419,6 +446,11 @@ impl<'a> Run<'a> {
             "metrics": metrics.to_json(),
             "resolved_scene": serde_json::to_value(&resolved).map_err(|e| Error::invalid("(scene)", e.to_string()))?,
         });
+        if matches!(solver.config.integrator, Integrator::Implicit(_)) {
+            summary["coarse_fallback_steps"] = json!(stats.coarse_fallback_steps);
+            summary["friction_unsettled_steps"] = json!(stats.friction_unsettled_steps);
+            summary["friction_passes"] = json!(stats.friction_passes);
+        }
         if let Some(dir) = &self.opts.out {
             self.save_history(dir)?;
             let text = serde_json::to_string_pretty(&summary).expect("a JSON value serialises");
@@ -453,6 +485,12 @@ struct Stats {
     dt_max: f64,
     /// Steps bound by each limit, in the order first met.
     binding_counts: Vec<(Binding, u64)>,
+    /// Implicit steps solved with block Jacobi alone (the coarse matrix did not factor), and
+    /// steps whose Coulomb walls' active set did not settle.
+    coarse_fallback_steps: u64,
+    friction_unsettled_steps: u64,
+    /// The Coulomb walls' active-set passes (solves after each step's first) in all.
+    friction_passes: u64,
 }
 
 fn stage_json(s: &StageSeconds) -> Value {

@@ -102,8 +102,25 @@ pub fn solver(scene: &Scene) -> Result<Solver> {
     ))
 }
 
-/// Estimated memory of a run, bytes: particle storage, scratch and Verlet lists.
-pub fn memory_estimate(particles: usize, np: usize, neighbors_with_skin: f64) -> u64 {
-    let per = Particles::bytes_per_particle(np) + 72 + 48 + 8 + 24 + 4;
-    (particles as f64 * (per as f64 + 4.0 * neighbors_with_skin)) as u64
+/// Estimated memory of a run's heap, bytes, for `particles` with `np` fibers each, `nw` walls
+/// and `neighbors_with_skin` list entries a particle (the wall ghosts, and the implicit step's
+/// pairs, are counted by the preflight on the built solver): the particles' storage, the
+/// passes' scratch and the Verlet lists, and at their peak a rebuild's new lists beside the
+/// old and the snapshot writer, [`SNAPSHOT_WRITE_FACTOR`] times the file.
+pub fn memory_estimate(particles: usize, np: usize, nw: usize, neighbors_with_skin: f64) -> u64 {
+    // Scratch a particle: the gradient pass's B, M⁻¹ of the fluid alone, the stick extension's
+    // matrix (3 × 72), its density rate, volume error and flag (17); the force pass's stress
+    // (48); the step's move, shift and its Jacobian (40); the lists' build positions (24); the
+    // walls' forces (24 nw) and the stick fractions beyond the first wall's (8 (nw − 1)).
+    let scratch = 3 * 72 + 17 + 48 + 40 + 24 + 24 * nw + 8 * nw.saturating_sub(1);
+    let per = Particles::bytes_per_particle(np) + scratch;
+    let lists = 4.0 * neighbors_with_skin;
+    let snapshot = SNAPSHOT_WRITE_FACTOR
+        * crate::output::snapshot::Snapshot::bytes_per_particle(np, nw) as f64;
+    (particles as f64 * (per as f64 + 2.0 * lists + snapshot)) as u64
 }
+
+/// The snapshot writer holds the fields' flat copies, the datasets' bytes and the file's
+/// (hdf5-pure builds the file in memory): 3.5 times the file at its peak, measured with
+/// heaptrack on the seed-resolution disk (180 MB for a 51.6 MB file).
+pub const SNAPSHOT_WRITE_FACTOR: f64 = 3.5;

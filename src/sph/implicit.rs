@@ -22,9 +22,12 @@
 //! (A's exact diagonal blocks without hourglass control, [`Pairs::diagonal`]).
 //!
 //! The wall ghosts enter G as affine maps of their sources' velocities, v_g = A_g v_src + c_g
-//! (stick and slip mirrors and their corner and symmetry images, without the explicit step's
-//! quadratic first-layer term; a Coulomb wall's stick fraction enters the same map, but its
-//! relaxation is the explicit force pass's, so scenes refuse Coulomb walls here): A_g in the operator, whose adjoint carries each ghost's
+//! (stick and slip mirrors and their corner and symmetry images; the explicit step's quadratic
+//! first-layer stick term enters c_g with its value at the step's start, lagged, as taking it
+//! into A_g made the adjoint carry three times the ghost's share back to the first layer (README,
+//! "Implicit step"); a Coulomb wall's stick fraction enters the same map, 0 or 1 in the step's
+//! active set, whose sliding particles carry the friction traction as a load,
+//! [`crate::sph::boundary::Boundary::coulomb_pass`]): A_g in the operator, whose adjoint carries each ghost's
 //! share back to its source, and the walls' motion c_g in the right-hand side. The ghosts carry
 //! no stress of their own: the walls' reaction, pressure included, is the adjoint's.
 
@@ -93,6 +96,11 @@ pub(crate) struct Rows {
 }
 
 impl Rows {
+    /// Heap bytes held.
+    fn heap_bytes(&self) -> usize {
+        4 * (self.start.len() + self.idx.len())
+    }
+
     pub(crate) fn of(&self, r: usize) -> &[u32] {
         &self.idx[self.start[r] as usize..self.start[r + 1] as usize]
     }
@@ -137,6 +145,18 @@ struct PairCache {
 }
 
 impl PairCache {
+    /// Heap bytes held: the row starts and 36 bytes a pair (index, r, (dW/dr)/r).
+    fn heap_bytes(&self) -> usize {
+        8 * self.start.len() + (4 + 24 + 8) * self.k.len()
+    }
+
+    /// The largest transient of [`Self::build`], bytes: its per-row lists of (u32, DVec3, f64)
+    /// tuples, 40 bytes a pair, beside the finished arrays (their capacity beyond their length
+    /// is not counted: measured on the seed-resolution disk, README "Implicit step").
+    fn build_transient_bytes(&self) -> usize {
+        40 * self.k.len()
+    }
+
     /// The rows of `rows` entries, each the pairs that `row(i, push)` pushes (deterministic:
     /// rows are concatenated in order).
     fn build(rows: usize, row: impl Fn(usize, &mut Vec<(u32, DVec3, f64)>) + Sync) -> Self {
@@ -278,6 +298,24 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.x.len()
+    }
+
+    /// The heap bytes of the pair lists and their per-particle and per-ghost data, and the
+    /// largest transient while they are built (bytes): what a step holds beside its scratch.
+    pub fn heap_bytes(&self) -> (usize, usize) {
+        let mut held = self.pairs.heap_bytes() + 8 * self.vol.len();
+        let mut transient = self.pairs.build_transient_bytes();
+        if let Some(w) = &self.walls {
+            held += w.pairs.heap_bytes()
+                + w.seen_pairs.heap_bytes()
+                + w.own.heap_bytes()
+                + 8 * w.vol.len()
+                + 24 * w.grad.len();
+            transient = transient
+                .max(w.pairs.build_transient_bytes())
+                .max(w.seen_pairs.build_transient_bytes());
+        }
+        (held, transient)
     }
 
     /// Whether there are no particles.
@@ -835,6 +873,13 @@ pub struct ImplicitStats {
     /// Operator applications of the step's solves, and their wall time, s.
     pub applications: usize,
     pub apply_seconds: f64,
+    /// Whether a solve used block Jacobi alone because the two-level preconditioner's coarse
+    /// matrix did not factor.
+    pub coarse_fallback: bool,
+    /// The Coulomb walls' active-set passes (solves after the first), and whether they
+    /// settled within their budget (true without Coulomb walls).
+    pub friction_passes: u32,
+    pub friction_settled: bool,
 }
 
 /// What a CG solve did: iterations and the final residual relative to the right-hand side.

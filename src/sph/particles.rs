@@ -152,8 +152,9 @@ impl Particles {
         apply_blocks(&mut self.wall_beta, perm, self.walls);
     }
 
-    /// Bytes of particle storage (for the memory estimate).
+    /// Bytes of particle storage (for the memory estimate): x, v, a; m, ρ, ρ0, P, λ_max, λ_min;
+    /// τ; id; one wall's stick fraction; L; the fibers.
     pub fn bytes_per_particle(np: usize) -> usize {
-        3 * 24 + 5 * 8 + 48 + 8 + 8 + 72 + np * 32
+        3 * 24 + 6 * 8 + 48 + 8 + 8 + 72 + np * 32
     }
 }

@@ -18,7 +18,8 @@
 //! `advance` is the one place where the sequence of passes is written. With
 //! `time.integrator = "implicit"` ([`super::implicit`]) steps 4–5 become one velocity solve over
 //! the same gradient: the step's limits are the flow's and the fibers', the solved velocity
-//! gradient drives the material pass (FΔ = exp(LΔt)) and step 6 is the explicit one's. A domain
+//! gradient drives the material pass (FΔ = exp(LΔt)) and step 6 is the explicit one's; Coulomb
+//! walls repeat the solve over an active set of sliding particles. A domain
 //! decomposition would exchange halo particles between steps 1 and 2 (and ghost stresses after
 //! 4), without touching the passes themselves.
 
@@ -80,7 +81,22 @@ pub struct Solver {
     pub failure: Option<String>,
     /// The implicit step's tangents and history stresses.
     implicit: ImplicitScratch,
+    /// Whether a solve of this step used block Jacobi alone because the two-level
+    /// preconditioner's coarse matrix did not factor.
+    implicit_coarse_fallback: bool,
 }
+
+/// The Coulomb walls' active set in the implicit step stops when no particle changes and no
+/// friction load moves by more than this fraction of the largest…
+const FRICTION_TOLERANCE: f64 = 0.01;
+/// …or after this many passes (solves after the first; the run warns).
+const FRICTION_PASSES: u32 = 20;
+
+/// The implicit step's per-particle buffers during a solve, bytes: the scratch below (the
+/// Mandel tangent 288, history stress 48, force and right-hand side 48, diagonal block 72), v⁰
+/// and v¹ 48, the solve's wall-motion terms 248, CG's right-hand side, iterate and workspace
+/// 168, the operator's application buffers 288, block Jacobi's inverses 72 and the result 24.
+const IMPLICIT_BYTES_PER_PARTICLE: usize = 456 + 48 + 248 + 168 + 288 + 72 + 24;
 
 /// The implicit step's per-particle buffers.
 #[derive(Default)]
@@ -90,6 +106,8 @@ struct ImplicitScratch {
     force: Vec<glam::DVec3>,
     rhs: Vec<glam::DVec3>,
     diag: Vec<glam::DMat3>,
+    /// The Coulomb walls' friction loads on the sliding particles (N; empty without).
+    friction_load: Vec<glam::DVec3>,
 }
 
 /// How to reproduce a run from a snapshot: the state and the counters a snapshot stores.
@@ -150,6 +168,7 @@ impl Solver {
             chi0,
             stage: StageSeconds::default(),
             implicit_stats: Default::default(),
+            implicit_coarse_fallback: false,
             failure: None,
             implicit: ImplicitScratch::default(),
         };
@@ -271,6 +290,7 @@ impl Solver {
         let t = self.state.time;
         self.begin(t);
         self.stage_gradient();
+        self.stage_volume();
         let limits = self.limits();
         let (mut binding, lim) =
             timestep::implicit_limits(&self.state.particles, &self.config, self.tool_speed())
@@ -315,10 +335,88 @@ impl Solver {
                 Err(info) => break Err(info),
             }
         };
-        let (info, converged) = match result {
+        let (mut info, converged) = match result {
             Ok(info) => (info, true),
             Err(info) => (info, false),
         };
+        // Coulomb walls: an active set over the solve, each pass with the ghost maps of the
+        // new stick fractions and the sliding particles' friction loads, warm-started from the
+        // last solve, until no particle changes and no load moves by more than
+        // FRICTION_TOLERANCE of the largest ([`Boundary::coulomb_pass`]). The step keeps the
+        // set and the loads of its last converged solve, and the walls carry those loads.
+        let coulomb = self.boundary.has_coulomb_walls();
+        let nw = self.boundary.walls.len();
+        let mut load = vec![glam::DVec3::ZERO; if coulomb { v0.len() * nw } else { 0 }];
+        let (mut friction_passes, mut friction_settled) = (0u32, true);
+        let mut reaction_seconds = 0.0;
+        let mut reactions = None;
+        while converged && reactions.is_none() {
+            let t1 = Instant::now();
+            let (l, wall_force) = self.implicit_reactions(&v1);
+            reaction_seconds += t1.elapsed().as_secs_f64();
+            if !self.boundary.ghosts.is_empty() {
+                self.boundary.wall_force = wall_force;
+            }
+            if !coulomb {
+                reactions = Some(l);
+                break;
+            }
+            // The set and the loads the last solve used: the step keeps them when it stops.
+            let (beta_used, load_used) = (self.state.particles.wall_beta.clone(), load.clone());
+            let (changed, moved) =
+                self.boundary
+                    .coulomb_pass(&mut self.state.particles, &v1, t, &mut load);
+            let settled = !changed && moved < FRICTION_TOLERANCE;
+            let mut stop = settled || friction_passes == FRICTION_PASSES;
+            if !stop {
+                let v_used = v1.clone();
+                friction_passes += 1;
+                let sc = &mut self.implicit.friction_load;
+                sc.clear();
+                sc.extend(
+                    load.chunks_exact(nw)
+                        .map(|c| c.iter().copied().sum::<glam::DVec3>()),
+                );
+                self.boundary.update_kinematics(
+                    &self.state.particles,
+                    &self.domain,
+                    self.config.dx,
+                    t,
+                );
+                let r = self.implicit_solve(dt, settings, &v0, &mut v1);
+                let (Ok(next) | Err(next)) = r;
+                applications += next.applications;
+                apply_seconds += next.apply_seconds;
+                match r {
+                    Ok(_) => info = next,
+                    // A re-solve that does not converge: the last converged solve stands,
+                    // with its set (the step is counted as not settled).
+                    Err(_) => {
+                        v1 = v_used;
+                        stop = true;
+                    }
+                }
+            }
+            if stop {
+                friction_settled = settled;
+                if self.state.particles.wall_beta != beta_used {
+                    self.state.particles.wall_beta = beta_used;
+                    self.boundary.update_kinematics(
+                        &self.state.particles,
+                        &self.domain,
+                        self.config.dx,
+                        t,
+                    );
+                }
+                // The walls carry the reaction of the loads the solve used.
+                for (f, l) in self.boundary.wall_force.iter_mut().zip(&load_used) {
+                    *f -= *l;
+                }
+                reactions = Some(l);
+                break;
+            }
+        }
+        self.implicit.friction_load.clear();
         self.implicit_stats = super::implicit::ImplicitStats {
             iterations: info.iterations,
             residual: info.rel_residual,
@@ -326,6 +424,9 @@ impl Solver {
             retries,
             applications,
             apply_seconds,
+            coarse_fallback: std::mem::take(&mut self.implicit_coarse_fallback),
+            friction_passes,
+            friction_settled,
         };
         if !converged {
             self.failure = Some(format!(
@@ -343,44 +444,17 @@ impl Solver {
                 binding,
             };
         }
-        self.stage.forces += t0.elapsed().as_secs_f64();
+        self.stage.forces += t0.elapsed().as_secs_f64() - reaction_seconds;
+        self.stage.gradient += reaction_seconds;
         // The solved velocity's gradient drives the material pass; the kick adds the solved
         // change of velocity.
-        let t1 = Instant::now();
         {
-            let n = self.state.particles.len();
-            let mut l = vec![glam::DMat3::ZERO; n];
-            let mut wall_force = vec![glam::DVec3::ZERO; n * self.boundary.walls.len()];
-            with_kernel!(self.config.kernel, K => {
-                let pairs = self.implicit_pairs::<K>();
-                let mut l0 = vec![glam::DMat3::ZERO; n];
-                pairs.gradient(&v1, &mut l);
-                pairs.wall_gradient(&mut l0);
-                for (l, l0) in l.iter_mut().zip(&l0) {
-                    *l += *l0;
-                }
-                if !self.boundary.ghosts.is_empty() {
-                    // The walls' reaction to the solved end-of-step stress C : D¹ + σ_h.
-                    let sc = &self.implicit;
-                    let s1: Vec<glam::DMat3> = (0..n)
-                        .map(|i| {
-                            (sc.hist[i] + super::implicit::mandel_apply(&sc.c[i], Sym3::sym(&l[i])))
-                                .to_mat3()
-                        })
-                        .collect();
-                    pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
-                }
-            });
-            if !self.boundary.ghosts.is_empty() {
-                self.boundary.wall_force = wall_force;
-            }
             let p = &mut self.state.particles;
-            p.l = l;
+            p.l = reactions.expect("a converged solve's reactions");
             for ((a, v1), v0) in p.a.iter_mut().zip(&v1).zip(&v0) {
                 *a = (*v1 - *v0) / dt;
             }
         }
-        self.stage.gradient += t1.elapsed().as_secs_f64();
         self.stage_material(
             dt,
             passes::material::MaterialStep {
@@ -396,6 +470,46 @@ impl Solver {
             limits,
             binding,
         }
+    }
+
+    /// The solved velocity's gradient L¹ (its walls' motion included) and the walls' reactions
+    /// per particle and wall (N) to the end-of-step stress C : D¹ + σ_h, with hourglass
+    /// control's share carried through L (its T/V at v¹ and L¹).
+    fn implicit_reactions(&self, v1: &[glam::DVec3]) -> (Vec<glam::DMat3>, Vec<glam::DVec3>) {
+        let n = self.state.particles.len();
+        let mut l = vec![glam::DMat3::ZERO; n];
+        let mut wall_force = vec![glam::DVec3::ZERO; n * self.boundary.walls.len()];
+        with_kernel!(self.config.kernel, K => {
+            let pairs = self.implicit_pairs::<K>();
+            let mut l0 = vec![glam::DMat3::ZERO; n];
+            pairs.gradient(v1, &mut l);
+            pairs.wall_gradient(&mut l0);
+            for (l, l0) in l.iter_mut().zip(&l0) {
+                *l += *l0;
+            }
+            if !self.boundary.ghosts.is_empty() {
+                // The walls' reaction to the solved end-of-step stress C : D¹ + σ_h, with
+                // hourglass control's share carried through L (its T/V at v¹ and L¹).
+                let sc = &self.implicit;
+                let mut s1: Vec<glam::DMat3> = (0..n)
+                    .map(|i| {
+                        (sc.hist[i] + super::implicit::mandel_apply(&sc.c[i], Sym3::sym(&l[i])))
+                            .to_mat3()
+                    })
+                    .collect();
+                let mu_half = self.implicit_hourglass();
+                if !mu_half.is_empty() {
+                    let mut d = vec![glam::DVec3::ZERO; n];
+                    let mut hg_t = vec![glam::DMat3::ZERO; n];
+                    pairs.hourglass(&mu_half, v1, &l, &mut d, &mut hg_t);
+                    for (s, t) in s1.iter_mut().zip(&hg_t) {
+                        *s += *t;
+                    }
+                }
+                pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
+            }
+        });
+        (l, wall_force)
     }
 
     /// One implicit solve over `dt` (s) from the velocities `v0` (m/s) into `v1` (its warm
@@ -430,6 +544,7 @@ impl Solver {
         sc.rhs.resize(n, glam::DVec3::ZERO);
         sc.diag.resize(n, glam::DMat3::ZERO);
         let b = &self.boundary;
+        let fallback;
         let result = with_kernel!(self.config.kernel, K => {
             let pairs = self.implicit_pairs::<K>();
             // The walls' motion: L gains l0 = Σ_g V_g c_g ⊗ B∇W, and σ¹ gains C : sym(l0).
@@ -446,11 +561,7 @@ impl Solver {
                 .collect();
             // Hourglass control at the smallest stiffness c_hg λ_min/4 per particle; its
             // residuals of the walls' motion alone (v = 0, L = l0) go to the right-hand side.
-            let mu_half: Vec<f64> = if self.config.hourglass > 0.0 {
-                p.lambda_min.iter().map(|l| 0.25 * self.config.hourglass * l).collect()
-            } else {
-                Vec::new()
-            };
+            let mu_half = self.implicit_hourglass();
             let mut d0 = vec![glam::DVec3::ZERO; n];
             if !mu_half.is_empty() && !b.ghosts.is_empty() {
                 let mut t0 = vec![glam::DMat3::ZERO; n];
@@ -463,6 +574,9 @@ impl Solver {
             // M v⁰ S/Δt + M g + f(σ_h): gravity on the physical mass.
             for (k, rhs) in sc.rhs.iter_mut().enumerate() {
                 *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k] + d0[k];
+            }
+            for (rhs, f) in sc.rhs.iter_mut().zip(&sc.friction_load) {
+                *rhs += *f;
             }
             pairs.diagonal(&sc.c, &mu_half, inertia, &mut sc.diag);
             let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, &mu_half, inertia);
@@ -477,6 +591,8 @@ impl Solver {
                 crate::config::PreconditionerName::Jacobi => None,
             };
             let (tol, budget) = (settings.tolerance, settings.max_iterations);
+            fallback = two_level.is_none()
+                && settings.preconditioner == crate::config::PreconditionerName::TwoLevel;
             match &two_level {
                 Some(pre) => super::implicit::solve(&op, pre, &sc.rhs, v1, tol, budget),
                 None => {
@@ -486,7 +602,43 @@ impl Solver {
             }
         });
         self.implicit = scratch;
+        self.implicit_coarse_fallback |= fallback;
         result
+    }
+
+    /// Hourglass control's stiffness per particle for the implicit step, c_hg λ_min/4 (Pa·s;
+    /// empty without hourglass control).
+    fn implicit_hourglass(&self) -> Vec<f64> {
+        if self.config.hourglass > 0.0 {
+            let c = 0.25 * self.config.hourglass;
+            self.state
+                .particles
+                .lambda_min
+                .iter()
+                .map(|l| c * l)
+                .collect()
+        } else {
+            Vec::new()
+        }
+    }
+
+    /// The implicit step's memory beyond the explicit run's, bytes: its pair lists and their
+    /// largest transient while built ([`super::implicit::Pairs::heap_bytes`], counted on the
+    /// particles now), and its per-particle buffers during a solve,
+    /// [`IMPLICIT_BYTES_PER_PARTICLE`].
+    pub fn implicit_memory_bytes(&self) -> u64 {
+        let (held, transient) = with_kernel!(self.config.kernel, K => {
+            self.implicit_pairs::<K>().heap_bytes()
+        });
+        let n = self.state.particles.len();
+        // Coulomb walls: the loads and the last solve's loads and stick fractions per particle
+        // × wall, the loads' sums and the last solve's velocities per particle.
+        let friction = if self.boundary.has_coulomb_walls() {
+            (2 * 24 + 8) * self.boundary.walls.len() * n + 2 * 24 * n
+        } else {
+            0
+        };
+        (held + transient + friction + IMPLICIT_BYTES_PER_PARTICLE * n) as u64
     }
 
     /// The implicit operator's view of the particles now: the lists, the gradient pass's kernel
@@ -713,6 +865,14 @@ impl Solver {
             &self.config,
             dt,
         );
+        if shifted {
+            self.boundary.clamp_shift(
+                &self.state.particles,
+                &mut self.shift_dr,
+                self.config.dx,
+                dt,
+            );
+        }
         if shifted && self.config.shift_volume == ShiftVolume::Follow {
             let st = &self.state;
             with_kernel!(self.config.kernel, K => passes::shifting::shift_jacobian::<K>(

@@ -293,9 +293,8 @@ impl Wall {
             ContactLaw::Slip => 0.0,
             ContactLaw::Coulomb => {
                 const GAIN: f64 = 0.02;
-                let fnormal = f.dot(n);
-                let ft = (f - n * fnormal).length();
-                let limit = self.friction * (-fnormal).max(0.0);
+                let (ft, limit) = self.friction_limit(f, n);
+                let ft = ft.length();
                 let ratio = if ft > 1e-300 {
                     (limit / ft).clamp(0.5, 2.0)
                 } else {
@@ -304,6 +303,18 @@ impl Wall {
                 (beta.max(1e-6) * ratio.powf(GAIN)).clamp(0.0, 1.0)
             }
         }
+    }
+
+    /// Coulomb's law for the force `f` (N) on this wall across the fluid normal n: its
+    /// tangential part f_t (N) and the largest one friction holds, μ_f·max(−f·n, 0) (N, the
+    /// normal push times the friction coefficient; 0 for other contact laws).
+    pub fn friction_limit(&self, f: DVec3, n: DVec3) -> (DVec3, f64) {
+        let fnormal = f.dot(n);
+        let limit = match self.contact {
+            ContactLaw::Coulomb => self.friction * (-fnormal).max(0.0),
+            _ => 0.0,
+        };
+        (f - n * fnormal, limit)
     }
 
     /// Advances a force-controlled wall by dt given the fluid's resistance `resist` (N, the

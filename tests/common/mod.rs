@@ -93,6 +93,13 @@ pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome 
     .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
+/// A metric of a run's summary.json, by name.
+pub fn metric(o: &fibersph::sim::run::RunOutcome, key: &str) -> f64 {
+    o.summary["metrics"][key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("metric {key} in {}", o.summary["metrics"]))
+}
+
 /// `time.mass_scaling=S` with the S a particle scene derives for its whole run: a test that
 /// runs only the start of it keeps the whole run's inertia (a shorter run derives a smaller S,
 /// its scaled relaxation time bound by a tenth of the run, and takes more steps).

@@ -335,27 +335,11 @@ pub(super) fn sph(
     let integrator = integrator(tf)?;
     if matches!(integrator, Integrator::Implicit(_)) {
         // The implicit operator holds hourglass control (in its variational form), not the
-        // artificial viscosity; its step does not run the volume-consistency shift, nor the
-        // Coulomb law's relaxation of the stick fraction.
-        for (key, value) in [
-            ("sph.artificial_viscosity", alpha),
-            ("sph.volume_shifting", volume_shifting),
-        ] {
-            if value > 0.0 {
-                return Err(Error::invalid(
-                    key,
-                    format!("the implicit step does not take this stabiliser yet (given {value}); give 0, or time.integrator = \"explicit\""),
-                ));
-            }
-        }
-        if let Some(i) = file
-            .walls
-            .iter()
-            .position(|w| w.contact == crate::walls::ContactLaw::Coulomb)
-        {
+        // artificial viscosity.
+        if alpha > 0.0 {
             return Err(Error::invalid(
-                format!("walls[{i}].contact"),
-                "\"coulomb\" is not in the implicit step yet (its friction law relaxes with the explicit force pass): give \"stick\" or \"slip\", or time.integrator = \"explicit\"",
+                "sph.artificial_viscosity",
+                format!("the implicit step does not take this stabiliser yet (given {alpha}); give 0, or time.integrator = \"explicit\""),
             ));
         }
     }

@@ -32,6 +32,32 @@ pub struct ContactScratch {
 }
 
 impl Boundary {
+    /// Limits the step's shifts `dr` (m) so that no shift carries a particle towards a wall
+    /// past the contact gap (`CONTACT_GAP` × `dx`): at each plain ghost, the shift's part
+    /// along the wall's normal towards it is at most the source's distance at the step's start
+    /// less the gap and less the particle's own approach over `dt` (s). Shifting is a
+    /// regularisation of the particles' spacing, not a motion of the fluid: it has no business
+    /// pushing a particle into a wall, which it does where the mirror ghosts of a sharp convex
+    /// edge leave the particle concentration's gradient pointing into the mold (measured on the
+    /// STL plate mold with the implicit step, README "Implicit step").
+    pub fn clamp_shift(&self, p: &Particles, dr: &mut [DVec3], dx: f64, dt: f64) {
+        let g = &self.ghosts;
+        let gap = CONTACT_GAP * dx;
+        for k in 0..g.len() {
+            if !g.is_plain(k) {
+                continue;
+            }
+            let i = g.src[k] as usize;
+            let n = g.n[k];
+            let approach = (-p.v[i].dot(n) * dt).max(0.0);
+            let allowed = (g.dist[k] - gap - approach).max(0.0);
+            let towards = -dr[i].dot(n);
+            if towards > allowed {
+                dr[i] += n * (towards - allowed);
+            }
+        }
+    }
+
     /// Pushes particles that came closer than the contact gap (`CONTACT_GAP` × `dx`, m) back
     /// out of the walls at the end of the step, time `t1` (s), removes their approach velocity,
     /// and counts particles found inside a wall or crossing one. `step_move` is how far each

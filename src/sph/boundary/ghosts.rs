@@ -71,9 +71,11 @@ pub struct Ghosts {
     pub other: Vec<u16>,
     /// Stick fraction of a corner image's second reflection.
     pub beta2: Vec<f64>,
-    /// The ghost's velocity as an affine map of its source's, v_g = A v_src + c, without the
-    /// first layer's quadratic stick term: A (`va`, dimensionless) and c (`vc`, m/s), for the
-    /// implicit step ([`crate::sph::implicit`]).
+    /// The ghost's velocity as an affine map of its source's, v_g = A v_src + c, for the
+    /// implicit step ([`crate::sph::implicit`]): A (`va`, dimensionless) and c (`vc`, m/s). A
+    /// is the composed mirrors' (the wall's, then a crease's, corner's or symmetry plane's); the
+    /// first layer's quadratic stick term enters c as its value at the step's start (lagged),
+    /// so the map gives `v` at the source's current velocity.
     pub va: Vec<DMat3>,
     pub vc: Vec<DVec3>,
 }
@@ -82,10 +84,17 @@ pub struct Ghosts {
 /// `vw` (m/s) with stick fraction `beta`: v ↦ β(2v_w − v) + (1 − β)(v − 2((v − v_w)·n)n), as
 /// (A, c).
 fn mirror_map(n: DVec3, vw: DVec3, beta: f64) -> (DMat3, DVec3) {
+    stick_slip_map(n, vw, beta, vw * 2.0)
+}
+
+/// The affine map v ↦ β(c_stick − v) + (1 − β)(v − 2((v − v_w)·n)n) of a mirror whose stick
+/// extension is c_stick − v (c_stick m/s: 2v_w, plus the first layer's quadratic term), as
+/// (A, c).
+fn stick_slip_map(n: DVec3, vw: DVec3, beta: f64, c_stick: DVec3) -> (DMat3, DVec3) {
     let reflect = DMat3::IDENTITY - outer(n, n) * 2.0;
     (
         DMat3::IDENTITY * -beta + reflect * (1.0 - beta),
-        vw * (2.0 * beta) + n * (2.0 * vw.dot(n) * (1.0 - beta)),
+        c_stick * beta + n * (2.0 * vw.dot(n) * (1.0 - beta)),
     )
 }
 
@@ -300,18 +309,22 @@ impl Ghosts {
                     // first layer, the quadratic through the wall velocity, v_i and the particle's
                     // normal derivative L_i n adds 2(d L_i n − (v_i − v_w)); that term is capped at
                     // half of |v_i − v_w| (uncapped it diverges where L_i is poor, at contact lines).
+                    // The implicit step's map keeps the mirror's −v_i and takes the capped
+                    // quadratic term as it is now, at the step's start, into its constant c.
                     let w_rel = p.v[i] - vw;
                     let mut stick = vw - w_rel;
+                    let mut quadratic = DVec3::ZERO;
                     if pr.distance < first_layer {
                         let c = (p.l[i] * n * pr.distance - w_rel) * 2.0;
                         let cap = STICK_QUADRATIC_CAP * w_rel.length();
                         let cl = c.length();
-                        stick += if cl > cap { c * (cap / cl) } else { c };
+                        quadratic = if cl > cap { c * (cap / cl) } else { c };
+                        stick += quadratic;
                     }
                     let slip = p.v[i] - n * (2.0 * (p.v[i] - vw).dot(n));
                     *beta = p.wall_beta[i * nw + wall[k] as usize];
                     *v = stick * *beta + slip * (1.0 - *beta);
-                    (*va, *vc) = mirror_map(n, vw, *beta);
+                    (*va, *vc) = stick_slip_map(n, vw, *beta, vw * 2.0 + quadratic);
                     *normal = n;
                     *dist = pr.distance;
                     *reflect = DMat3::IDENTITY;
