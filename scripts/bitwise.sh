@@ -34,7 +34,6 @@ cases=(
   "hydrostatic|hydrostatic|"
   "squeeze-flow-short|squeeze-flow|squeeze.h0_over_h=1.1"
   "stefan-squeeze-short|stefan-squeeze|squeeze.h0_over_h=1.05"
-  "stefan-half-short|tests/scenes/stefan-half.toml|squeeze.h0_over_h=1.01"
   "center-gated-disk-short|center-gated-disk|time.end=0.03"
   "bar-extension-short|tests/scenes/bar-extension.toml|time.end=0.05"
   "plate-step-short|scenes/molds/plate-step.toml|time.end=0.02"

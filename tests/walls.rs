@@ -1213,61 +1213,92 @@ fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {
 }
 
 /// Symmetry planes: the built-in one-eighth Stefan model (mid-plane plus the planes x = 0 and
-/// y = 0, with image ghosts where they meet each other and the stick plate) carries the same
-/// press force, relative to its quarter of Stefan's law, as the half model (mid-plane only),
-/// here for R0 = 4 mm to h0/h = 1.6. Both start from the same lattice (the quarter lattice is
-/// the half lattice's part in x, y > 0), so in exact arithmetic they are one discrete system;
-/// they differ by the symmetry breaking of the shifting and the summation order. Row by row the
-/// force ratio has a noise of 2.2% (one standard deviation, measured) with rare one-row
-/// transients up to 16%, so the comparison is made on means over bins of 0.05 in h0/h (11–22
-/// rows each: 0.7% noise, a transient moves a bin by at most 1.5%): every bin within 4%
-/// (measured with the scene's earlier K = 0.4 MPa and hourglass control 0.1: within 1% but one
-/// bin at −3.0%, the one with a transient) and the mean over the run within 1% (measured
-/// −0.3%). A missing image at a corner, or a wrong share of the
-/// expected force, moves the ratio by more.
+/// y = 0, with image ghosts where they meet each other and the stick plate) is the half model
+/// (mid-plane only) restricted to x, y > 0. Both start from the same lattice (the quarter
+/// lattice is the half lattice's part in x, y > 0, no particle on a plane), so in exact
+/// arithmetic they are one discrete system, and the images are right only if every particle of
+/// the eighth moves as its counterpart in the half: the reference is the half model's own run,
+/// with nothing mirrored. Here at R0 = 4 mm over the first 800 steps (to h0/h = 1.01: the
+/// acoustic start, the plates' stick ghosts at the planes, the axis where both planes meet).
+/// What may differ is the summation order, about 1e-16 of each sum, grown by the dynamics; the
+/// bounds, 1e-9 of the spacing for the positions, 1e-6 of the largest speed for the
+/// velocities and 1e-6 for the press force relative to its share of Stefan's law at every
+/// history row, are far above that and far below what one missing or misplaced image moves
+/// (a particle's whole neighbour share, percents). Until 2026-12 this was a long-tier
+/// comparison of bins of the force to h0/h = 1.6 within 4% (measured within 3%); the
+/// one-eighth model's long run is held to Stefan's law by the next test.
 #[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn the_one_eighth_stefan_model_matches_the_half_model() {
-    let sets: Vec<String> = ["geometry.radius=0.004", "squeeze.h0_over_h=1.6"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
+    let sets: Vec<String> = [
+        "geometry.radius=0.004",
+        "squeeze.h0_over_h=1.01",
+        "output.snapshot_interval=0",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     let eighth = run_scene("stefan-squeeze", &sets);
     let half_path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/scenes/stefan-half.toml");
     let half = run_scene(half_path, &sets);
     assert_eq!(eighth.summary["leaks"], 0);
     assert_eq!(half.summary["leaks"], 0);
-    let (a, b) = (stefan_bins(&eighth), stefan_bins(&half));
-    let pairs: Vec<(usize, f64)> = a
-        .iter()
-        .filter_map(|(k, r)| {
-            b.iter()
-                .find(|(kb, _)| kb == k)
-                .map(|(_, rb)| (*k, r / rb - 1.0))
-        })
-        .collect();
-    assert!(pairs.len() >= 8, "bins compared: {}", pairs.len());
-    for (k, d) in &pairs {
-        assert!(
-            d.abs() < 0.04,
-            "h0/h {:.2}: force differs by {d}",
-            1.1 + 0.05 * *k as f64
-        );
+    assert_eq!(eighth.summary["steps"], half.summary["steps"]);
+    let (pe, ph) = (eighth.solver.particles(), half.solver.particles());
+    assert!(pe.len() > 500, "eighth model: {} particles", pe.len());
+    // The half model's particles in the quarter x, y > 0 are the eighth's, one for one.
+    let quarter = (0..ph.len())
+        .filter(|&j| ph.x[j].x > 0.0 && ph.x[j].y > 0.0)
+        .count();
+    assert_eq!(quarter, pe.len(), "particles in the half model's quarter");
+    let dx = eighth.solver.config.dx;
+    let vmax = (0..pe.len()).map(|i| pe.v[i].length()).fold(0.0, f64::max);
+    assert!(vmax > 0.0);
+    let (mut dx_worst, mut dv_worst) = (0.0f64, 0.0f64);
+    for i in 0..pe.len() {
+        let j = (0..ph.len())
+            .min_by(|&a, &b| {
+                let (da, db) = (ph.x[a].distance(pe.x[i]), ph.x[b].distance(pe.x[i]));
+                da.total_cmp(&db)
+            })
+            .unwrap();
+        dx_worst = dx_worst.max(ph.x[j].distance(pe.x[i]) / dx);
+        dv_worst = dv_worst.max(ph.v[j].distance(pe.v[i]) / vmax);
     }
-    let mean = pairs.iter().map(|(_, d)| d).sum::<f64>() / pairs.len() as f64;
-    assert!(mean.abs() < 0.01, "mean force difference {mean}");
-    let ecc = metric(&eighth, "d1_over_d2");
-    assert!(
-        (ecc - 1.0).abs() < 0.01,
-        "the eighth model stays round: {ecc}"
+    let (re, rh) = (press_force_rows(&eighth), press_force_rows(&half));
+    assert_eq!(re.len(), rh.len());
+    assert!(re.len() > 10, "history rows: {}", re.len());
+    let df_worst = re
+        .iter()
+        .zip(&rh)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "eighth against half over {} steps: positions {dx_worst:.1e} dx, velocities {dv_worst:.1e} of the largest speed, press force ratio {df_worst:.1e}",
+        eighth.summary["steps"]
     );
+    assert!(dx_worst < 1e-9, "a particle stands {dx_worst} dx off its counterpart");
+    assert!(dv_worst < 1e-6, "a velocity differs by {dv_worst} of the largest");
+    assert!(df_worst < 1e-6, "press force ratio differs by {df_worst}");
+}
+
+/// The press force over every history row after the first, relative to the scene's
+/// `press_force_expected` (each model's share of Stefan's law).
+fn press_force_rows(o: &RunOutcome) -> Vec<f64> {
+    let fe = column(o, "press_force_expected");
+    o.history
+        .iter()
+        .zip(&fe)
+        .skip(1)
+        .map(|(r, (_, e))| r.press_force / e)
+        .collect()
 }
 
 /// Stefan's law: the built-in `stefan-squeeze` (R0 = 8 mm, h0 = 2 mm, stick plates) to
 /// h0/h = 2 carries 3πμR⁴|ḣ|/(2h³) within the 10% in every bin of 0.05 in h0/h from
 /// 1.1 (11–22 history rows each; single rows carry ±2% noise and rare transients of the
-/// layer rearrangement). Measured: −2.0…+3.3% to h0/h = 1.6, then growing to +6.6% at 1.95
-/// (with the shifting before its free-surface rule: 0…−8.2%, the deficit growing with h0/h as
+/// layer rearrangement). Measured: −2.0…+3.2% to h0/h = 1.6, then growing to +8.2% at 1.85
+/// (+6.6% at 1.95 before the symmetry images counted as fluid in the stick sources' sums; with
+/// the shifting before its free-surface rule: 0…−8.2%, the deficit growing with h0/h as
 /// the gap closed to four particles across and with the penalty compression, which takes
 /// about 4p/K of the plate's displacement rate at the centre, 1% at h0/h = 2 with the scene's
 /// K).

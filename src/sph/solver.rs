@@ -695,6 +695,7 @@ impl Solver {
         with_kernel!(self.config.kernel, K => b.ghosts.update_stress::<K>(
             &st.particles,
             &st.lists,
+            &b.ghost_lists,
             &self.domain,
             self.config.h,
             self.config.gravity,

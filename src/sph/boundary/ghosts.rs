@@ -78,6 +78,11 @@ pub struct Ghosts {
     /// so the map gives `v` at the source's current velocity.
     pub va: Vec<DMat3>,
     pub vc: Vec<DVec3>,
+    /// The ghost is its source's image in a symmetry plane (with any further images): the
+    /// mirrored part of the fluid itself, not a wall's extension, so the passes that read the
+    /// fluid alone (the stick sources' M and stress gradients, the shifted volume's M⁻¹) read
+    /// it as fluid.
+    pub fluid: Vec<bool>,
 }
 
 /// The affine velocity map of a mirror in the plane with unit normal `n` of a wall moving at
@@ -220,6 +225,7 @@ impl Ghosts {
             }
         }
         let n = g.src.len();
+        g.fluid = g.wall.iter().map(|&w| walls[w as usize].symmetry).collect();
         g.x = vec![DVec3::ZERO; n];
         g.v = vec![DVec3::ZERO; n];
         g.n = vec![DVec3::ZERO; n];
@@ -397,6 +403,7 @@ impl Ghosts {
         &mut self,
         p: &Particles,
         lists: &NeighborList,
+        ghost_lists: &NeighborList,
         domain: &Domain,
         h: f64,
         gravity: DVec3,
@@ -407,7 +414,7 @@ impl Ghosts {
         if self.is_empty() {
             return;
         }
-        scratch.stress_gradients::<K>(p, lists, domain, h, stick_mt);
+        scratch.stress_gradients::<K>(p, lists, self, ghost_lists, domain, h, stick_mt);
         let grads = &scratch.grad;
         let g = self;
         let (src, x, normal) = (&g.src, &g.x, &g.n);
@@ -471,11 +478,16 @@ pub struct StickScratch {
 }
 
 impl StickScratch {
-    /// ∇τ at the sources of stick (or Coulomb) ghosts, into `grad`.
+    /// ∇τ at the sources of stick (or Coulomb) ghosts, into `grad`: over the fluid neighbours
+    /// and the symmetry images among the ghosts (`ghosts.fluid`; an image's stress is its
+    /// source's reflected, R τ Rᵀ with R the image's whole reflection), as M is.
+    #[allow(clippy::too_many_arguments)]
     fn stress_gradients<K: Kernel>(
         &mut self,
         p: &Particles,
         lists: &NeighborList,
+        ghosts: &Ghosts,
+        ghost_lists: &NeighborList,
         domain: &Domain,
         h: f64,
         mt: &[DMat3],
@@ -493,16 +505,29 @@ impl StickScratch {
             }
             let ti = p.tau[i];
             let mut sums = [DVec3::ZERO; 6];
-            for_each_pair::<K, _>(&fluid, lists.of(i), p.x[i], domain, h, |j, r, _, f| {
-                let grad = r * (f * vol[j]);
-                let d = p.tau[j] - ti;
+            let mut add = |grad: DVec3, d: Sym3| {
                 for (c, s) in [d.xx, d.yy, d.zz, d.yz, d.xz, d.xy]
                     .iter()
                     .zip(sums.iter_mut())
                 {
                     *s += grad * *c;
                 }
+            };
+            for_each_pair::<K, _>(&fluid, lists.of(i), p.x[i], domain, h, |j, r, _, f| {
+                add(r * (f * vol[j]), p.tau[j] - ti);
             });
+            if !ghosts.is_empty() {
+                let gsrc = GhostSource::new(ghosts, p);
+                for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), p.x[i], domain, h, |k, r, _, f| {
+                    if ghosts.fluid[k] {
+                        let j = ghosts.src[k] as usize;
+                        let rk = DMat3::IDENTITY - outer(ghosts.n[k], ghosts.n[k]) * 2.0;
+                        let rm = ghosts.reflect[k] * rk;
+                        let tau = Sym3::sym(&(rm * p.tau[j].to_mat3() * rm.transpose()));
+                        add(r * (f * gsrc.vol(k)), tau - ti);
+                    }
+                });
+            }
             *out = Some(sums.map(|s| mt[i] * s));
         });
     }

@@ -158,26 +158,33 @@ pub fn gradient<K: Kernel>(
                 // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
                 diff -= vol * (rho[j] - ri) * f;
             });
-            let fluid_det = mo.mm.determinant();
-            *mt = if wanted[i] && fluid_det >= 0.125 {
-                mo.mm.inverse().transpose()
-            } else {
-                DMat3::ZERO
-            };
-            if params.follow {
-                *fm = if fluid_det > 1e-2 {
-                    mo.mm.inverse() * surface_fade(h * mo.grad_c.length())
-                } else {
-                    DMat3::ZERO
-                };
-            }
+            // The fluid's M: the fluid neighbours and the symmetry images among the ghosts
+            // (the mirrored fluid itself).
+            let (mut fluid_mm, mut fluid_gc) = (mo.mm, mo.grad_c);
             if !ghosts.is_empty() {
                 for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), xi, domain, h, |k, r, r2, f| {
+                    if ghosts.fluid[k] {
+                        fluid_mm += outer(r * -gsrc.vol(k), r * f);
+                        fluid_gc += r * (f * gsrc.vol(k));
+                    }
                     mo.add(gsrc.v(k) - vi, r, r * f, gsrc.vol(k));
                     if volume {
                         chi += gsrc.vol(k) * K::w(r2.sqrt(), h);
                     }
                 });
+            }
+            let fluid_det = fluid_mm.determinant();
+            *mt = if wanted[i] && fluid_det >= 0.125 {
+                fluid_mm.inverse().transpose()
+            } else {
+                DMat3::ZERO
+            };
+            if params.follow {
+                *fm = if fluid_det > 1e-2 {
+                    fluid_mm.inverse() * surface_fade(h * fluid_gc.length())
+                } else {
+                    DMat3::ZERO
+                };
             }
             let det = mo.mm.determinant();
             let minv = if det > 1e-2 {
