@@ -281,3 +281,28 @@ fn the_symmetric_eigendecomposition_rebuilds_the_tensor_from_orthonormal_vectors
         assert!((vectors[0].dot(vectors[1])).abs() < 1e-12);
     }
 }
+
+// Sym3 identities (moved from the library's unit tests: one test binary).
+#[test]
+fn sym3_product_matches_matrix_product() {
+    let a = Sym3::new(1.0, 2.0, 3.0, 0.4, -0.5, 0.6);
+    let b = Sym3::new(-1.0, 0.5, 2.0, 0.1, 0.7, -0.3);
+    let m = a.to_mat3() * b.to_mat3() + b.to_mat3() * a.to_mat3();
+    let c = a.sym_product2(b);
+    let d = Sym3::sym(&m);
+    for (x, y) in c.to_array().iter().zip(d.to_array()) {
+        assert!((x - y).abs() < 1e-14);
+    }
+}
+
+#[test]
+fn sym3_mandel_round_trip_and_ddot() {
+    let a = Sym3::new(1.0, 2.0, 3.0, 0.4, -0.5, 0.6);
+    let b = Sym3::new(-1.0, 0.5, 2.0, 0.1, 0.7, -0.3);
+    let ma = a.to_mandel();
+    let mb = b.to_mandel();
+    let dot: f64 = ma.iter().zip(mb).map(|(x, y)| x * y).sum();
+    assert!((dot - a.ddot(b)).abs() < 1e-14);
+    let back = Sym3::from_mandel(ma);
+    assert!((back - a).norm() < 1e-15);
+}

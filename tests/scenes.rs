@@ -4,6 +4,7 @@
 
 use crate::common;
 
+use fibersph::scene::overrides::{apply, parse_key_path, KeyPart};
 use fibersph::scene::{self, builtin, SceneSource};
 use fibersph::{element, Error};
 use std::path::{Path, PathBuf};
@@ -488,4 +489,38 @@ fn a_force_controlled_plunger_bounds_the_derived_bulk_modulus_by_its_force() {
         "K = {}, by hand {by_hand}",
         s.material.bulk_modulus
     );
+}
+
+// `--set` key paths and values (moved from the library's unit tests: one test binary).
+#[test]
+fn set_key_paths_parse_names_and_indices() {
+    assert_eq!(
+        parse_key_path("element.segment[1].duration").unwrap(),
+        vec![
+            KeyPart::Key("element".into()),
+            KeyPart::Key("segment".into()),
+            KeyPart::Index(1),
+            KeyPart::Key("duration".into())
+        ]
+    );
+    assert!(parse_key_path("a..b").is_err());
+    assert!(parse_key_path("a[x]").is_err());
+}
+
+#[test]
+fn set_values_apply_to_the_scene_table() {
+    let mut t: toml::Table =
+        toml::from_str("[material]\neta11 = 1.0\n[[element.segment]]\nduration = 1.0\n")
+            .unwrap();
+    apply(&mut t, "material.eta11=2000").unwrap();
+    apply(&mut t, "material.model=newtonian").unwrap();
+    apply(&mut t, "fibers.directions=[[1,0,0],[0,1,0]]").unwrap();
+    apply(&mut t, "element.segment[0].duration=3.5").unwrap();
+    assert_eq!(t["material"]["eta11"].as_integer(), Some(2000));
+    assert_eq!(t["material"]["model"].as_str(), Some("newtonian"));
+    assert_eq!(t["fibers"]["directions"].as_array().unwrap().len(), 2);
+    assert_eq!(t["element"]["segment"][0]["duration"].as_float(), Some(3.5));
+    assert!(apply(&mut t, "element.segment[3].duration=1").is_err());
+    assert!(apply(&mut t, "material.eta11").is_err());
+    assert!(apply(&mut t, "material.eta11=[1,").is_err());
 }
