@@ -4,6 +4,8 @@
 //! Rooms: [`scene`] (TOML schema → validated setup), [`material`] (the physics, written once),
 //! [`element`] (material-point driver), [`output`] (CSV, PNG; every writer returns `Result`).
 
+// Cargo.toml sets `test = false` for the library: a `#[cfg(test)]` module here would never run;
+// tests go into tests/suite.rs.
 pub mod analysis;
 pub mod config;
 pub mod element;

@@ -510,8 +510,7 @@ fn set_key_paths_parse_names_and_indices() {
 #[test]
 fn set_values_apply_to_the_scene_table() {
     let mut t: toml::Table =
-        toml::from_str("[material]\neta11 = 1.0\n[[element.segment]]\nduration = 1.0\n")
-            .unwrap();
+        toml::from_str("[material]\neta11 = 1.0\n[[element.segment]]\nduration = 1.0\n").unwrap();
     apply(&mut t, "material.eta11=2000").unwrap();
     apply(&mut t, "material.model=newtonian").unwrap();
     apply(&mut t, "fibers.directions=[[1,0,0],[0,1,0]]").unwrap();

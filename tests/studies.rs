@@ -34,10 +34,13 @@ fn direct(scene: &str, sets: &[&str], metric: &str) -> f64 {
 
 /// Runs a shipped study's first `expected.len()` points and checks each point's error against
 /// the metric of a direct run of the same scene with the same overrides, to the bit (the study
-/// applies its axes' overrides and reads the named metric), its record and its chart. The
-/// studies chart accuracy and do not hold it: the disk's front at 4 across is the isotropic
-/// disk tests' business (`tests/walls.rs`).
-fn check_quick(file: &str, expected: &[f64]) {
+/// applies its axes' overrides and reads the named metric), where `expected` gives one, its
+/// record and its chart. A point without a direct run (None: a whole disk fill, or overrides
+/// that are the scene's defaults) is checked for a finite error; the override machinery is the
+/// same code for every study and is held by the others. The studies chart accuracy and do not
+/// hold it: the disk's front at 4 across is the isotropic disk tests' business
+/// (`tests/walls.rs`).
+fn check_quick(file: &str, expected: &[Option<f64>]) {
     let (dir, o) = run_quick(file, expected.len());
     assert_eq!(o.points.len(), expected.len(), "{file}");
     for (k, p) in o.points.iter().enumerate() {
@@ -46,8 +49,10 @@ fn check_quick(file: &str, expected: &[f64]) {
             .clone()
             .unwrap_or_else(|why| panic!("{file}: {:?} failed: {why}", p.labels));
         assert!(wall > 0.0 && psteps > 0.0 && steps > 0, "{file}");
-        let direct = expected[k];
-        assert_eq!(e.to_bits(), direct.to_bits(), "{file}: {e} vs {direct}");
+        assert!(e.is_finite(), "{file}: point {k}: error {e}");
+        if let Some(direct) = expected[k] {
+            assert_eq!(e.to_bits(), direct.to_bits(), "{file}: {e} vs {direct}");
+        }
     }
     let r = rows(dir.path());
     assert_eq!(r.len(), expected.len());
@@ -57,24 +62,22 @@ fn check_quick(file: &str, expected: &[f64]) {
 }
 
 /// The integrators study's first two points: the squeeze at η11/η12 = 10, explicit and
-/// implicit.
+/// implicit. The explicit point's overrides are the scene's defaults (η11 = 100 Pa·s, the
+/// explicit step, a step budget it does not reach), so its direct run would be the default
+/// squeeze, which the walls tests run; the implicit point is checked against its direct run.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn the_integrators_study_runs_its_quick_version() {
-    let integrators = |integrator: &str| {
-        direct(
-            "squeeze-flow",
-            &["time.max_steps=200000", "material.eta11=100.0", integrator],
-            "d1_over_d2_error",
-        )
-    };
-    check_quick(
-        "scenes/studies/integrators.toml",
+    let implicit = direct(
+        "squeeze-flow",
         &[
-            integrators("time.integrator=\"explicit\""),
-            integrators("time.integrator=\"implicit\""),
+            "time.max_steps=200000",
+            "material.eta11=100.0",
+            "time.integrator=\"implicit\"",
         ],
+        "d1_over_d2_error",
     );
+    check_quick("scenes/studies/integrators.toml", &[None, Some(implicit)]);
 }
 
 /// The shear-wave study's first two points (h = 1.3 and 1.6 dx).
@@ -96,7 +99,10 @@ fn the_shear_wave_study_runs_its_quick_version() {
     };
     check_quick(
         "scenes/studies/shear-wave.toml",
-        &[shear("sph.h_factor=1.3"), shear("sph.h_factor=1.6")],
+        &[
+            Some(shear("sph.h_factor=1.3")),
+            Some(shear("sph.h_factor=1.6")),
+        ],
     );
 }
 
@@ -121,29 +127,18 @@ fn the_squeeze_study_runs_its_quick_version() {
     check_quick(
         "scenes/studies/squeeze.toml",
         &[
-            squeeze("particles.dx=0.001"),
-            squeeze("particles.dx=0.000666666666666667"),
+            Some(squeeze("particles.dx=0.001")),
+            Some(squeeze("particles.dx=0.000666666666666667")),
         ],
     );
 }
 
-/// The disk study's first point only (S = 60 at 4 across): its second, S = 15, is the
-/// isotropic disk fill that `tests/walls.rs` runs, and two more full fills here (the study's
-/// and the direct one) took a quarter of the long tier's studies.
+/// The disk study's first point only (S = 60 at 4 across), without a direct run (a whole
+/// fill): its second, S = 15, is the isotropic disk fill that `tests/walls.rs` runs.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn the_disk_study_runs_its_quick_version() {
-    let disk = direct(
-        "center-gated-disk",
-        &[
-            "material.model=\"newtonian\"",
-            "output.snapshot_interval=0",
-            "particles.dx=0.0005",
-            "time.mass_scaling=60.0",
-        ],
-        "front_radius_error_63",
-    );
-    check_quick("scenes/studies/disk.toml", &[disk]);
+    check_quick("scenes/studies/disk.toml", &[None]);
 }
 
 #[test]

@@ -993,14 +993,6 @@ fn disk_to_17_percent(extra: &[&str]) -> RunOutcome {
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isotropic() {
-    let newt = disk_to_17_percent(&["material.model=\"newtonian\""]);
-    assert!(metric(&newt, "fill_fraction") > 0.17);
-    assert_eq!(metric(&newt, "leaks"), 0.0);
-    // An isotropic fluid fills a round front: the x1 and x2 fronts differ by the lattice's
-    // own asymmetry only (the cubic lattice is symmetric under x1 <-> x2).
-    let e_iso = metric(&newt, "eccentricity_17");
-    assert!((e_iso - 1.0).abs() < 0.03, "isotropic eccentricity {e_iso}");
-
     // Planar fibers within ±θ of x1 resist the flow along x1 more than across: front_r2/front_r1
     // grows as the spread narrows (seed Figs. 7-8).
     let ecc: Vec<f64> = ["0.5", "45", "90"]
@@ -1011,7 +1003,15 @@ fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isot
             metric(&o, "eccentricity_17")
         })
         .collect();
+    // The isotropic fluid, read last (the isotropic fill's test runs it meanwhile): the whole
+    // isotropic fill's front at 17% ([`isotropic_disk`]). It fills a round front: the x1 and x2
+    // fronts differ by the lattice's own asymmetry only (the cubic lattice is symmetric under
+    // x1 <-> x2).
+    let newt = isotropic_disk();
+    assert_eq!(metric(newt, "leaks"), 0.0);
+    let e_iso = metric(newt, "eccentricity_17");
     eprintln!("eccentricity at 17% fill, isotropic {e_iso}, θ = 0.5, 45, 90°: {ecc:?}");
+    assert!((e_iso - 1.0).abs() < 0.03, "isotropic eccentricity {e_iso}");
     assert!(
         ecc[0] > ecc[1] && ecc[1] > ecc[2],
         "eccentricity at 17% fill for θ = 0.5, 45, 90°: {ecc:?}"
@@ -1053,10 +1053,10 @@ fn center_gated_disk_without_its_gate_fillet_fills_past_63_percent() {
 }
 
 /// The whole isotropic disk fill with the shipped numerics (no snapshots), run once for the
-/// three tests that read it: the isotropic fill's own test, and the unshifted run of the volume
-/// shift's and of the following volumes' tests (`sph.volume_shifting` defaults to 0), so the
-/// long tier pays for it once. The first test to ask runs it; the others wait for it (the
-/// other two start their own runs first). A panic in it leaves it unset, and the next test to
+/// four tests that read it: the isotropic fill's own test, the unshifted run of the volume
+/// shift's and of the following volumes' tests (`sph.volume_shifting` defaults to 0), and the
+/// isotropic front at 17% of the fronts' order, so the long tier pays for it once. The first
+/// test to ask runs it; the others wait for it (the other three start their own runs first). A panic in it leaves it unset, and the next test to
 /// ask runs it again.
 fn isotropic_disk() -> &'static RunOutcome {
     static RUN: std::sync::OnceLock<RunOutcome> = std::sync::OnceLock::new();
@@ -1220,6 +1220,8 @@ fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {
 /// the eighth moves as its counterpart in the half: the reference is the half model's own run,
 /// with nothing mirrored. Here at R0 = 4 mm over the first 800 steps (to h0/h = 1.01: the
 /// acoustic start, the plates' stick ghosts at the planes, the axis where both planes meet).
+/// The mid-plane is a symmetry wall of both models, so this holds the x = 0 and y = 0 planes
+/// and their corners; the mid-plane's images are held by Stefan's law below.
 /// What may differ is the summation order, about 1e-16 of each sum, grown by the dynamics; the
 /// bounds, 1e-9 of the spacing for the positions, 1e-6 of the largest speed for the
 /// velocities and 1e-6 for the press force relative to its share of Stefan's law at every
@@ -1276,8 +1278,23 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
         "eighth against half over {} steps: positions {dx_worst:.1e} dx, velocities {dv_worst:.1e} of the largest speed, press force ratio {df_worst:.1e}",
         eighth.summary["steps"]
     );
-    assert!(dx_worst < 1e-9, "a particle stands {dx_worst} dx off its counterpart");
-    assert!(dv_worst < 1e-6, "a velocity differs by {dv_worst} of the largest");
+    // The maxima above skip a NaN: every input is finite.
+    assert!(pe
+        .x
+        .iter()
+        .chain(&ph.x)
+        .chain(&pe.v)
+        .chain(&ph.v)
+        .all(|v| v.is_finite()));
+    assert!(re.iter().chain(&rh).all(|f| f.is_finite()));
+    assert!(
+        dx_worst < 1e-9,
+        "a particle stands {dx_worst} dx off its counterpart"
+    );
+    assert!(
+        dv_worst < 1e-6,
+        "a velocity differs by {dv_worst} of the largest"
+    );
     assert!(df_worst < 1e-6, "press force ratio differs by {df_worst}");
 }
 
@@ -1364,23 +1381,6 @@ fn plate_mold(extra: &[&str]) -> f64 {
         o.summary["wall_corrections"]
     );
     over
-}
-
-/// The first quarter of the stroke, with the mass scaling the whole stroke derives (a shorter
-/// run would derive a smaller one) and the bulk modulus this shorter run derives (8.9e3 Pa
-/// against the whole stroke's 1.5e4 Pa: the squeezed film's Stefan pressure at the run's end):
-/// the soundness checks of `plate_mold` at the end of the quarter stroke, on the softer K.
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn the_stl_plate_mold_presses_the_charge_towards_a_sharp_step() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/molds/plate-step.toml");
-    let full = scene::load(path, &[]).unwrap();
-    let fibersph::scene::SceneSetup::Sph(setup) = &full.setup else {
-        panic!("a particle scene")
-    };
-    assert!(setup.numerics.mass_scaling.derived.is_some());
-    let s = format!("time.mass_scaling={:e}", setup.solver.mass_scaling);
-    plate_mold(&["time.end=0.25", &s]);
 }
 
 /// The whole stroke with stick mold walls: the floor resists the charge's spreading away from

@@ -79,9 +79,8 @@ pub struct Ghosts {
     pub va: Vec<DMat3>,
     pub vc: Vec<DVec3>,
     /// The ghost is its source's image in a symmetry plane (with any further images): the
-    /// mirrored part of the fluid itself, not a wall's extension, so the passes that read the
-    /// fluid alone (the stick sources' M and stress gradients, the shifted volume's M⁻¹) read
-    /// it as fluid.
+    /// mirrored part of the fluid itself, not a wall's extension, so the stick sources' M and
+    /// stress gradients, which read the fluid alone, read it as fluid.
     pub fluid: Vec<bool>,
 }
 
@@ -389,7 +388,8 @@ impl Ghosts {
     /// Ghost stresses from their sources after the material pass.
     ///
     /// A stick ghost's deviatoric stress continues its source's linearly, with the gradient of
-    /// the deviatoric stress at the source from its fluid neighbours only, under the first-order
+    /// the deviatoric stress at the source from its fluid neighbours only (the symmetry images
+    /// among the ghosts included, with their reflected stress), under the first-order
     /// kernel correction of that truncated neighbourhood (Bonet & Lok 1999):
     /// ∇τ_c = M⁻ᵀ Σ_j V_j (τ_j − τ_i)_c ∇W_ij for the six components c (xx, yy, zz, yz, xz, xy),
     /// M = −Σ_j V_j r_ij ⊗ ∇W_ij, Pa/m. M⁻ᵀ (`stick_mt`, zero where it is not used) comes from
@@ -498,6 +498,7 @@ impl StickScratch {
         self.grad.resize(p.len(), None);
         let vol = &self.vol;
         let fluid = Fluid::new(p, &[], &[]);
+        let images = ghosts.fluid.iter().any(|&f| f);
         self.grad.par_iter_mut().enumerate().for_each(|(i, out)| {
             if mt[i] == DMat3::ZERO {
                 *out = None;
@@ -516,7 +517,7 @@ impl StickScratch {
             for_each_pair::<K, _>(&fluid, lists.of(i), p.x[i], domain, h, |j, r, _, f| {
                 add(r * (f * vol[j]), p.tau[j] - ti);
             });
-            if !ghosts.is_empty() {
+            if images {
                 let gsrc = GhostSource::new(ghosts, p);
                 for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), p.x[i], domain, h, |k, r, _, f| {
                     if ghosts.fluid[k] {

@@ -87,12 +87,12 @@ impl Boundary {
         self.stick = StickScratch::default();
     }
 
-    /// The heap bytes of the wall ghosts and their lists now (for the memory estimate): 482
+    /// The heap bytes of the wall ghosts and their lists now (for the memory estimate): 483
     /// bytes a ghost (its source, wall, position, velocity, normal, stress, kernel correction,
     /// gradient, reflection, velocity map and the flags of [`Ghosts`]) and 4 a list entry.
     pub fn ghost_bytes(&self) -> usize {
         let l = &self.ghost_lists;
-        482 * self.ghosts.len() + 4 * (l.start.len() + l.idx.len())
+        483 * self.ghosts.len() + 4 * (l.start.len() + l.idx.len())
     }
 
     /// Creates a ghost for every particle within 2h + skin of a wall at time `t` (s) and the

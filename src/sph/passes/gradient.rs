@@ -7,6 +7,8 @@
 //! neighbourhood is truncated ([`super::shifting::shift_jacobian`]); the volume error of the
 //! volume-consistency shift ([`super::volume`]); and, for the sources of stick
 //! ghosts, the fluid-only M⁻ᵀ that their stress extension needs ([`crate::sph::boundary`]).
+//! The stick sources' M counts the symmetry planes' images among the ghosts as fluid (they
+//! are the mirrored fluid, not a wall's extension), as their stress gradient does.
 
 use super::shifting::shift_direction;
 use super::volume::{surface_fade, volume_error};
@@ -29,8 +31,9 @@ pub struct GradientScratch {
     pub drho: Vec<f64>,
     /// The shifting direction per unit diffusivity, 1/m (zero with shifting off).
     pub shift: Vec<DVec3>,
-    /// M⁻ᵀ of the fluid neighbours alone, for the sources of stick (or Coulomb) ghosts whose
-    /// fluid neighbourhood can be inverted; zero otherwise.
+    /// M⁻ᵀ of the fluid neighbours alone (with the symmetry planes' images among the ghosts,
+    /// the mirrored fluid), for the sources of stick (or Coulomb) ghosts whose fluid
+    /// neighbourhood can be inverted; zero otherwise.
     pub stick_mt: Vec<DMat3>,
     /// Whether each particle is the source of a stick (or Coulomb) ghost.
     wanted: Vec<bool>,
@@ -158,14 +161,24 @@ pub fn gradient<K: Kernel>(
                 // ψ_ij·∇W_ij with ψ_ij = 2(ρ_j − ρ_i)(x_j − x_i)/r²: (x_j − x_i)·∇W = −r²f.
                 diff -= vol * (rho[j] - ri) * f;
             });
-            // The fluid's M: the fluid neighbours and the symmetry images among the ghosts
-            // (the mirrored fluid itself).
-            let (mut fluid_mm, mut fluid_gc) = (mo.mm, mo.grad_c);
+            // The shifted volume's M⁻¹: the fluid neighbours alone, as the shift's displacement
+            // gradient sums them ([`super::shifting::shift_jacobian`]), faded out where they are
+            // truncated (a symmetry plane included).
+            if params.follow {
+                let fluid_det = mo.mm.determinant();
+                *fm = if fluid_det > 1e-2 {
+                    mo.mm.inverse() * surface_fade(h * mo.grad_c.length())
+                } else {
+                    DMat3::ZERO
+                };
+            }
+            // The stick sources' M: the fluid neighbours and the symmetry images among the
+            // ghosts (the mirrored fluid itself), as their stress gradient sums them.
+            let mut stick_mm = mo.mm;
             if !ghosts.is_empty() {
                 for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), xi, domain, h, |k, r, r2, f| {
                     if ghosts.fluid[k] {
-                        fluid_mm += outer(r * -gsrc.vol(k), r * f);
-                        fluid_gc += r * (f * gsrc.vol(k));
+                        stick_mm += outer(r * -gsrc.vol(k), r * f);
                     }
                     mo.add(gsrc.v(k) - vi, r, r * f, gsrc.vol(k));
                     if volume {
@@ -173,19 +186,11 @@ pub fn gradient<K: Kernel>(
                     }
                 });
             }
-            let fluid_det = fluid_mm.determinant();
-            *mt = if wanted[i] && fluid_det >= 0.125 {
-                fluid_mm.inverse().transpose()
+            *mt = if wanted[i] && stick_mm.determinant() >= 0.125 {
+                stick_mm.inverse().transpose()
             } else {
                 DMat3::ZERO
             };
-            if params.follow {
-                *fm = if fluid_det > 1e-2 {
-                    fluid_mm.inverse() * surface_fade(h * fluid_gc.length())
-                } else {
-                    DMat3::ZERO
-                };
-            }
             let det = mo.mm.determinant();
             let minv = if det > 1e-2 {
                 mo.mm.inverse()
