@@ -705,6 +705,11 @@ fn the_exact_squeeze_force_is_three_mu_for_newtonian_and_an_eta11_cap_loses_it()
 /// F_expected is the scene's `press_force_expected` column (3μ(|ḣ|/h)πR² for the lubricated
 /// Newtonian squeeze, Stefan's law for the stick squeeze).
 fn press_force_ratio(o: &RunOutcome) -> Vec<(f64, f64)> {
+    press_force_ratio_from(o, 1.1)
+}
+
+/// [`press_force_ratio`] for the rows with h0/h ≥ `from`.
+fn press_force_ratio_from(o: &RunOutcome, from: f64) -> Vec<(f64, f64)> {
     let gap = column(o, "gap");
     let fe = column(o, "press_force_expected");
     let h0 = gap[0].1;
@@ -712,7 +717,7 @@ fn press_force_ratio(o: &RunOutcome) -> Vec<(f64, f64)> {
         .iter()
         .zip(gap.iter().zip(&fe))
         .map(|(r, ((_, h), (_, e)))| (h0 / h, r.press_force / e))
-        .filter(|(s, _)| *s >= 1.1)
+        .filter(|(s, _)| *s >= from)
         .collect()
 }
 
@@ -1266,7 +1271,13 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
         dx_worst = dx_worst.max(ph.x[j].distance(pe.x[i]) / dx);
         dv_worst = dv_worst.max(ph.v[j].distance(pe.v[i]) / vmax);
     }
-    let (re, rh) = (press_force_rows(&eighth), press_force_rows(&half));
+    // Every history row after the first (t = 0, no force yet), relative to each model's share
+    // of Stefan's law.
+    let rows = |o: &RunOutcome| -> Vec<f64> {
+        let r = press_force_ratio_from(o, 1.0);
+        r.iter().skip(1).map(|(_, f)| *f).collect()
+    };
+    let (re, rh) = (rows(&eighth), rows(&half));
     assert_eq!(re.len(), rh.len());
     assert!(re.len() > 10, "history rows: {}", re.len());
     let df_worst = re
@@ -1296,18 +1307,6 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
         "a velocity differs by {dv_worst} of the largest"
     );
     assert!(df_worst < 1e-6, "press force ratio differs by {df_worst}");
-}
-
-/// The press force over every history row after the first, relative to the scene's
-/// `press_force_expected` (each model's share of Stefan's law).
-fn press_force_rows(o: &RunOutcome) -> Vec<f64> {
-    let fe = column(o, "press_force_expected");
-    o.history
-        .iter()
-        .zip(&fe)
-        .skip(1)
-        .map(|(r, (_, e))| r.press_force / e)
-        .collect()
 }
 
 /// Stefan's law: the built-in `stefan-squeeze` (R0 = 8 mm, h0 = 2 mm, stick plates) to

@@ -499,6 +499,7 @@ impl StickScratch {
         let vol = &self.vol;
         let fluid = Fluid::new(p, &[], &[]);
         let images = ghosts.fluid.iter().any(|&f| f);
+        let gsrc = GhostSource::new(ghosts, p);
         self.grad.par_iter_mut().enumerate().for_each(|(i, out)| {
             if mt[i] == DMat3::ZERO {
                 *out = None;
@@ -518,7 +519,6 @@ impl StickScratch {
                 add(r * (f * vol[j]), p.tau[j] - ti);
             });
             if images {
-                let gsrc = GhostSource::new(ghosts, p);
                 for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), p.x[i], domain, h, |k, r, _, f| {
                     if ghosts.fluid[k] {
                         let j = ghosts.src[k] as usize;
