@@ -139,6 +139,10 @@ fn dense(op: &ViscousOperator<'_, WendlandC2>, n: usize) -> faer::Mat<f64> {
     a
 }
 
+/// The operator without the stick walls' stress continuation (`pairs_of` builds the pairs
+/// without it): its symmetric part, which the continuation's non-symmetric wall rows are added
+/// to (tested by the coarse Poiseuille profiles below, and the solve by BiCGSTAB against the
+/// dense solve).
 #[test]
 fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_blocks() {
     let dt = 1e-3; // s: the viscous terms are ~1e3 times M/Δt, a stiff step
@@ -439,6 +443,52 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
     assert!(err < 1e-8 * norm, "CG solution off by {err:e}");
 }
 
+/// With the stick walls' stress continuation (the walled box's stick floor) the operator is not
+/// symmetric, and the step is solved by BiCGSTAB: its solution against a dense LU solve of the
+/// assembled operator.
+#[test]
+fn bicgstab_solves_the_implicit_step_with_the_stick_continuation_as_a_dense_lu_solve_does() {
+    use faer::linalg::solvers::Solve;
+    let dt = 1e-3;
+    let (solver, c) = walled(dt);
+    let n = solver.state.particles.len();
+    let pairs = pairs_of(&solver).with_stick_continuation(&solver.grad.stick_mt);
+    assert!(pairs.has_continuation());
+    let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
+    assert!(op.continued);
+    let a = dense(&op, n);
+    let scale = (0..3 * n).map(|i| a[(i, i)]).fold(0.0, f64::max);
+    let mut asym = 0.0f64;
+    for i in 0..3 * n {
+        for j in 0..i {
+            asym = asym.max((a[(i, j)] - a[(j, i)]).abs());
+        }
+    }
+    // The continuation's wall rows are not symmetric: far above round-off.
+    assert!(asym > 1e-6 * scale, "asymmetry {asym:e} of {scale:e}");
+    let mut d = vec![DMat3::ZERO; n];
+    pairs.diagonal(&c, &[], 1.0 / dt, &mut d);
+    let pre = BlockJacobi::new(&d);
+    let rhs: Vec<DVec3> = (0..n).map(|i| rvec(91_000 + i as u64) * 1e-5).collect();
+    let mut v = vec![DVec3::ZERO; n];
+    let info = solve(&op, &pre, &rhs, &mut v, 1e-12, 1000).expect("BiCGSTAB converges");
+    let b = faer::Mat::<f64>::from_fn(3 * n, 1, |i, _| rhs[i / 3][i % 3]);
+    let x = a.partial_piv_lu().solve(&b);
+    let (mut err, mut norm) = (0.0f64, 0.0f64);
+    for (k, vk) in v.iter().enumerate() {
+        for c in 0..3 {
+            err = err.max((vk[c] - x[(3 * k + c, 0)]).abs());
+            norm = norm.max(x[(3 * k + c, 0)].abs());
+        }
+    }
+    eprintln!(
+        "BiCGSTAB: {} iterations, residual {:.2e}, asymmetry {asym:.2e} of {scale:.2e}; against the dense solve {err:.2e} of {norm:.2e}",
+        info.iterations, info.rel_residual
+    );
+    // As the CG test's: a relative residual of 1e-12 bounds the error by cond(A) × 1e-12.
+    assert!(err < 1e-8 * norm, "BiCGSTAB solution off by {err:e}");
+}
+
 #[test]
 fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_solves_with_it() {
     use fibersph::sph::coarse::{TwoLevel, COARSE_CELL};
@@ -715,8 +765,9 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
 
 /// Start-up Couette flow at 20 particles across with the implicit step at Δt = 2e-5 s, seven
 /// times the explicit viscous limit (2.9e-6 s), against the series solution at 0.05, 0.1, 0.2,
-/// 0.5 and 1 diffusion times H²/ν, within the explicit test's 2% of U (measured 0.62%, 0.33%,
-/// 0.29%, 0.05% and 1e-5 with the first layer's quadratic stick term in the ghost map; 1.68%,
+/// 0.5 and 1 diffusion times H²/ν, within the explicit test's 2% of U (measured 0.90%, 0.47%,
+/// 0.35%, 0.06% and 1e-5 with the stick walls' stress continuation; before it 0.62%, 0.33%,
+/// 0.29%, 0.05% and 1e-5 with the first layer's quadratic stick term in the ghost map and 1.68%,
 /// 0.83%, 0.49%, 0.07% with the plain mirror; the explicit run's error is 0.26% at 0.05), and the
 /// wall shear μU/H on each plate at steady state within the explicit test's 1%. Hourglass
 /// control (the default) holds the odd–even mode: without it the profile ends as a staircase
@@ -817,8 +868,9 @@ fn implicit_coulomb_friction_limits_the_wall_shear() {
 
 /// Body-force Poiseuille flow to steady state with the implicit step (Δt = 4e-4 s, 140 times the
 /// explicit viscous limit): the centre line at gH²/(8ν) within the explicit test's 2% (measured
-/// −0.36% with the first layer's quadratic stick term in the ghost map, +0.97% with the plain
-/// mirror; the explicit step reads +0.07%).
+/// +0.06% with the stick walls' stress continuation; before it −0.36% with the first layer's
+/// quadratic stick term in the ghost map, +0.97% with the plain mirror; the explicit step reads
+/// +0.07%).
 #[test]
 fn implicit_poiseuille_reaches_the_steady_centerline_velocity() {
     let sets: Vec<String> = vec!["time.integrator=\"implicit\"".into(), "time.dt=4e-4".into()];
@@ -827,6 +879,36 @@ fn implicit_poiseuille_reaches_the_steady_centerline_velocity() {
     eprintln!("centre-line error {err:+.5}");
     assert!(err.abs() < 0.02, "centre-line error {err}");
     assert_eq!(o.summary["leaks"], 0);
+}
+
+/// The Poiseuille channel coarse, 4 and 8 particles across (the center-gated disk's and the
+/// Stefan squeeze's resolutions), with both steps: the whole steady profile against the series
+/// solution gy(H − y)/(2ν), its largest error relative to the centre-line speed. The wall's
+/// first layer carries the largest error, which falls as dx² (measured, implicit: 1.79% and
+/// 0.44%, 4.1 times less; explicit 2.17% and 0.73%); the bounds, 3% and 1%, sit above both.
+/// Without the stick walls' stress continuation in the implicit step (the adjoint's wall rows
+/// alone continue the stress at zero order) the first layer slipped: 46.7% and 10.8%, the first
+/// layer at 2.07 and 1.46 times its series velocity (README, "Implicit step").
+#[test]
+fn coarse_poiseuille_profiles_follow_the_series_with_both_steps() {
+    for (dx, bound) in [(0.005, 0.03), (0.0025, 0.01)] {
+        for integrator in ["explicit", "implicit"] {
+            let mut sets: Vec<String> = vec![
+                format!("particles.dx={dx}"),
+                "geometry.max=[0.04, 0.02, 0.04]".into(),
+                format!("time.integrator=\"{integrator}\""),
+                "output.snapshot_interval=0".into(),
+            ];
+            if integrator == "implicit" {
+                sets.push("time.dt=4e-4".into());
+            }
+            let o = run_scene("poiseuille", &sets);
+            let err = metric(&o, "profile_error");
+            eprintln!("{integrator}, {} across: profile error {err:.4}", 0.02 / dx);
+            assert!(err < bound, "{integrator}, dx = {dx}: profile error {err}");
+            assert_eq!(o.summary["leaks"], 0);
+        }
+    }
 }
 
 /// Poiseuille flow from rest with the implicit step's own limits (no `time.dt`): at rest the

@@ -28,17 +28,22 @@
 //! "Implicit step"); a Coulomb wall's stick fraction enters the same map, 0 or 1 in the step's
 //! active set, whose sliding particles carry the friction traction as a load,
 //! [`crate::sph::boundary::Boundary::coulomb_pass`]): A_g in the operator, whose adjoint carries each ghost's
-//! share back to its source, and the walls' motion c_g in the right-hand side. The ghosts carry
-//! no stress of their own: the walls' reaction, pressure included, is the adjoint's.
+//! share back to its source, and the walls' motion c_g in the right-hand side. The adjoint
+//! carries the stress into the ghosts at zero order; at stick walls the ghosts also carry the
+//! explicit step's linear continuation of the deviatoric stress ([`Continuation`]), whose wall
+//! rows are not symmetric, so that those steps are solved by BiCGSTAB (the operator above is
+//! their symmetric part, and the preconditioners are built from it). The walls' reaction is the
+//! adjoint's plus the continuation's.
 
 use crate::material::Sym3;
-use crate::sph::boundary::ghosts::{GhostSource, Ghosts};
+use crate::sph::boundary::ghosts::{GhostSource, Ghosts, NO_WALL};
 use crate::sph::domain::Domain;
 use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
 use crate::sph::pairs::{for_each_pair, outer, Fluid, NeighborSource};
 use crate::sph::particles::Particles;
 use crate::sph::passes::forces::hourglass_term;
+use crate::walls::NO_PLANE;
 use faer::dyn_stack::{MemStack, StackReq};
 use faer::matrix_free::{LinOp, Precond};
 use faer::{MatMut, MatRef, Par};
@@ -210,6 +215,79 @@ struct WallPairs<'a> {
     pairs: PairCache,
     /// Each ghost's fluid pairs, the particles that see it (r = x_i − x_g).
     seen_pairs: PairCache,
+    /// The stick walls' stress continuation (None: no continued ghost, or not asked for).
+    cont: Option<Continuation>,
+}
+
+/// The stick walls' stress continuation in the implicit step (the explicit step's ghost stress,
+/// [`Ghosts::update_stress`]): each stick (or Coulomb) ghost g of a source s whose fluid
+/// neighbourhood can be inverted carries the increment δ_g = β ∇τ_s · (x_g − x_s) of the
+/// source's deviatoric stress (reflected as the ghost is: its symmetry images, a concave
+/// crease's second face), with ∇τ_s = M_s⁻ᵀ Σ_j V_j (τ_j − τ_s) ⊗ ∇W_sj over the fluid
+/// neighbours and the symmetry images (Bonet & Lok 1999, the truncated neighbourhood's first-order
+/// correction), and every fluid particle k that sees g takes its pair share V_k V_g δ_g B_g ∇_k W_kg.
+/// The adjoint's wall rows alone continue the stress at zero order (even about the wall, what
+/// the explicit step falls back to where M cannot be inverted): inconsistent where the shear
+/// stress has a normal gradient, so that the first layer at a stick wall slips (the body-force
+/// Poiseuille flow at 4 across: the first layer at 2.07 times the series velocity; README,
+/// "Implicit step"). The continuation is linear in the velocities but not symmetric: with it the
+/// step is solved by BiCGSTAB ([`solve`]).
+struct Continuation {
+    /// The sources whose stress gradient a continued ghost reads, and their M⁻ᵀ (1/m³·m³: the
+    /// gradient pass's `stick_mt`).
+    sources: Vec<u32>,
+    mt: Vec<DMat3>,
+    /// Each particle's index in `sources` (u32::MAX: none).
+    slot: Vec<u32>,
+    /// Per ghost: β (times 1 − 2β₂ for a crease's second face; 0: not continued), the primary
+    /// mirror's offset x_g − x_s (m), the ghost's further reflection R_s and its kernel
+    /// correction R_s R B_s R R_sᵀ.
+    coef: Vec<f64>,
+    dx: Vec<DVec3>,
+    rs: Vec<DMat3>,
+    bg: Vec<DMat3>,
+}
+
+impl Continuation {
+    /// The continued ghosts of `ghosts` over the particles' `b` and the gradient pass's
+    /// `stick_mt` (zero where M is not inverted); None when no ghost is continued.
+    fn new(ghosts: &Ghosts, b: &[DMat3], stick_mt: &[DMat3]) -> Option<Continuation> {
+        let ng = ghosts.len();
+        let mut c = Continuation {
+            sources: Vec::new(),
+            mt: Vec::new(),
+            slot: vec![u32::MAX; b.len()],
+            coef: vec![0.0; ng],
+            dx: vec![DVec3::ZERO; ng],
+            rs: vec![DMat3::IDENTITY; ng],
+            bg: vec![DMat3::ZERO; ng],
+        };
+        for k in 0..ng {
+            let i = ghosts.src[k] as usize;
+            let beta = ghosts.beta[k];
+            if beta <= 0.0 || stick_mt.get(i).is_none_or(|m| *m == DMat3::ZERO) {
+                continue;
+            }
+            let n = ghosts.n[k];
+            let rk = DMat3::IDENTITY - outer(n, n) * 2.0;
+            let rs = ghosts.reflect[k];
+            let double = ghosts.via[k][1] != NO_PLANE || ghosts.other[k] != NO_WALL;
+            c.coef[k] = if ghosts.images[k] == 0 && double {
+                beta * (1.0 - 2.0 * ghosts.beta2[k])
+            } else {
+                beta
+            };
+            c.dx[k] = n * (-2.0 * ghosts.dist[k]);
+            c.rs[k] = rs;
+            c.bg[k] = rs * rk * b[i] * rk * rs.transpose();
+            if c.slot[i] == u32::MAX {
+                c.slot[i] = c.sources.len() as u32;
+                c.sources.push(i as u32);
+                c.mt.push(stick_mt[i]);
+            }
+        }
+        (!c.sources.is_empty()).then_some(c)
+    }
 }
 
 /// What the operator reads of the particle set: positions, masses, volumes, the kernel
@@ -276,6 +354,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 seen_pairs,
                 own: Rows::transpose(ghosts.len(), n, |k| std::slice::from_ref(&ghosts.src[k])),
                 g: ghosts,
+                cont: None,
             }
         });
         let pairs = PairCache::build(p.len(), |i, out| {
@@ -314,6 +393,13 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             transient = transient
                 .max(w.pairs.build_transient_bytes())
                 .max(w.seen_pairs.build_transient_bytes());
+            if let Some(c) = &w.cont {
+                // Its per-ghost data, and an application's increments δ_g and δ_g B_g (held
+                // while the solve runs) and the sources' gradients.
+                held += c.sources.len() * (4 + 72 + 144)
+                    + 4 * c.slot.len()
+                    + c.coef.len() * (8 + 24 + 72 + 72 + 2 * 72);
+            }
         }
         (held, transient)
     }
@@ -321,6 +407,123 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// Whether there are no particles.
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
+    }
+
+    /// The stick walls' stress continuation ([`Continuation`]) with the gradient pass's
+    /// `stick_mt` (M⁻ᵀ of each stick source's fluid neighbourhood, zero where not inverted).
+    pub fn with_stick_continuation(mut self, stick_mt: &[DMat3]) -> Self {
+        if let Some(w) = &mut self.walls {
+            w.cont = Continuation::new(w.g, self.b, stick_mt);
+        }
+        self
+    }
+
+    /// Whether any ghost carries the stick continuation (the operator is then not symmetric).
+    pub fn has_continuation(&self) -> bool {
+        self.walls.as_ref().is_some_and(|w| w.cont.is_some())
+    }
+
+    /// Each continued ghost's stress increment δ_g (Pa) for the stresses `s` (Pa, their
+    /// deviatoric parts continued), zero for the others.
+    fn continued_deltas(&self, w: &WallPairs<'_>, c: &Continuation, s: &[DMat3]) -> Vec<DMat3> {
+        let dev = |m: &DMat3| Sym3::sym(m).dev();
+        let g = w.g;
+        let grads: Vec<[DVec3; 6]> = c
+            .sources
+            .par_iter()
+            .zip(&c.mt)
+            .map(|(&i, mt)| {
+                let i = i as usize;
+                let ti = dev(&s[i]);
+                let mut sums = [DVec3::ZERO; 6];
+                let mut add = |grad: DVec3, d: Sym3| {
+                    for (x, y) in [d.xx, d.yy, d.zz, d.yz, d.xz, d.xy]
+                        .iter()
+                        .zip(sums.iter_mut())
+                    {
+                        *y += grad * *x;
+                    }
+                };
+                self.pairs
+                    .each(i, |j, r, f| add(r * (f * self.vol[j]), dev(&s[j]) - ti));
+                w.pairs.each(i, |k, r, f| {
+                    if g.fluid[k] {
+                        let rm = g.reflect[k] * (DMat3::IDENTITY - outer(g.n[k], g.n[k]) * 2.0);
+                        let tau = dev(&(rm * s[g.src[k] as usize] * rm.transpose()));
+                        add(r * (f * w.vol[k]), tau - ti);
+                    }
+                });
+                sums.map(|x| *mt * x)
+            })
+            .collect();
+        (0..g.len())
+            .into_par_iter()
+            .map(|k| {
+                if c.coef[k] == 0.0 {
+                    return DMat3::ZERO;
+                }
+                let gr = &grads[c.slot[g.src[k] as usize] as usize];
+                let d = gr.map(|v| v.dot(c.dx[k]) * c.coef[k]);
+                let d = Sym3::new(d[0], d[1], d[2], d[3], d[4], d[5]).to_mat3();
+                c.rs[k] * d * c.rs[k].transpose()
+            })
+            .collect()
+    }
+
+    /// The stick continuation's force on the fluid (N) for the stresses `s` (Pa), into `out`
+    /// (zero without continued ghosts): V_k Σ_g V_g δ_g B_g ∇_k W_kg over each particle's ghost pairs.
+    pub fn continuation_force(&self, s: &[DMat3], out: &mut [DVec3]) {
+        let Some((w, c)) = self
+            .walls
+            .as_ref()
+            .and_then(|w| w.cont.as_ref().map(|c| (w, c)))
+        else {
+            out.fill(DVec3::ZERO);
+            return;
+        };
+        let db: Vec<DMat3> = self
+            .continued_deltas(w, c, s)
+            .iter()
+            .zip(&c.bg)
+            .map(|(d, b)| *d * *b)
+            .collect();
+        out.par_iter_mut().enumerate().for_each(|(k, o)| {
+            let mut f = DVec3::ZERO;
+            w.pairs.each(k, |g, r, fr| {
+                if c.coef[g] != 0.0 {
+                    f += db[g] * (r * (fr * w.vol[g]));
+                }
+            });
+            *o = f * self.vol[k];
+        });
+    }
+
+    /// Adds the walls' reaction to the stick continuation's force for the stresses `s` (Pa)
+    /// into `out` (N, particle-major, `walls` per particle, as [`Self::wall_reactions`]): each
+    /// pair share on the fluid particle that takes it, the opposite on the ghost's wall.
+    pub fn continuation_reactions(&self, s: &[DMat3], walls: usize, out: &mut [DVec3]) {
+        let Some((w, c)) = self
+            .walls
+            .as_ref()
+            .and_then(|w| w.cont.as_ref().map(|c| (w, c)))
+        else {
+            return;
+        };
+        let db: Vec<DMat3> = self
+            .continued_deltas(w, c, s)
+            .iter()
+            .zip(&c.bg)
+            .map(|(d, b)| *d * *b)
+            .collect();
+        out.par_chunks_mut(walls.max(1))
+            .enumerate()
+            .for_each(|(k, row)| {
+                w.pairs.each(k, |g, r, fr| {
+                    if c.coef[g] != 0.0 {
+                        row[w.g.wall[g] as usize] -= db[g] * (r * (fr * w.vol[g])) * self.vol[k];
+                    }
+                });
+            });
     }
 
     /// The linear part of the corrected velocity gradients L = G v (1/s) of the velocities `v`
@@ -603,6 +806,9 @@ pub struct ViscousOperator<'a, K: Kernel> {
     pub inertia: f64,
     /// c_hg λ_min/4 per particle, Pa·s (empty: no hourglass control; [`Pairs::hourglass`]).
     pub mu_half: &'a [f64],
+    /// Whether the stick continuation's force enters ([`Pairs::continuation_force`]; the
+    /// operator is then not symmetric). On wherever the pairs carry it.
+    pub continued: bool,
     scratch: Mutex<ApplyScratch>,
 }
 
@@ -616,6 +822,7 @@ struct ApplyScratch {
     d: Vec<DVec3>,
     t: Vec<DMat3>,
     out: Vec<DVec3>,
+    corr: Vec<DVec3>,
     /// Applications through faer's [`LinOp::apply`] and their wall time, s.
     applications: usize,
     seconds: f64,
@@ -628,8 +835,15 @@ impl<'a, K: Kernel> ViscousOperator<'a, K> {
             c,
             inertia,
             mu_half,
+            continued: pairs.has_continuation(),
             scratch: Mutex::new(Default::default()),
         }
+    }
+
+    /// The operator's symmetric part: the same without the stick continuation.
+    pub fn without_continuation(mut self) -> Self {
+        self.continued = false;
+        self
     }
 
     /// A v (N·s/m · m/s = kg/s · m/s) of the velocities `v`.
@@ -647,6 +861,10 @@ impl<'a, K: Kernel> ViscousOperator<'a, K> {
             .zip(sc.l.par_iter())
             .zip(self.c.par_iter())
             .for_each(|((s, l), c)| *s = mandel_apply(c, Sym3::sym(l)).to_mat3());
+        if self.continued {
+            sc.corr.resize(n, DVec3::ZERO);
+            self.pairs.continuation_force(&sc.s, &mut sc.corr);
+        }
         let hg = !self.mu_half.is_empty();
         if hg {
             sc.d.resize(n, DVec3::ZERO);
@@ -663,6 +881,9 @@ impl<'a, K: Kernel> ViscousOperator<'a, K> {
             *o = v[k] * (m[k] * self.inertia) - *o;
             if hg {
                 *o -= sc.d[k];
+            }
+            if self.continued {
+                *o -= sc.corr[k];
             }
         });
     }
@@ -892,9 +1113,11 @@ pub struct SolveInfo {
     pub apply_seconds: f64,
 }
 
-/// Solves A v = `rhs` (N) by preconditioned CG (faer), warm-started from `v`
-/// (m/s), to `rel_tolerance` of |rhs| within `max_iters`. A solve that does not converge is an
-/// error carrying its iterations and residual.
+/// Solves A v = `rhs` (N) by preconditioned CG (faer), or by BiCGSTAB with the preconditioner
+/// on the right where the operator carries the stick continuation (not symmetric), warm-started
+/// from `v` (m/s), to `rel_tolerance` of |rhs| within `max_iters` (BiCGSTAB: iterations of two
+/// applications each). A solve that does not converge is an error carrying its iterations and
+/// residual.
 pub fn solve<K: Kernel, P: Precond<f64>>(
     op: &ViscousOperator<'_, K>,
     precond: &P,
@@ -903,9 +1126,11 @@ pub fn solve<K: Kernel, P: Precond<f64>>(
     rel_tolerance: f64,
     max_iters: usize,
 ) -> Result<SolveInfo, SolveInfo> {
+    use faer::matrix_free::bicgstab::{bicgstab, bicgstab_scratch, BicgError, BicgParams};
     use faer::matrix_free::conjugate_gradient::{
         conjugate_gradient, conjugate_gradient_scratch, CgError, CgParams,
     };
+    use faer::matrix_free::IdentityPrecond;
     let n = 3 * v.len();
     // faer's block CG factors pᵀAp by a pivoted Cholesky whose rank test is absolute: the
     // system is solved for b/|b|, so that its scale (N, m/s) does not read as rank 0.
@@ -925,23 +1150,54 @@ pub fn solve<K: Kernel, P: Precond<f64>>(
     from_vecs(v, x.as_mut());
     b *= faer::Scale(1.0 / scale);
     x *= faer::Scale(1.0 / scale);
-    let params = CgParams {
-        rel_tolerance,
-        max_iters,
-        ..Default::default()
+    // (iterations, residual) or the residual of a solve that ran out of iterations (NaN: it
+    // broke down).
+    let result: Result<(usize, f64), f64> = if op.continued {
+        let params = BicgParams {
+            rel_tolerance,
+            max_iters,
+            ..Default::default()
+        };
+        let left = IdentityPrecond { dim: n };
+        let mut buf =
+            faer::dyn_stack::MemBuffer::new(bicgstab_scratch(left, precond, op, 1, Par::Seq));
+        match bicgstab(
+            x.as_mut(),
+            left,
+            precond,
+            op,
+            b.as_ref(),
+            params,
+            |_| {},
+            Par::Seq,
+            MemStack::new(&mut buf),
+        ) {
+            Ok(r) => Ok((r.iter_count, r.rel_residual)),
+            Err(BicgError::NoConvergence { rel_residual, .. }) => Err(rel_residual),
+        }
+    } else {
+        let params = CgParams {
+            rel_tolerance,
+            max_iters,
+            ..Default::default()
+        };
+        let mut buf =
+            faer::dyn_stack::MemBuffer::new(conjugate_gradient_scratch(precond, op, 1, Par::Seq));
+        match conjugate_gradient(
+            x.as_mut(),
+            precond,
+            op,
+            b.as_ref(),
+            params,
+            |_| {},
+            Par::Seq,
+            MemStack::new(&mut buf),
+        ) {
+            Ok(r) => Ok((r.iter_count, r.rel_residual)),
+            Err(CgError::NoConvergence { rel_residual, .. }) => Err(rel_residual),
+            Err(_) => Err(f64::NAN),
+        }
     };
-    let mut buf =
-        faer::dyn_stack::MemBuffer::new(conjugate_gradient_scratch(precond, op, 1, Par::Seq));
-    let result = conjugate_gradient(
-        x.as_mut(),
-        precond,
-        op,
-        b.as_ref(),
-        params,
-        |_| {},
-        Par::Seq,
-        MemStack::new(&mut buf),
-    );
     let mut out = Vec::new();
     to_vecs(x.as_ref(), &mut out);
     for (v, o) in v.iter_mut().zip(&out) {
@@ -958,8 +1214,8 @@ pub fn solve<K: Kernel, P: Precond<f64>>(
         apply_seconds,
     };
     match result {
-        Ok(r) => Ok(info(r.iter_count, r.rel_residual)),
-        Err(CgError::NoConvergence { rel_residual, .. }) => Err(info(max_iters, rel_residual)),
-        Err(_) => Err(info(0, f64::NAN)),
+        Ok((iterations, residual)) => Ok(info(iterations, residual)),
+        Err(residual) if residual.is_nan() => Err(info(0, residual)),
+        Err(residual) => Err(info(max_iters, residual)),
     }
 }

@@ -94,9 +94,11 @@ const FRICTION_PASSES: u32 = 20;
 
 /// The implicit step's per-particle buffers during a solve, bytes: the scratch below (the
 /// Mandel tangent 288, history stress 48, force and right-hand side 48, diagonal block 72), v⁰
-/// and v¹ 48, the solve's wall-motion terms 248, CG's right-hand side, iterate and workspace
-/// 168, the operator's application buffers 288, block Jacobi's inverses 72 and the result 24.
-const IMPLICIT_BYTES_PER_PARTICLE: usize = 456 + 48 + 248 + 168 + 288 + 72 + 24;
+/// and v¹ 48, the solve's wall-motion terms and the stick continuation of σ_h 272, the
+/// right-hand side, iterate and workspace of CG (168) or BiCGSTAB (216), the operator's
+/// application buffers 312 (the continuation's force included), block Jacobi's inverses 72 and
+/// the result 24.
+const IMPLICIT_BYTES_PER_PARTICLE: usize = 456 + 48 + 272 + 216 + 312 + 72 + 24;
 
 /// The implicit step's per-particle buffers.
 #[derive(Default)]
@@ -497,6 +499,8 @@ impl Solver {
                             .to_mat3()
                     })
                     .collect();
+                // The stick continuation's share of the fluid stress (hourglass T/V excluded).
+                pairs.continuation_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
                 let mu_half = self.implicit_hourglass();
                 if !mu_half.is_empty() {
                     let mut d = vec![glam::DVec3::ZERO; n];
@@ -506,7 +510,11 @@ impl Solver {
                         *s += *t;
                     }
                 }
-                pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
+                let mut adjoint = vec![glam::DVec3::ZERO; wall_force.len()];
+                pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut adjoint);
+                for (f, a) in wall_force.iter_mut().zip(&adjoint) {
+                    *f += *a;
+                }
             }
         });
         (l, wall_force)
@@ -559,6 +567,10 @@ impl Solver {
                 .zip(&l0)
                 .map(|((h, c), l0)| (*h + super::implicit::mandel_apply(c, Sym3::sym(l0))).to_mat3())
                 .collect();
+            // The stick continuation of σ_h (hourglass control's T/V is not a stress of the
+            // fluid and is not continued).
+            let mut cont0 = vec![glam::DVec3::ZERO; n];
+            pairs.continuation_force(&hist, &mut cont0);
             // Hourglass control at the smallest stiffness c_hg λ_min/4 per particle; its
             // residuals of the walls' motion alone (v = 0, L = l0) go to the right-hand side.
             let mu_half = self.implicit_hourglass();
@@ -573,7 +585,7 @@ impl Solver {
             pairs.force(&hist, &mut sc.force);
             // M v⁰ S/Δt + M g + f(σ_h): gravity on the physical mass.
             for (k, rhs) in sc.rhs.iter_mut().enumerate() {
-                *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k] + d0[k];
+                *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k] + d0[k] + cont0[k];
             }
             for (rhs, f) in sc.rhs.iter_mut().zip(&sc.friction_load) {
                 *rhs += *f;
@@ -654,6 +666,7 @@ impl Solver {
             &self.domain,
             self.config.h,
         )
+        .with_stick_continuation(&self.grad.stick_mt)
     }
 
     /// The fastest a tool (a moving wall) can move, m/s: its prescribed motion's top speed.
