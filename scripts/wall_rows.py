@@ -15,9 +15,10 @@ implicit step, which at steady state is the same).
 
 Prints the steady first layers' velocity over the series solution g y (H - y) / (2 nu) for each,
 with hourglass control (c_hg = 0.1) as the steps use it, and the spectral radius of the
-continued rows lagged behind the adjoint ones over a step of dt (in dx^2/nu): the iteration
-(M/dt + A) v1 = M/dt v0 + b + (A - A_c) v0, which would keep CG's symmetric operator, is stable
-only where it is below 1.
+continuation alone lagged behind the adjoint rows over a step of dt (in dx^2/nu): the iteration
+(M/dt + A) v1 = M/dt v0 + b + (A - A_c) v0 (A_c the continued rows with the plain mirror, as A
+leaves the lagged quadratic term out too), which would keep CG's symmetric operator, is stable
+where it is below 1.
 
 usage: scripts/wall_rows.py   (numpy; scripts/check_python.sh installs it into .venv)
 """
@@ -101,26 +102,31 @@ def operators(n):
     # Adjoint: the energy 1/2 sum_i L_i^2 (the quadratic term lagged: not in the operator).
     gl = np.array([grad(i, False) for i in range(1, n + 1)])
     adjoint = gl.T @ gl + hourglass
-    # Continued: tau_g = tau_s + (d tau/dy)_s (y_g - y_s), the one-sided corrected gradient.
-    tau = np.array([grad(i, True) for i in range(1, n + 1)])
+    def continued(quadratic):
+        # tau_g = tau_s + (d tau/dy)_s (y_g - y_s), the one-sided corrected gradient.
+        tau = np.array([grad(i, quadratic) for i in range(1, n + 1)])
 
-    def one_sided(i):
-        num, den = np.zeros(n), 0.0
-        for m, c in C.items():
-            if 1 <= i + m <= n:
-                num += c * (tau[i + m - 1] - tau[i - 1])
-                den += c * m
-        return num / den
+        def one_sided(i):
+            num, den = np.zeros(n), 0.0
+            for m, c in C.items():
+                if 1 <= i + m <= n:
+                    num += c * (tau[i + m - 1] - tau[i - 1])
+                    den += c * m
+            return num / den
 
-    def tau_at(j):
-        if 1 <= j <= n:
-            return tau[j - 1]
-        s = src(j)
-        return tau[s - 1] + one_sided(s) * (j - s)
+        def tau_at(j):
+            if 1 <= j <= n:
+                return tau[j - 1]
+            s = src(j)
+            return tau[s - 1] + one_sided(s) * (j - s)
 
-    force = np.array([sum(c * (tau_at(i + m) + tau_at(i)) for m, c in C.items()) for i in range(1, n + 1)])
-    continued = -force + hourglass
-    return adjoint, continued, gl
+        force = [sum(c * (tau_at(i + m) + tau_at(i)) for m, c in C.items()) for i in range(1, n + 1)]
+        return -np.array(force) + hourglass
+
+    # The steady state with the quadratic term (at steady state its lag is exact), and the
+    # continuation alone (plain mirror) for the lagged iteration, as the adjoint's operator
+    # leaves the quadratic term out too.
+    return adjoint, continued(True), continued(False), gl
 
 
 def steady_adjoint(n, adjoint, gl, steps=400):
@@ -149,7 +155,7 @@ def steady_adjoint(n, adjoint, gl, steps=400):
 def main():
     print(f"Wendland C2, h = {H_OVER_DX} dx, hourglass c_hg = {C_HG}; layers' velocity / series")
     for n in (4, 8, 20):
-        adjoint, continued, gl = operators(n)
+        adjoint, continued, continued_plain, gl = operators(n)
         y = np.arange(1, n + 1) - 0.5
         series = y * (n - y) / 2
         ua = steady_adjoint(n, adjoint, gl) / series
@@ -159,7 +165,7 @@ def main():
         print(f"             continued {np.round(uc[:k], 4)}")
         radii = []
         for dt in (0.1, 1.0, 10.0, 100.0, 1e4):
-            g = np.linalg.solve(np.eye(n) / dt + adjoint, np.eye(n) / dt + adjoint - continued)
+            g = np.linalg.solve(np.eye(n) / dt + adjoint, np.eye(n) / dt + adjoint - continued_plain)
             radii.append(max(abs(np.linalg.eigvals(g))))
         print("             continued rows lagged, spectral radius at dt = 0.1, 1, 10, 100, 1e4 dx^2/nu:",
               " ".join(f"{r:.3f}" for r in radii))

@@ -101,7 +101,7 @@ fn a_step_allocates_nothing_that_grows_with_the_particle_count() {
 /// on the center-gated disk with both integrators: the estimate is to hold the run (no less
 /// than the measured peak), and to be no more than twice it, so that a user can size a
 /// machine by it. What the process holds besides (the scene, the fill lattice, the binary) is
-/// outside both, and so are the matrix kernels' buffers that faer's first CG solve reserves
+/// outside both, and so are the matrix kernels' buffers that faer's first Krylov solve reserves
 /// once per process (67 MB of heap here, sized by the cache, not by the particles, and mostly
 /// never touched): a one-step implicit run on a small scene takes them first.
 #[test]

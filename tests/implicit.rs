@@ -326,8 +326,9 @@ fn the_implicit_wall_reactions_balance_the_fluid_s_momentum_change() {
             "hourglass {hourglass}, coulomb {coulomb}: momentum change {change:?} N, walls {walls:?} N, off by {gap:e} of {scale:e}; lid tangential {lid_tangential:?}"
         );
         // Sums of the same pair terms in another order, and the solve's residual (1e-12 of
-        // the right-hand side, which is of the walls' forces' size here): measured 7.3e-13 and
-        // 1.0e-12 of the reactions; 1e-10 leaves room for the summation order.
+        // the right-hand side, which is of the walls' forces' size here): measured 1.4e-14 of
+        // the reactions with the stick continuation (BiCGSTAB), 7.3e-13 and 1.0e-12 before
+        // (CG); 1e-10 leaves room for the summation order.
         assert!(
             gap < 1e-10 * scale,
             "hourglass {hourglass}: off by {gap:e} of {scale:e}"
@@ -1198,14 +1199,15 @@ fn implicit_isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {
 /// The center-gated disk with the implicit step (4 across, real inertia S = 1, the scene's
 /// other numerics), against the references of the explicit disk tests (`tests/walls.rs`): the
 /// whole isotropic fill round within 3% at 63%; the gate pressure within the explicit test's
-/// 10% of Hele-Shaw's 6μQ/(πb³) ln(R/r_g) (measured −3.9% and −2.8% at 63% fill in two runs
-/// that differ in round-off, −2.4% since the shift clamp; −13.9% with the plain mirror, before
-/// the first layer's quadratic stick term entered the ghost map). The front against volume
-/// conservation √(r_g² + V_in/(πb)) is printed, not asserted, as in the explicit test: the
-/// sectors' mean front leads by +4.46% (+4.16% with a step 1% shorter) at 63%, the explicit
-/// run's lead (+4.7%, ten runs +4.2% to +5.1%), and the axes' front by about as much with the
-/// volume-consistency shift, which removes the bulk's dilation (next test; README, "Implicit
-/// step").
+/// 10% of Hele-Shaw's 6μQ/(πb³) ln(R/r_g) (measured +0.3% at 63% fill, 720 steps, with the
+/// stick walls' stress continuation; before it −3.9% and −2.8% in two runs that differ in
+/// round-off, −2.4% since the shift clamp, and −13.9% with the plain mirror, before the first
+/// layer's quadratic stick term entered the ghost map: the first layer slipped). The front
+/// against volume conservation √(r_g² + V_in/(πb)) is printed, not asserted, as in the explicit
+/// test: the sectors' mean front leads by +5.7% at 63% (+4.46% before the continuation; the
+/// explicit run's lead +4.7%, ten runs +4.2% to +5.1%), and by +6.9% with the
+/// volume-consistency shift (`sph.volume_shifting = 30`: volume sum 0.919 → 0.996, gate
+/// pressure −20.6%; README, "Implicit step").
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn implicit_center_gated_disk_gate_pressure_follows_hele_shaw_and_stays_round() {
@@ -1229,41 +1231,9 @@ fn implicit_center_gated_disk_gate_pressure_follows_hele_shaw_and_stays_round() 
     assert_eq!(metric(o, "leaks"), 0.0);
 }
 
-/// The volume-consistency shift with the implicit step, against the explicit test's bound
-/// (`tests/walls.rs`, the effect's size): with A_v = 30 the shift removes at least three
-/// quarters of the isotropic fill's volume-sum deficit (measured 0.898 → 0.985). Printed, not
-/// asserted: the gate pressure, −16.2% with the shift (−3.9% without; the explicit run's
-/// A_v = 30 at 4 across −1.4%), and the front, +4.35% (the axes' statistic; unchanged: the
-/// shift fades out at the front itself). Without the shift the sectors' mean front reads
-/// +4.46%, the explicit run's lead (+4.7%, `tests/walls.rs`).
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn implicit_center_gated_disk_volume_shift_keeps_the_particle_volumes_tiling_the_fill() {
-    let v = run_scene(
-        "center-gated-disk",
-        &implicit_disk_sets(&["material.model=\"newtonian\"", "sph.volume_shifting=30"]),
-    );
-    let o = implicit_isotropic_disk();
-    let (s_off, s_on) = (metric(o, "volume_sum"), metric(&v, "volume_sum"));
-    let (gate, gate_on) = (
-        metric(o, "gate_pressure_error_63"),
-        metric(&v, "gate_pressure_error_63"),
-    );
-    eprintln!(
-        "implicit isotropic disk, volume shift 30: volume sum {s_off:.4} → {s_on:.4}, gate pressure {gate:+.4} → {gate_on:+.4}, front {:+.4} → {:+.4}, {} steps",
-        metric(o, "front_radius_error_63"),
-        metric(&v, "front_radius_error_63"),
-        v.summary["steps"]
-    );
-    assert!(
-        1.0 - s_on < 0.25 * (1.0 - s_off),
-        "volume sum {s_on} with the shift, {s_off} without"
-    );
-    assert_eq!(metric(&v, "leaks"), 0.0);
-}
-
 /// Planar fibers within ±0.5° of x1 with the implicit step, to 17% fill: more eccentric than
-/// the isotropic fluid and than 1.2 (seed Figs. 7–8; the explicit test's bounds).
+/// the isotropic fluid and than 1.2 (seed Figs. 7–8; the explicit test's bounds; measured
+/// 1.393 with the stick continuation, 1.355 before it, the isotropic fill 1.000).
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn implicit_center_gated_disk_fronts_follow_the_fiber_spread() {

@@ -1324,19 +1324,46 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
     let o = run_scene("stefan-squeeze", &[]);
-    assert_eq!(o.summary["leaks"], 0);
     assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);
-    let bins = stefan_bins(&o);
-    assert!(bins.len() >= 18, "bins: {}", bins.len());
+    assert_stefan_bins(&o, "explicit", 18);
+}
+
+/// Stefan's law in every bin of at least `min_bins` within the issue's 10%, no leaks.
+fn assert_stefan_bins(o: &RunOutcome, label: &str, min_bins: usize) {
+    assert_eq!(o.summary["leaks"], 0);
+    let bins = stefan_bins(o);
+    assert!(bins.len() >= min_bins, "{label}: bins {}", bins.len());
     // Shown with `cargo test --release -- --nocapture`.
-    eprintln!("Stefan bins (h0/h, force / Stefan): {bins:?}");
+    eprintln!("{label}: Stefan bins (h0/h, force / Stefan): {bins:?}");
     for (k, r) in &bins {
         assert!(
             (r - 1.0).abs() < 0.1,
-            "h0/h {:.2}: press force / Stefan = {r}",
+            "{label}, h0/h {:.2}: press force / Stefan = {r}",
             1.1 + 0.05 * *k as f64
         );
     }
+}
+
+/// Stefan's law with the implicit step (real inertia S = 1, the scene's other numerics), in
+/// the explicit test's bins and bound, to h0/h = 1.6: the whole mid-run range where the
+/// implicit force ran low before the stick walls carried the stress continuation (−4.9…−10.4%
+/// from 1.15 to 1.55; the continuation is what the first layer's drag needs, README, "Implicit
+/// step"). Measured to h0/h = 2 with it: −0.1% at 1.10, −3.2…−7.6% from 1.15 to 1.55 (worst at
+/// 1.50), −3.7…+3.3% from 1.60 to 1.95, 614 steps (1,042 s on this machine; the run to 1.6 is
+/// 62% of it). The explicit run's bins: −2.0…+3.2% to 1.6.
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn the_implicit_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
+    let o = run_scene(
+        "stefan-squeeze",
+        &[
+            "time.integrator=\"implicit\"".into(),
+            "time.mass_scaling=1".into(),
+            "squeeze.h0_over_h=1.6".into(),
+        ],
+    );
+    assert!((metric(&o, "h0_over_h") - 1.6).abs() < 1e-9);
+    assert_stefan_bins(&o, "implicit", 9);
 }
 
 /// The plate mold read from an STL file (`scenes/molds/plate-step.toml`, its bulk modulus and

@@ -31,8 +31,8 @@
 //! share back to its source, and the walls' motion c_g in the right-hand side. The adjoint
 //! carries the stress into the ghosts at zero order; at stick walls the ghosts also carry the
 //! explicit step's linear continuation of the deviatoric stress ([`Continuation`]), whose wall
-//! rows are not symmetric, so that those steps are solved by BiCGSTAB (the operator above is
-//! their symmetric part, and the preconditioners are built from it). The walls' reaction is the
+//! rows are not symmetric, so that those steps are solved by BiCGSTAB (the operator above,
+//! without the continuation, is symmetric, and the preconditioners are built from it). The walls' reaction is the
 //! adjoint's plus the continuation's.
 
 use crate::material::Sym3;
@@ -231,7 +231,11 @@ struct WallPairs<'a> {
 /// stress has a normal gradient, so that the first layer at a stick wall slips (the body-force
 /// Poiseuille flow at 4 across: the first layer at 2.07 times the series velocity; README,
 /// "Implicit step"). The continuation is linear in the velocities but not symmetric: with it the
-/// step is solved by BiCGSTAB ([`solve`]).
+/// step is solved by BiCGSTAB ([`solve`]). The zero order it adds to is the adjoint's, which is
+/// the explicit step's τ_s where the ghosts mirror their sources in a plane (a flat wall); at
+/// creases and curved walls the two zero orders differ. The sources are those of the gradient
+/// pass at the step's start: a Coulomb particle the active set turns from sliding to sticking
+/// within the step keeps the zero order until the next.
 struct Continuation {
     /// The sources whose stress gradient a continued ghost reads, and their M⁻ᵀ (1/m³·m³: the
     /// gradient pass's `stick_mt`).
@@ -499,8 +503,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     }
 
     /// Adds the walls' reaction to the stick continuation's force for the stresses `s` (Pa)
-    /// into `out` (N, particle-major, `walls` per particle, as [`Self::wall_reactions`]): each
-    /// pair share on the fluid particle that takes it, the opposite on the ghost's wall.
+    /// into `out` (N, particle-major, `walls` per particle, as [`Self::wall_reactions`]): the
+    /// opposite of the pair shares ghost g gives the fluid particles that see it, on g's wall,
+    /// in the row of g's source (the slot the Coulomb walls' normal push is read from).
     pub fn continuation_reactions(&self, s: &[DMat3], walls: usize, out: &mut [DVec3]) {
         let Some((w, c)) = self
             .walls
@@ -518,11 +523,17 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         out.par_chunks_mut(walls.max(1))
             .enumerate()
             .for_each(|(k, row)| {
-                w.pairs.each(k, |g, r, fr| {
-                    if c.coef[g] != 0.0 {
-                        row[w.g.wall[g] as usize] -= db[g] * (r * (fr * w.vol[g])) * self.vol[k];
+                for &g in w.own.of(k) {
+                    let g = g as usize;
+                    if c.coef[g] == 0.0 {
+                        continue;
                     }
-                });
+                    let mut on_fluid = DVec3::ZERO;
+                    w.seen_pairs.each(g, |i, r, fr| {
+                        on_fluid += db[g] * (r * (fr * w.vol[g])) * self.vol[i];
+                    });
+                    row[w.g.wall[g] as usize] -= on_fluid;
+                }
             });
     }
 
@@ -594,12 +605,11 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     }
 
     /// The walls' reaction to the stresses `s` (Pa): the force the fluid exerts on each wall
-    /// through each particle's ghosts, written into `out` (N, particle-major, `walls` per
-    /// particle; zero for particles without ghosts). The fluid's force from ghost g is
+    /// through each particle's ghosts, added to `out` (N, particle-major, `walls` per
+    /// particle; nothing for particles without ghosts). The fluid's force from ghost g is
     /// V_g (I − A_gᵀ) q_g, q_g = Σ_i V_i S_i B_i ∇_i W_ig (the own-ghost and the adjoint's terms
     /// of [`Self::force`]): twice q_g for a stick mirror, its normal part twice for a slip one.
     pub fn wall_reactions(&self, s: &[DMat3], walls: usize, out: &mut [DVec3]) {
-        out.fill(DVec3::ZERO);
         let Some(w) = &self.walls else {
             return;
         };
@@ -840,12 +850,6 @@ impl<'a, K: Kernel> ViscousOperator<'a, K> {
         }
     }
 
-    /// The operator's symmetric part: the same without the stick continuation.
-    pub fn without_continuation(mut self) -> Self {
-        self.continued = false;
-        self
-    }
-
     /// A v (N·s/m · m/s = kg/s · m/s) of the velocities `v`.
     pub fn apply_vec(&self, v: &[DVec3], out: &mut [DVec3]) {
         let mut sc = ApplyScratch::default();
@@ -1083,7 +1087,7 @@ pub fn tangents(
 /// `solve_seconds`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ImplicitStats {
-    /// CG iterations of the accepted solve.
+    /// Krylov iterations of the accepted solve (CG, or BiCGSTAB at stick walls).
     pub iterations: usize,
     /// Its residual relative to the right-hand side.
     pub residual: f64,
@@ -1103,12 +1107,12 @@ pub struct ImplicitStats {
     pub friction_settled: bool,
 }
 
-/// What a CG solve did: iterations and the final residual relative to the right-hand side.
+/// What a Krylov solve did: iterations and the final residual relative to the right-hand side.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SolveInfo {
     pub iterations: usize,
     pub rel_residual: f64,
-    /// Operator applications (CG's, the initial residual's included) and their wall time, s.
+    /// Operator applications (the solver's, the initial residual's included) and their wall time, s.
     pub applications: usize,
     pub apply_seconds: f64,
 }
@@ -1200,6 +1204,25 @@ pub fn solve<K: Kernel, P: Precond<f64>>(
     };
     let mut out = Vec::new();
     to_vecs(x.as_ref(), &mut out);
+    // A solve that runs out of iterations: faer reports its starting residual, so the last
+    // iterate's own is computed (|b| = 1 here; NaN where the iterate is not finite).
+    let result = result.map_err(|_| {
+        let mut ax = vec![DVec3::ZERO; out.len()];
+        op.apply_vec(&out, &mut ax);
+        let mut bv = Vec::new();
+        to_vecs(b.as_ref(), &mut bv);
+        let r = bv
+            .iter()
+            .zip(&ax)
+            .map(|(b, a)| (*b - *a).length_squared())
+            .sum::<f64>()
+            .sqrt();
+        if r.is_finite() {
+            r
+        } else {
+            f64::NAN
+        }
+    });
     for (v, o) in v.iter_mut().zip(&out) {
         *v = *o * scale;
     }

@@ -95,10 +95,11 @@ const FRICTION_PASSES: u32 = 20;
 /// The implicit step's per-particle buffers during a solve, bytes: the scratch below (the
 /// Mandel tangent 288, history stress 48, force and right-hand side 48, diagonal block 72), v⁰
 /// and v¹ 48, the solve's wall-motion terms and the stick continuation of σ_h 272, the
-/// right-hand side, iterate and workspace of CG (168) or BiCGSTAB (216), the operator's
+/// right-hand side, iterate and result copy (72) and the workspace of CG (96) or BiCGSTAB
+/// (216), the operator's
 /// application buffers 312 (the continuation's force included), block Jacobi's inverses 72 and
 /// the result 24.
-const IMPLICIT_BYTES_PER_PARTICLE: usize = 456 + 48 + 272 + 216 + 312 + 72 + 24;
+const IMPLICIT_BYTES_PER_PARTICLE: usize = 456 + 48 + 272 + 288 + 312 + 72 + 24;
 
 /// The implicit step's per-particle buffers.
 #[derive(Default)]
@@ -432,7 +433,7 @@ impl Solver {
         };
         if !converged {
             self.failure = Some(format!(
-                "CG did not converge: relative residual {:e} after {} iterations (time.cg_max_iterations = {}, time.cg_tolerance = {:e}), retried {} times down to dt = {:e} s",
+                "the implicit solve did not converge: relative residual {:e} after {} iterations (time.cg_max_iterations = {}, time.cg_tolerance = {:e}), retried {} times down to dt = {:e} s",
                 info.rel_residual,
                 info.iterations,
                 settings.max_iterations,
@@ -510,11 +511,7 @@ impl Solver {
                         *s += *t;
                     }
                 }
-                let mut adjoint = vec![glam::DVec3::ZERO; wall_force.len()];
-                pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut adjoint);
-                for (f, a) in wall_force.iter_mut().zip(&adjoint) {
-                    *f += *a;
-                }
+                pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
             }
         });
         (l, wall_force)
