@@ -121,6 +121,19 @@ fn off_dense(a: &faer::Mat<f64>, rhs: &[DVec3], v: &[DVec3]) -> (f64, f64) {
     (err, norm)
 }
 
+/// The largest |a_ij − a_ji| of a dense operator and its largest diagonal entry, kg/s.
+fn asymmetry(a: &faer::Mat<f64>) -> (f64, f64) {
+    let m = a.nrows();
+    let scale = (0..m).map(|i| a[(i, i)]).fold(0.0, f64::max);
+    let mut asym = 0.0f64;
+    for i in 0..m {
+        for j in 0..i {
+            asym = asym.max((a[(i, j)] - a[(j, i)]).abs());
+        }
+    }
+    (asym, scale)
+}
+
 /// A applied to every unit vector: the dense 3N × 3N matrix, kg/s.
 fn dense(op: &ViscousOperator<'_, WendlandC2>, n: usize) -> faer::Mat<f64> {
     let mut a = faer::Mat::<f64>::zeros(3 * n, 3 * n);
@@ -157,13 +170,7 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
     let pairs = pairs_of(&solver);
     let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
     let a = dense(&op, n);
-    let scale = (0..3 * n).map(|i| a[(i, i)]).fold(0.0, f64::max);
-    let mut asym = 0.0f64;
-    for i in 0..3 * n {
-        for j in 0..i {
-            asym = asym.max((a[(i, j)] - a[(j, i)]).abs());
-        }
-    }
+    let (asym, scale) = asymmetry(&a);
     let m_min = p.m.iter().copied().fold(f64::INFINITY, f64::min);
     // Symmetric to round-off: the sums of a pair's two terms differ only in their order.
     assert!(asym < 1e-12 * scale, "asymmetry {asym:e} of {scale:e}");
@@ -199,12 +206,7 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
     let mu_half: Vec<f64> = p.lambda_min.iter().map(|l| 0.25 * 0.1 * l).collect();
     let op = ViscousOperator::new(&pairs, &c, &mu_half, 1.0 / dt);
     let a = dense(&op, n);
-    let mut asym = 0.0f64;
-    for i in 0..3 * n {
-        for j in 0..i {
-            asym = asym.max((a[(i, j)] - a[(j, i)]).abs());
-        }
-    }
+    let asym = asymmetry(&a).0;
     assert!(
         asym < 1e-12 * scale,
         "asymmetry with hourglass control {asym:e} of {scale:e}"
@@ -458,13 +460,7 @@ fn bicgstab_solves_the_implicit_step_with_the_stick_continuation_as_a_dense_lu_s
     let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
     assert!(op.continued);
     let a = dense(&op, n);
-    let scale = (0..3 * n).map(|i| a[(i, i)]).fold(0.0, f64::max);
-    let mut asym = 0.0f64;
-    for i in 0..3 * n {
-        for j in 0..i {
-            asym = asym.max((a[(i, j)] - a[(j, i)]).abs());
-        }
-    }
+    let (asym, scale) = asymmetry(&a);
     // The continuation's wall rows are not symmetric: far above round-off.
     assert!(asym > 1e-6 * scale, "asymmetry {asym:e} of {scale:e}");
     let mut d = vec![DMat3::ZERO; n];

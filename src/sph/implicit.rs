@@ -474,6 +474,15 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .collect()
     }
 
+    /// δ_g B_g of every ghost (Pa, zero for those not continued) for the stresses `s` (Pa).
+    fn continued_shares(&self, w: &WallPairs<'_>, c: &Continuation, s: &[DMat3]) -> Vec<DMat3> {
+        self.continued_deltas(w, c, s)
+            .iter()
+            .zip(&c.bg)
+            .map(|(d, b)| *d * *b)
+            .collect()
+    }
+
     /// The stick continuation's force on the fluid (N) for the stresses `s` (Pa), into `out`
     /// (zero without continued ghosts): V_k Σ_g V_g δ_g B_g ∇_k W_kg over each particle's ghost pairs.
     pub fn continuation_force(&self, s: &[DMat3], out: &mut [DVec3]) {
@@ -485,12 +494,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             out.fill(DVec3::ZERO);
             return;
         };
-        let db: Vec<DMat3> = self
-            .continued_deltas(w, c, s)
-            .iter()
-            .zip(&c.bg)
-            .map(|(d, b)| *d * *b)
-            .collect();
+        let db = self.continued_shares(w, c, s);
         out.par_iter_mut().enumerate().for_each(|(k, o)| {
             let mut f = DVec3::ZERO;
             w.pairs.each(k, |g, r, fr| {
@@ -514,12 +518,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         else {
             return;
         };
-        let db: Vec<DMat3> = self
-            .continued_deltas(w, c, s)
-            .iter()
-            .zip(&c.bg)
-            .map(|(d, b)| *d * *b)
-            .collect();
+        let db = self.continued_shares(w, c, s);
         out.par_chunks_mut(walls.max(1))
             .enumerate()
             .for_each(|(k, row)| {
