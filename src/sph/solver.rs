@@ -95,10 +95,9 @@ const FRICTION_PASSES: u32 = 20;
 /// The implicit step's per-particle buffers during a solve, bytes: the scratch below (the
 /// Mandel tangent 288, history stress 48, force and right-hand side 48, diagonal block 72), v⁰
 /// and v¹ 48, the solve's wall-motion terms and the stick continuation of σ_h 272, the
-/// right-hand side, iterate and result copy (72) and the workspace of CG (96) or BiCGSTAB
-/// (216), the operator's
-/// application buffers 312 (the continuation's force included), block Jacobi's inverses 72 and
-/// the result 24.
+/// right-hand side, iterate and result copy (72) and the workspace of CG (96) or BiCGSTAB (216),
+/// the operator's application buffers 312 (the continuation's force included), block Jacobi's
+/// inverses 72 and the result 24.
 const IMPLICIT_BYTES_PER_PARTICLE: usize = 456 + 48 + 272 + 288 + 312 + 72 + 24;
 
 /// The implicit step's per-particle buffers.
