@@ -815,8 +815,10 @@ fn implicit_couette_start_up_follows_the_series_solution_and_the_wall_shear() {
 /// limit (the sliding particles' loads are μ_f N by construction, so this checks that every
 /// particle slides and that the sticking ones stay under the limit; that the loads reach the
 /// fluid is the momentum-balance test's), and the fluid slips: the profile leaves the stick
-/// series by more than the stick case's 2%. Every step's active set settles.
+/// series by more than the stick case's 2%. Every step's active set settles. In the long tier
+/// since the stick continuation's BiCGSTAB (39 s of the fast tier's time).
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn implicit_coulomb_friction_limits_the_wall_shear() {
     let ratio = |mu: f64| -> (f64, f64) {
         let sets: Vec<String> = vec![

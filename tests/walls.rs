@@ -816,8 +816,9 @@ fn the_disk_cavity_builder_bounds_cavity_and_reservoir() {
 
 /// A force-controlled plunger on a lubricated Newtonian disk moves as the lubrication law says
 /// a constant force moves it: its travel over the run and its speed at the end,
-/// V = F h/(3μπR²), R² = R0²h0/h.
+/// V = F h/(3μπR²), R² = R0²h0/h. Long tier since 2026-12-23 (38 s: the fast tier's time).
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn a_force_controlled_plunger_moves_as_the_lubrication_law_says() {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
