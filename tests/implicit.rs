@@ -105,12 +105,17 @@ fn pairs_of(solver: &fibersph::sph::solver::Solver) -> Pairs<'_, WendlandC2> {
     )
 }
 
-/// The largest difference between `v` and the dense Cholesky solution of A x = `rhs`, and the
-/// largest entry of that solution, m/s.
-fn off_dense(a: &faer::Mat<f64>, rhs: &[DVec3], v: &[DVec3]) -> (f64, f64) {
+/// The largest difference between `v` and the dense solution of A x = `rhs` (Cholesky for a
+/// symmetric A, LU with partial pivoting otherwise), and the largest entry of that solution,
+/// m/s.
+fn off_dense(a: &faer::Mat<f64>, rhs: &[DVec3], v: &[DVec3], symmetric: bool) -> (f64, f64) {
     use faer::linalg::solvers::Solve;
     let b = faer::Mat::<f64>::from_fn(3 * rhs.len(), 1, |i, _| rhs[i / 3][i % 3]);
-    let x = a.llt(faer::Side::Lower).expect("dense Cholesky").solve(&b);
+    let x = if symmetric {
+        a.llt(faer::Side::Lower).expect("dense Cholesky").solve(&b)
+    } else {
+        a.partial_piv_lu().solve(&b)
+    };
     let (mut err, mut norm) = (0.0f64, 0.0f64);
     for (k, vk) in v.iter().enumerate() {
         for c in 0..3 {
@@ -437,7 +442,7 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
     let mut v = vec![DVec3::ZERO; n];
     let info = solve(&op, &pre, &rhs, &mut v, 1e-12, 1000).expect("CG converges");
     let a = dense(&op, n);
-    let (err, norm) = off_dense(&a, &rhs, &v);
+    let (err, norm) = off_dense(&a, &rhs, &v, true);
     eprintln!(
         "CG: {} iterations, residual {:.2e}; against the dense solve {:.2e} of {:.2e}",
         info.iterations, info.rel_residual, err, norm
@@ -451,7 +456,6 @@ fn block_jacobi_cg_solves_the_implicit_step_as_a_dense_cholesky_solve_does() {
 /// assembled operator.
 #[test]
 fn bicgstab_solves_the_implicit_step_with_the_stick_continuation_as_a_dense_lu_solve_does() {
-    use faer::linalg::solvers::Solve;
     let dt = 1e-3;
     let (solver, c) = walled(dt);
     let n = solver.state.particles.len();
@@ -469,15 +473,7 @@ fn bicgstab_solves_the_implicit_step_with_the_stick_continuation_as_a_dense_lu_s
     let rhs: Vec<DVec3> = (0..n).map(|i| rvec(91_000 + i as u64) * 1e-5).collect();
     let mut v = vec![DVec3::ZERO; n];
     let info = solve(&op, &pre, &rhs, &mut v, 1e-12, 1000).expect("BiCGSTAB converges");
-    let b = faer::Mat::<f64>::from_fn(3 * n, 1, |i, _| rhs[i / 3][i % 3]);
-    let x = a.partial_piv_lu().solve(&b);
-    let (mut err, mut norm) = (0.0f64, 0.0f64);
-    for (k, vk) in v.iter().enumerate() {
-        for c in 0..3 {
-            err = err.max((vk[c] - x[(3 * k + c, 0)]).abs());
-            norm = norm.max(x[(3 * k + c, 0)].abs());
-        }
-    }
+    let (err, norm) = off_dense(&a, &rhs, &v, false);
     eprintln!(
         "BiCGSTAB: {} iterations, residual {:.2e}, asymmetry {asym:.2e} of {scale:.2e}; against the dense solve {err:.2e} of {norm:.2e}",
         info.iterations, info.rel_residual
@@ -532,7 +528,7 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
         let info = solve(&op, &tl, &rhs, &mut v, 1e-12, 1000).expect("CG converges");
         let mut vj = vec![DVec3::ZERO; n];
         let jacobi = solve(&op, &BlockJacobi::new(&d), &rhs, &mut vj, 1e-12, 1000).unwrap();
-        let (e, norm) = off_dense(&a, &rhs, &v);
+        let (e, norm) = off_dense(&a, &rhs, &v, true);
         eprintln!(
             "CG iterations: two-level {}, block Jacobi {}; against the dense solve {e:.2e} of {norm:.2e}",
             info.iterations, jacobi.iterations

@@ -36,7 +36,9 @@
 //! adjoint's plus the continuation's.
 
 use crate::material::Sym3;
-use crate::sph::boundary::ghosts::{GhostSource, Ghosts, NO_WALL};
+use crate::sph::boundary::ghosts::{
+    continued_increment, GhostSource, Ghosts, StressGradientSums, NO_WALL,
+};
 use crate::sph::domain::Domain;
 use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
@@ -243,11 +245,10 @@ struct Continuation {
     mt: Vec<DMat3>,
     /// Each particle's index in `sources` (u32::MAX: none).
     slot: Vec<u32>,
-    /// Per ghost: β (times 1 − 2β₂ for a crease's second face; 0: not continued), the primary
-    /// mirror's offset x_g − x_s (m), the ghost's further reflection R_s and its kernel
-    /// correction R_s R B_s R R_sᵀ.
+    /// Per ghost: β (times 1 − 2β₂ for a crease's second face; 0: not continued), the ghost's
+    /// further reflection R_s and its kernel correction R_s R B_s R R_sᵀ (the offset is
+    /// [`Ghosts::stick_offset`]).
     coef: Vec<f64>,
-    dx: Vec<DVec3>,
     rs: Vec<DMat3>,
     bg: Vec<DMat3>,
 }
@@ -262,7 +263,6 @@ impl Continuation {
             mt: Vec::new(),
             slot: vec![u32::MAX; b.len()],
             coef: vec![0.0; ng],
-            dx: vec![DVec3::ZERO; ng],
             rs: vec![DMat3::IDENTITY; ng],
             bg: vec![DMat3::ZERO; ng],
         };
@@ -281,7 +281,6 @@ impl Continuation {
             } else {
                 beta
             };
-            c.dx[k] = n * (-2.0 * ghosts.dist[k]);
             c.rs[k] = rs;
             c.bg[k] = rs * rk * b[i] * rk * rs.transpose();
             if c.slot[i] == u32::MAX {
@@ -402,7 +401,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 // while the solve runs) and the sources' gradients.
                 held += c.sources.len() * (4 + 72 + 144)
                     + 4 * c.slot.len()
-                    + c.coef.len() * (8 + 24 + 72 + 72 + 2 * 72);
+                    + c.coef.len() * (8 + 72 + 72 + 2 * 72);
             }
         }
         (held, transient)
@@ -439,25 +438,18 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .map(|(&i, mt)| {
                 let i = i as usize;
                 let ti = dev(&s[i]);
-                let mut sums = [DVec3::ZERO; 6];
-                let mut add = |grad: DVec3, d: Sym3| {
-                    for (x, y) in [d.xx, d.yy, d.zz, d.yz, d.xz, d.xy]
-                        .iter()
-                        .zip(sums.iter_mut())
-                    {
-                        *y += grad * *x;
-                    }
-                };
-                self.pairs
-                    .each(i, |j, r, f| add(r * (f * self.vol[j]), dev(&s[j]) - ti));
+                let mut sums = StressGradientSums::default();
+                self.pairs.each(i, |j, r, f| {
+                    sums.add(r * (f * self.vol[j]), dev(&s[j]) - ti)
+                });
                 w.pairs.each(i, |k, r, f| {
                     if g.fluid[k] {
-                        let rm = g.reflect[k] * (DMat3::IDENTITY - outer(g.n[k], g.n[k]) * 2.0);
+                        let rm = g.image_reflection(k);
                         let tau = dev(&(rm * s[g.src[k] as usize] * rm.transpose()));
-                        add(r * (f * w.vol[k]), tau - ti);
+                        sums.add(r * (f * w.vol[k]), tau - ti);
                     }
                 });
-                sums.map(|x| *mt * x)
+                sums.finish(*mt)
             })
             .collect();
         (0..g.len())
@@ -467,8 +459,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     return DMat3::ZERO;
                 }
                 let gr = &grads[c.slot[g.src[k] as usize] as usize];
-                let d = gr.map(|v| v.dot(c.dx[k]) * c.coef[k]);
-                let d = Sym3::new(d[0], d[1], d[2], d[3], d[4], d[5]).to_mat3();
+                let d = (continued_increment(gr, g.stick_offset(k)) * c.coef[k]).to_mat3();
                 c.rs[k] * d * c.rs[k].transpose()
             })
             .collect()

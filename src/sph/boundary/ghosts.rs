@@ -84,6 +84,20 @@ pub struct Ghosts {
     pub fluid: Vec<bool>,
 }
 
+impl Ghosts {
+    /// Ghost `k`'s whole reflection: its wall's mirror, then its further images (a symmetry
+    /// image's stress is its source's reflected by it).
+    pub fn image_reflection(&self, k: usize) -> DMat3 {
+        self.reflect[k] * (DMat3::IDENTITY - outer(self.n[k], self.n[k]) * 2.0)
+    }
+
+    /// The primary mirror's offset x_g − x_src (m) of ghost `k`, over which a stick ghost's
+    /// stress is continued.
+    pub fn stick_offset(&self, k: usize) -> DVec3 {
+        self.n[k] * (-2.0 * self.dist[k])
+    }
+}
+
 /// The affine velocity map of a mirror in the plane with unit normal `n` of a wall moving at
 /// `vw` (m/s) with stick fraction `beta`: v ↦ β(2v_w − v) + (1 − β)(v − 2((v − v_w)·n)n), as
 /// (A, c).
@@ -431,11 +445,7 @@ impl Ghosts {
                 // Stick: the source's stress continued linearly to the primary ghost, where its
                 // gradient is known; −RτR (even shear, odd normal components) otherwise.
                 let stick = match grads[i] {
-                    Some(gr) => {
-                        let dx = normal[k] * (-2.0 * g.dist[k]);
-                        let c = gr.map(|v| v.dot(dx));
-                        p.tau[i] + Sym3::new(c[0], c[1], c[2], c[3], c[4], c[5])
-                    }
+                    Some(gr) => p.tau[i] + continued_increment(&gr, normal[k] * (-2.0 * g.dist[k])),
                     None => reflected * -1.0,
                 };
                 let tau = stick * beta + reflected * (1.0 - beta);
@@ -465,6 +475,38 @@ impl Ghosts {
                 };
             });
     }
+}
+
+/// The six components' gradient sums Σ_j V_j (τ_j − τ_i)_c ∇W_ij (xx, yy, zz, yz, xz, xy) of a
+/// stick source's stress, Pa/m before the kernel correction: the explicit step's ghost stress
+/// ([`Ghosts::update_stress`]) and the implicit step's stick continuation
+/// ([`crate::sph::implicit`]) both continue the stress with them.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StressGradientSums([DVec3; 6]);
+
+impl StressGradientSums {
+    /// Adds one neighbour's V_j ∇W_ij (`grad`, 1/m) and stress difference `d` (Pa).
+    #[inline(always)]
+    pub fn add(&mut self, grad: DVec3, d: Sym3) {
+        for (c, s) in [d.xx, d.yy, d.zz, d.yz, d.xz, d.xy]
+            .iter()
+            .zip(self.0.iter_mut())
+        {
+            *s += grad * *c;
+        }
+    }
+
+    /// The corrected gradients M⁻ᵀ Σ … (Pa/m) under the neighbourhood's `mt` = M⁻ᵀ.
+    pub fn finish(self, mt: DMat3) -> [DVec3; 6] {
+        self.0.map(|s| mt * s)
+    }
+}
+
+/// The stress increment ∇τ · `dx` (Pa) of the gradients `grad` (Pa/m, as
+/// [`StressGradientSums::finish`]) over the offset `dx` (m).
+pub fn continued_increment(grad: &[DVec3; 6], dx: DVec3) -> Sym3 {
+    let c = grad.map(|v| v.dot(dx));
+    Sym3::new(c[0], c[1], c[2], c[3], c[4], c[5])
 }
 
 /// The stick sources' stress gradients (kept between steps, reused).
@@ -506,30 +548,21 @@ impl StickScratch {
                 return;
             }
             let ti = p.tau[i];
-            let mut sums = [DVec3::ZERO; 6];
-            let mut add = |grad: DVec3, d: Sym3| {
-                for (c, s) in [d.xx, d.yy, d.zz, d.yz, d.xz, d.xy]
-                    .iter()
-                    .zip(sums.iter_mut())
-                {
-                    *s += grad * *c;
-                }
-            };
+            let mut sums = StressGradientSums::default();
             for_each_pair::<K, _>(&fluid, lists.of(i), p.x[i], domain, h, |j, r, _, f| {
-                add(r * (f * vol[j]), p.tau[j] - ti);
+                sums.add(r * (f * vol[j]), p.tau[j] - ti);
             });
             if images {
                 for_each_pair::<K, _>(&gsrc, ghost_lists.of(i), p.x[i], domain, h, |k, r, _, f| {
                     if ghosts.fluid[k] {
                         let j = ghosts.src[k] as usize;
-                        let rk = DMat3::IDENTITY - outer(ghosts.n[k], ghosts.n[k]) * 2.0;
-                        let rm = ghosts.reflect[k] * rk;
+                        let rm = ghosts.image_reflection(k);
                         let tau = Sym3::sym(&(rm * p.tau[j].to_mat3() * rm.transpose()));
-                        add(r * (f * gsrc.vol(k)), tau - ti);
+                        sums.add(r * (f * gsrc.vol(k)), tau - ti);
                     }
                 });
             }
-            *out = Some(sums.map(|s| mt[i] * s));
+            *out = Some(sums.finish(mt[i]));
         });
     }
 }
