@@ -22,3 +22,9 @@ bin=target/release/fibersph
 .venv/bin/python scripts/check_snapshots.py "$run"
 last=$(ls "$run"/snapshots/*.h5 | tail -1)
 .venv/bin/python scripts/orientation_map.py "$last" "$run/orientation.png"
+# The structural-analysis exports: a grid read by VTK's reader, points read by numpy.
+.venv/bin/pip install -q vtk
+"$bin" export grid "$run" --spacing 2e-4 --out "$run/export/grid.vti"
+.venv/bin/python scripts/check_export.py nodes "$run/export/grid.vti" "$run/export/nodes.csv"
+"$bin" export points "$run" --at "$run/export/nodes.csv" --out "$run/export/points.csv"
+.venv/bin/python scripts/check_export.py check "$run/export/grid.vti" "$run/export/points.csv"

@@ -23,6 +23,8 @@ SHAPES = {  # dataset: shape as a function of (N, N_p)
     "particles/density": lambda n, p: (n,),
     "particles/stress": lambda n, p: (n, 6),
     "particles/a2": lambda n, p: (n, 6),
+    "particles/a2_eigenvalues": lambda n, p: (n, 3),
+    "particles/a2_principal": lambda n, p: (n, 3, 3),
     "particles/fiber_direction": lambda n, p: (n, p, 3),
     "particles/fiber_weight": lambda n, p: (n, p),
     "particles/id": lambda n, p: (n,),
@@ -92,6 +94,23 @@ def main():
                 # Directions are stretched by the affine update, a2 normalised: trace 1.
                 if np.abs(f["particles/a2"][()][:, :3].sum(axis=1) - 1).max() > 1e-12:
                     fail(f"{path}: trace a2 != 1")
+            # The principal axes against numpy's (LAPACK) symmetric eigensolver: the same
+            # eigenvalues, largest first, and eigenvectors that rebuild a2 (both to round-off
+            # of a 3x3 eigenproblem with entries at most 1).
+            v = f["particles/a2"][()]
+            full = np.empty((n, 3, 3))
+            for (i, j), k in {(0, 0): 0, (1, 1): 1, (2, 2): 2, (1, 2): 3, (0, 2): 4, (0, 1): 5}.items():
+                full[:, i, j] = v[:, k]
+                full[:, j, i] = v[:, k]
+            lam = f["particles/a2_eigenvalues"][()]
+            vec = f["particles/a2_principal"][()]
+            if np.abs(lam - np.linalg.eigvalsh(full)[:, ::-1]).max() > 1e-12:
+                fail(f"{path}: a2_eigenvalues differ from numpy's eigvalsh")
+            rebuilt = np.einsum("nk,nki,nkj->nij", lam, vec, vec)
+            if np.abs(rebuilt - full).max() > 1e-12:
+                fail(f"{path}: a2_principal and a2_eigenvalues do not rebuild a2")
+            if np.abs(np.einsum("nki,nli->nkl", vec, vec) - np.eye(3)).max() > 1e-12:
+                fail(f"{path}: a2_principal is not orthonormal")
             dumped = h5dump_values(path, "/particles/density")
             if not np.array_equal(dumped, rho):
                 fail(f"{path}: h5dump and h5py disagree on /particles/density")
@@ -100,7 +119,7 @@ def main():
                 m = meshio.read(vtu)
                 if not np.array_equal(m.points, f["particles/position"][()]):
                     fail(f"{vtu}: points differ from the snapshot")
-                for name in ("velocity", "stress", "a2", "density", "pressure"):
+                for name in ("velocity", "stress", "a2", "a2_eigenvalues", "density", "pressure"):
                     got = np.asarray(m.point_data[name]).reshape(f[f"particles/{name}"].shape)
                     if not np.array_equal(got, f[f"particles/{name}"][()]):
                         fail(f"{vtu}: {name} differs from the snapshot")
@@ -119,7 +138,7 @@ def main():
             with h5py.File(path, "r") as f:
                 if t != float(f.attrs["time"]):
                     fail(f"fibersph.xdmf step {k}: time {t} != {f.attrs['time']}")
-                for name in ("velocity", "pressure", "density", "stress", "a2"):
+                for name in ("velocity", "pressure", "density", "stress", "a2", "a2_eigenvalues"):
                     if not np.array_equal(pd[name], f[f"particles/{name}"][()]):
                         fail(f"fibersph.xdmf step {k}: {name} differs from {path}")
     if last_time != summary["simulated_time"]:

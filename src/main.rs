@@ -150,6 +150,39 @@ enum ExportFormat {
         #[arg(long, value_name = "DIR2")]
         out: Option<PathBuf>,
     },
+    /// The fields of one snapshot at your points (e.g. a structural mesh's nodes or
+    /// integration points), by linearly corrected SPH interpolation: a2 (its components,
+    /// eigenvalues and principal direction), velocity, speed and pressure, as CSV. Points
+    /// outside the part get inside = 0 and nan fields.
+    Points {
+        /// The run folder (holding snapshots/).
+        dir: PathBuf,
+        /// CSV of points x, y, z in m, one a row (a header row is skipped).
+        #[arg(long, value_name = "FILE.csv")]
+        at: PathBuf,
+        /// Snapshot number [default: the last].
+        #[arg(long, value_name = "N")]
+        snapshot: Option<u64>,
+        /// Output file [default: DIR/export/points.csv].
+        #[arg(long, value_name = "FILE.csv")]
+        out: Option<PathBuf>,
+    },
+    /// The fields of one snapshot on a regular grid over the part (VTK image data, .vti, for
+    /// ParaView), by linearly corrected SPH interpolation; points outside the part have
+    /// inside = 0 and NaN fields.
+    Grid {
+        /// The run folder (holding snapshots/).
+        dir: PathBuf,
+        /// Grid spacing, m.
+        #[arg(long, value_name = "H")]
+        spacing: f64,
+        /// Snapshot number [default: the last].
+        #[arg(long, value_name = "N")]
+        snapshot: Option<u64>,
+        /// Output file [default: DIR/export/grid.vti].
+        #[arg(long, value_name = "FILE.vti")]
+        out: Option<PathBuf>,
+    },
 }
 
 #[derive(clap::ValueEnum, Clone, Copy)]
@@ -348,6 +381,44 @@ fn run(cli: Cli) -> Result<()> {
             let out = out.unwrap_or_else(|| dir.join("vtk"));
             let files = output::vtk::export(&dir, &out)?;
             println!("wrote {} files to {}", files.len(), out.display());
+            Ok(())
+        }
+        Command::Export {
+            format:
+                ExportFormat::Points {
+                    dir,
+                    at,
+                    snapshot,
+                    out,
+                },
+        } => {
+            let out = out.unwrap_or_else(|| dir.join("export").join("points.csv"));
+            let (n, inside) = output::export::points(&dir, snapshot, &at, &out)?;
+            println!(
+                "wrote {} ({n} points, {inside} inside the part, {} outside)",
+                out.display(),
+                n - inside
+            );
+            Ok(())
+        }
+        Command::Export {
+            format:
+                ExportFormat::Grid {
+                    dir,
+                    spacing,
+                    snapshot,
+                    out,
+                },
+        } => {
+            let out = out.unwrap_or_else(|| dir.join("export").join("grid.vti"));
+            let (n, inside) = output::export::grid(&dir, snapshot, spacing, &out)?;
+            println!(
+                "wrote {} ({} x {} x {} points, {inside} inside the part)",
+                out.display(),
+                n[0],
+                n[1],
+                n[2]
+            );
             Ok(())
         }
         Command::Bench {

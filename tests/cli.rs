@@ -2,7 +2,8 @@
 
 use std::process::Command;
 
-use crate::common::{fibersph, stderr, summary, whole_run_mass_scaling};
+use crate::common::{fibersph, stderr, stdout, summary, whole_run_mass_scaling};
+use glam::DVec3;
 
 #[test]
 fn scenes_lists_every_builtin_with_a_description() {
@@ -290,6 +291,122 @@ fn snapshots_have_the_documented_layout_and_export_to_vtu() {
     }
     let pvd = std::fs::read_to_string(run.join("vtk").join("fibersph.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet ").count(), list.len());
+    for field in ["a2_eigenvalues", "a2_principal_1"] {
+        assert!(
+            text.contains(&format!("Name=\"{field}\"")),
+            "{field} missing"
+        );
+    }
+
+    // The orientation for structural analysis. At t = 0 every particle carries the scene's
+    // population, so a2 is the same everywhere: the interpolation (weights summing to one)
+    // must return it at every point inside, and flag the points beyond the charge and in the
+    // plunger's solid as outside.
+    let a0 = first.particles.fibers(0).a2();
+    let (lam0, e0) = a0.principal();
+    let pts = dir.path().join("points.csv");
+    let (lo, hi) = first
+        .particles
+        .x
+        .iter()
+        .fold((DVec3::splat(1.0), DVec3::splat(-1.0)), |(a, b), p| {
+            (a.min(*p), b.max(*p))
+        });
+    let mid = 0.5 * (lo + hi);
+    let inside = [mid, lo + 0.25 * (hi - lo), DVec3::new(hi.x, mid.y, mid.z)];
+    let outside = [
+        DVec3::new(hi.x + 0.01, mid.y, mid.z),
+        DVec3::new(mid.x, mid.y, hi.z + 0.01),
+    ];
+    let mut csv = String::from("x, y, z\n");
+    for p in inside.iter().chain(&outside) {
+        csv.push_str(&format!("{:e}, {:e}, {:e}\n", p.x, p.y, p.z));
+    }
+    std::fs::write(&pts, csv).unwrap();
+    let out = dir.path().join("at.csv");
+    let o = fibersph(&[
+        "export",
+        "points",
+        run.to_str().unwrap(),
+        "--at",
+        pts.to_str().unwrap(),
+        "--snapshot",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("5 points, 3 inside"), "{}", stdout(&o));
+    let mut rd = csv::Reader::from_path(&out).unwrap();
+    let head: Vec<String> = rd.headers().unwrap().iter().map(String::from).collect();
+    assert_eq!(head, fibersph::output::export::POINT_COLUMNS);
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    for (k, rec) in rd.records().enumerate() {
+        let rec = rec.unwrap();
+        let v = |name: &str| rec[col(name)].parse::<f64>().unwrap();
+        if k < inside.len() {
+            assert_eq!(&rec[col("inside")], "1", "row {k}");
+            // Round-off of a weighted sum of ~60 equal values (the CSV keeps 10 digits).
+            for (name, want) in [
+                ("a11", a0.xx),
+                ("a22", a0.yy),
+                ("a33", a0.zz),
+                ("a12", a0.xy),
+                ("a2_e1", lam0[0]),
+                ("a2_e2", lam0[1]),
+                ("p1_x", e0[0].x),
+                ("p1_y", e0[0].y),
+            ] {
+                assert!(
+                    (v(name) - want).abs() < 1e-8,
+                    "row {k} {name} {} != {want}",
+                    v(name)
+                );
+            }
+            assert!(v("speed").abs() < 1e-12, "row {k}: at rest");
+        } else {
+            assert_eq!(&rec[col("inside")], "0", "row {k}");
+            assert!(v("a11").is_nan() && v("pressure").is_nan(), "row {k}");
+        }
+    }
+    // The grid: the particles' box grown by h, spacing dx/2; the points inside cover the
+    // charge's volume (within the half-fill surface's offset, a layer of about dx/2 on each
+    // face: 25% on a 2 mm charge at dx = 0.33 mm is not resolved, so the bound is loose).
+    let vti = dir.path().join("grid.vti");
+    let dx = 0.5 * (first.particles.m[0] / first.particles.rho[0]).cbrt();
+    let o = fibersph(&[
+        "export",
+        "grid",
+        run.to_str().unwrap(),
+        "--spacing",
+        &format!("{dx:e}"),
+        "--snapshot",
+        "0",
+        "--out",
+        vti.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&vti).unwrap();
+    assert!(text.contains("<ImageData") && text.contains("Name=\"a2_eigenvalues\""));
+    let msg = stdout(&o);
+    let inside_points: f64 = msg
+        .split(", ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{msg}"));
+    let volume: f64 = first
+        .particles
+        .m
+        .iter()
+        .zip(&first.particles.rho)
+        .map(|(m, r)| m / r)
+        .sum();
+    let ratio = inside_points * dx.powi(3) / volume;
+    assert!(
+        (0.75..1.5).contains(&ratio),
+        "grid volume / charge volume {ratio}"
+    );
 }
 
 #[test]

@@ -9,6 +9,7 @@ mod common;
 
 mod cli;
 mod element;
+mod export;
 mod implicit;
 mod material;
 mod scenes;

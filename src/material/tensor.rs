@@ -184,6 +184,32 @@ impl Sym3 {
         )
     }
 
+    /// Eigenvalues sorted from the largest down, with their unit eigenvectors; each vector's
+    /// largest-magnitude component is made positive (ties to the first), so the same tensor
+    /// always gives the same signs. For an orientation tensor a2 the first pair is the
+    /// principal fiber direction and its share.
+    pub fn principal(self) -> ([f64; 3], [DVec3; 3]) {
+        let (val, vec) = self.eigen();
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&a, &b| val[b].total_cmp(&val[a]));
+        let fix = |v: DVec3| {
+            let a = v.abs();
+            let k = if a.x >= a.y && a.x >= a.z {
+                0
+            } else if a.y >= a.z {
+                1
+            } else {
+                2
+            };
+            if v[k] < 0.0 {
+                -v
+            } else {
+                v
+            }
+        };
+        (order.map(|k| val[k]), order.map(|k| fix(vec[k])))
+    }
+
     pub fn is_finite(self) -> bool {
         self.to_array().iter().all(|v| v.is_finite())
     }

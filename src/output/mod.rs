@@ -3,6 +3,8 @@
 //! file under the final name.
 
 pub mod element_csv;
+pub mod export;
+pub mod interp;
 pub mod plot;
 pub mod report;
 pub mod snapshot;

@@ -11,6 +11,8 @@
 //! | `/particles/density` | N f64 | kg/m³ |
 //! | `/particles/stress` | N×6 f64 | deviatoric stress τ, Pa, order xx, yy, zz, yz, xz, xy |
 //! | `/particles/a2` | N×6 f64 | orientation tensor Σ w p⊗p, same order (zero without fibers) |
+//! | `/particles/a2_eigenvalues` | N×3 f64 | a2's eigenvalues, largest first |
+//! | `/particles/a2_principal` | N×3×3 f64 | `[i, k, :]`: the unit eigenvector of eigenvalue k |
 //! | `/particles/fiber_direction` | N×N_p×3 f64 | unit-free (only with fibers) |
 //! | `/particles/fiber_weight` | N×N_p f64 | (only with fibers) |
 //! | `/particles/id` | N u64 | stable particle ids |
@@ -87,13 +89,29 @@ pub fn orientation(p: &Particles) -> Vec<Sym3> {
         .collect()
 }
 
+/// Every particle's a2 eigenvalues (N×3, largest first) and unit eigenvectors (N×3×3, row k
+/// the eigenvector of eigenvalue k, signs as [`Sym3::principal`]), flat row-major.
+pub fn principal_axes(a2: &[Sym3]) -> (Vec<f64>, Vec<f64>) {
+    let mut eig = Vec::with_capacity(3 * a2.len());
+    let mut vec = Vec::with_capacity(9 * a2.len());
+    for a in a2 {
+        let (l, e) = a.principal();
+        eig.extend(l);
+        for v in e {
+            vec.extend(v.to_array());
+        }
+    }
+    (eig, vec)
+}
+
 impl Snapshot {
     /// A snapshot file's bytes per particle with `np` fibers and `nw` walls: the datasets of
     /// [`Self::to_bytes`] (position, velocity, acceleration 3 × 24; pressure, density, mass,
-    /// reference density, λ_max 5 × 8; stress and a2 2 × 48; the velocity gradient 72; id and
-    /// vertex 2 × 8; the fibers' directions and weights 32 np; the stick fractions 8 nw).
+    /// reference density, λ_max 5 × 8; stress and a2 2 × 48; a2's eigenvalues 24 and
+    /// eigenvectors 72; the velocity gradient 72; id and vertex 2 × 8; the fibers' directions
+    /// and weights 32 np; the stick fractions 8 nw).
     pub fn bytes_per_particle(np: usize, nw: usize) -> usize {
-        3 * 24 + 5 * 8 + 2 * 48 + 72 + 2 * 8 + 32 * np + 8 * nw
+        3 * 24 + 5 * 8 + 2 * 48 + 24 + 72 + 72 + 2 * 8 + 32 * np + 8 * nw
     }
 
     /// The HDF5 bytes of this snapshot.
@@ -142,6 +160,23 @@ impl Snapshot {
             .set_attr(
                 "units",
                 AttrValue::String("1; xx, yy, zz, yz, xz, xy".into()),
+            );
+        let (eig, principal) = principal_axes(&a2);
+        g.create_dataset("a2_eigenvalues")
+            .with_f64_data(&eig)
+            .with_shape(&[n, 3])
+            .set_attr(
+                "units",
+                AttrValue::String("1; a2's eigenvalues, largest first".into()),
+            );
+        g.create_dataset("a2_principal")
+            .with_f64_data(&principal)
+            .with_shape(&[n, 3, 3])
+            .set_attr(
+                "units",
+                AttrValue::String(
+                    "1; [i, k, :] is the unit eigenvector of a2_eigenvalues[i, k]".into(),
+                ),
             );
         if np > 0 {
             g.create_dataset("fiber_direction")
@@ -475,6 +510,12 @@ pub fn write_xdmf(dir: &Path, list: &[(u64, f64, usize, usize)]) -> Result<()> {
         attr("density", "Scalar", format!("{n}"), "/particles/density");
         attr("stress", "Tensor6", format!("{n} 6"), "/particles/stress");
         attr("a2", "Tensor6", format!("{n} 6"), "/particles/a2");
+        attr(
+            "a2_eigenvalues",
+            "Vector",
+            format!("{n} 3"),
+            "/particles/a2_eigenvalues",
+        );
         if np > 0 {
             attr(
                 "fiber_weight",

@@ -2,7 +2,9 @@
 //! snapshot, every field as point data on vertex cells, plus a ParaView `.pvd` series file.
 
 use crate::error::{Error, Result};
-use crate::output::snapshot::{flat3, flat6, list_snapshots, orientation, Snapshot};
+use crate::output::snapshot::{
+    flat3, flat6, list_snapshots, orientation, principal_axes, Snapshot,
+};
 use crate::output::write_atomic;
 use std::path::{Path, PathBuf};
 use vtkio::model::{
@@ -15,12 +17,23 @@ pub fn snapshot_vtk(s: &Snapshot) -> Vtk {
     let p = &s.particles;
     let n = p.len();
     let a2 = orientation(p);
+    let (eig, principal) = principal_axes(&a2);
+    let axis = |k: usize| -> Vec<f64> {
+        principal
+            .chunks_exact(9)
+            .flat_map(|e| e[3 * k..3 * k + 3].to_vec())
+            .collect()
+    };
     let mut point = vec![
         Attribute::vectors("velocity").with_data(flat3(&p.v)),
         Attribute::scalars("pressure", 1).with_data(p.p.clone()),
         Attribute::scalars("density", 1).with_data(p.rho.clone()),
         Attribute::scalars("stress", 6).with_data(flat6(&p.tau)),
         Attribute::scalars("a2", 6).with_data(flat6(&a2)),
+        Attribute::scalars("a2_eigenvalues", 3).with_data(eig),
+        Attribute::vectors("a2_principal_1").with_data(axis(0)),
+        Attribute::vectors("a2_principal_2").with_data(axis(1)),
+        Attribute::vectors("a2_principal_3").with_data(axis(2)),
         Attribute::scalars("id", 1).with_data(p.id.clone()),
     ];
     if p.np > 0 {
@@ -30,7 +43,7 @@ pub fn snapshot_vtk(s: &Snapshot) -> Vtk {
         );
     }
     Vtk {
-        version: Version::new((1, 0)),
+        version: Version::new_xml(1, 0),
         title: format!("fibersph t = {:e} s step {}", s.time, s.step),
         byte_order: ByteOrder::LittleEndian,
         file_path: None,

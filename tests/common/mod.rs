@@ -80,6 +80,10 @@ pub fn stderr(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+pub fn stdout(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 /// Runs a scene (built-in name or path) with overrides, quietly, writing nothing; panics with
 /// the scene's name on an error.
 pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome {

@@ -1,0 +1,269 @@
+//! Fields of a snapshot at arbitrary points: SPH kernel interpolation with the first-order
+//! correction, for `fibersph export points`, `fibersph export grid` and the report's field
+//! pictures.
+//!
+//! At a point x with neighbours j (volume V_j = m_j/ρ_j, r_j = x_j − x, W_j = W(|r_j|, h)) the
+//! value is the constant term of the kernel-weighted linear least-squares fit
+//! f(x_j) ≈ a + b·r_j (moving least squares with the kernel as weight: Belytschko, Krongauz,
+//! Dolbow & Gerlach 1998, "On the completeness of meshfree particle methods", Eq. 2.9 ff.; the
+//! linear correction of Bonet & Lok 1999). Its weights reproduce every linear field exactly,
+//! also at a free surface or a wall where the neighbourhood is one-sided:
+//!
+//! w_j = V_j W_j (1/m₀ − r̄ᵀ C⁺ (r_j − r̄)), m₀ = Σ V_j W_j, r̄ = Σ V_j W_j r_j / m₀,
+//! C = Σ V_j W_j (r_j − r̄)(r_j − r̄)ᵀ,
+//!
+//! where C⁺ inverts C on the directions the neighbours span (eigenvalues above 1e-6 of the
+//! largest): a sheet one particle thick is fitted linearly in its plane and constantly across.
+//!
+//! A point belongs to the part where the kernel sum of volumes m₀ (the Shepard sum) is at least
+//! [`INSIDE_FILL`]: m₀ ≈ 1 in the bulk and falls through 1/2 where the particles' volumes end
+//! (exactly 1/2 on a flat surface of a continuous half-space). A point outside is reported as
+//! outside, never extrapolated.
+
+use crate::config::Domain;
+use crate::error::{Error, Result};
+use crate::material::Sym3;
+use crate::output::snapshot::{orientation, Snapshot};
+use crate::scene::{SceneSetup, SceneSource};
+use crate::sph::kernel::{with_kernel, Kernel, KernelName};
+use crate::sph::neighbors::CellGrid;
+use crate::walls::Wall;
+use glam::DVec3;
+use std::path::Path;
+
+/// The Shepard sum m₀ at or above which a point is inside the part (dimensionless).
+pub const INSIDE_FILL: f64 = 0.5;
+
+/// Relative eigenvalue of the neighbours' covariance below which a direction is treated as
+/// not spanned (the fit is constant along it).
+const SPAN_TOL: f64 = 1e-6;
+
+/// A particle cloud ready for interpolation.
+pub struct Interpolator {
+    x: Vec<DVec3>,
+    vol: Vec<f64>,
+    h: f64,
+    w: fn(f64, f64) -> f64,
+    support: f64,
+    domain: Domain,
+    grid: CellGrid,
+}
+
+impl Interpolator {
+    /// Particles at `x` (m) with volumes `vol` (m³), smoothing length `h` (m).
+    pub fn new(
+        x: Vec<DVec3>,
+        vol: Vec<f64>,
+        h: f64,
+        kernel: KernelName,
+        domain: Domain,
+    ) -> Interpolator {
+        let support = kernel.support(h);
+        let w: fn(f64, f64) -> f64 = with_kernel!(kernel, K => <K as Kernel>::w);
+        let grid = CellGrid::build(&x, &domain, support);
+        Interpolator {
+            x,
+            vol,
+            h,
+            w,
+            support,
+            domain,
+            grid,
+        }
+    }
+
+    /// The particles' positions, m.
+    pub fn positions(&self) -> &[DVec3] {
+        &self.x
+    }
+
+    /// The smoothing length, m.
+    pub fn h(&self) -> f64 {
+        self.h
+    }
+
+    /// The particles' bounding box, m.
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        self.x.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(a, b), p| (a.min(*p), b.max(*p)),
+        )
+    }
+
+    /// The Shepard sum m₀ = Σ V_j W(|x_j − x|, h) at `at` (dimensionless).
+    pub fn fill(&self, at: DVec3) -> f64 {
+        let mut m0 = 0.0;
+        self.for_each(at, |_, _, vw| m0 += vw);
+        m0
+    }
+
+    fn for_each(&self, at: DVec3, mut f: impl FnMut(u32, DVec3, f64)) {
+        let s2 = self.support * self.support;
+        self.grid.for_each_near(at, |j| {
+            let r = self.domain.separation(self.x[j as usize], at);
+            let d2 = r.length_squared();
+            if d2 < s2 {
+                f(j, r, self.vol[j as usize] * (self.w)(d2.sqrt(), self.h));
+            }
+        });
+    }
+
+    /// The linearly corrected weights at `at` into `out` (particle, weight; they sum to 1 and
+    /// reproduce linear fields), and the Shepard sum. `out` is left empty when the point is
+    /// outside the part (m₀ < [`INSIDE_FILL`]).
+    pub fn weights(&self, at: DVec3, out: &mut Vec<(u32, f64)>) -> f64 {
+        out.clear();
+        let (mut m0, mut m1) = (0.0, DVec3::ZERO);
+        self.for_each(at, |j, r, vw| {
+            out.push((j, vw));
+            m0 += vw;
+            m1 += vw * r;
+        });
+        if m0 < INSIDE_FILL {
+            out.clear();
+            return m0;
+        }
+        let rbar = m1 / m0;
+        let mut c = Sym3::ZERO;
+        for &(j, vw) in out.iter() {
+            let d = self.domain.separation(self.x[j as usize], at) - rbar;
+            c = c + Sym3::new(
+                d.x * d.x,
+                d.y * d.y,
+                d.z * d.z,
+                d.y * d.z,
+                d.x * d.z,
+                d.x * d.y,
+            ) * vw;
+        }
+        // C⁺ r̄ on the spanned directions.
+        let (val, vec) = c.eigen();
+        let top = val.iter().fold(0.0_f64, |a, b| a.max(*b));
+        let mut g = DVec3::ZERO;
+        for k in 0..3 {
+            if val[k] > SPAN_TOL * top && val[k] > 0.0 {
+                g += vec[k] * (vec[k].dot(rbar) / val[k]);
+            }
+        }
+        for e in out.iter_mut() {
+            let d = self.domain.separation(self.x[e.0 as usize], at) - rbar;
+            e.1 *= 1.0 / m0 - g.dot(d);
+        }
+        m0
+    }
+}
+
+/// A snapshot's particles and walls, with the fields a user interpolates.
+pub struct SnapshotFields {
+    pub interp: Interpolator,
+    /// Simulated time of the snapshot, s.
+    pub time: f64,
+    /// Particle spacing of the scene, m.
+    pub dx: f64,
+    /// The walls at the snapshot's pose.
+    pub walls: Vec<Wall>,
+    pub velocity: Vec<DVec3>,
+    pub pressure: Vec<f64>,
+    pub a2: Vec<Sym3>,
+    pub has_fibers: bool,
+}
+
+/// Interpolated values at one point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Shepard sum (dimensionless); the point is inside where it is at least [`INSIDE_FILL`].
+    pub fill: f64,
+    pub inside: bool,
+    /// m/s (NaN outside).
+    pub velocity: DVec3,
+    /// Pa (NaN outside).
+    pub pressure: f64,
+    /// Orientation tensor (NaN outside; zero without fibers).
+    pub a2: Sym3,
+}
+
+impl SnapshotFields {
+    /// Reads the snapshot's scene (its resolved TOML) for h, the kernel, the domain and the
+    /// walls.
+    pub fn new(snap: &Snapshot, path: &Path) -> Result<SnapshotFields> {
+        let bad = |m: String| Error::Snapshot {
+            path: path.to_path_buf(),
+            message: m,
+        };
+        let scene = crate::scene::from_str(
+            &snap.scene,
+            &format!("{} (its scene)", path.display()),
+            SceneSource::File(path.to_path_buf()),
+            &[],
+        )?;
+        let SceneSetup::Sph(setup) = scene.setup else {
+            return Err(bad("its scene is not a particle scene".into()));
+        };
+        let p = &snap.particles;
+        let vol: Vec<f64> = (0..p.len()).map(|i| p.m[i] / p.rho[i]).collect();
+        if vol.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(bad(
+                "a particle's volume m/ρ is not a positive number (restart/mass or density)".into(),
+            ));
+        }
+        let mut walls = setup.walls.clone();
+        for (k, w) in walls.iter_mut().enumerate() {
+            if let Some(s) = snap.wall_force_state.get(k) {
+                w.force_state = *s;
+            }
+        }
+        Ok(SnapshotFields {
+            interp: Interpolator::new(
+                p.x.clone(),
+                vol,
+                setup.solver.h,
+                setup.solver.kernel,
+                setup.domain,
+            ),
+            time: snap.time,
+            dx: setup.dx,
+            walls,
+            velocity: p.v.clone(),
+            pressure: p.p.clone(),
+            a2: orientation(p),
+            has_fibers: p.np > 0,
+        })
+    }
+
+    /// The fields at `at`, with `buf` as scratch.
+    pub fn sample(&self, at: DVec3, buf: &mut Vec<(u32, f64)>) -> Sample {
+        let fill = self.interp.weights(at, buf);
+        if buf.is_empty() {
+            let nan = f64::NAN;
+            return Sample {
+                fill,
+                inside: false,
+                velocity: DVec3::splat(nan),
+                pressure: nan,
+                a2: Sym3::new(nan, nan, nan, nan, nan, nan),
+            };
+        }
+        let (mut v, mut p, mut a) = (DVec3::ZERO, 0.0, Sym3::ZERO);
+        for &(j, w) in buf.iter() {
+            let j = j as usize;
+            v += self.velocity[j] * w;
+            p += self.pressure[j] * w;
+            a = a + self.a2[j] * w;
+        }
+        Sample {
+            fill,
+            inside: true,
+            velocity: v,
+            pressure: p,
+            a2: a,
+        }
+    }
+
+    /// Whether `at` is inside the solid of any wall (not a symmetry plane) at the snapshot's
+    /// time.
+    pub fn in_wall(&self, at: DVec3) -> bool {
+        self.walls
+            .iter()
+            .any(|w| !w.symmetry && w.probe(at, self.time).distance < 0.0)
+    }
+}
