@@ -45,7 +45,7 @@ for c in "${cases[@]}"; do
   args=()
   for s in $sets; do args+=(--set "$s"); done
   out="$work/$name"
-  if ! "$bin" run "$scene" ${args[@]+"${args[@]}"} --quiet --out "$out" >"$work/$name.log" 2>&1; then
+  if ! "$bin" run "$scene" ${args[@]+"${args[@]}"} --quiet --no-report --out "$out" >"$work/$name.log" 2>&1; then
     echo "$name: the run failed"; cat "$work/$name.log"; status=1; continue
   fi
   last=$(ls "$out"/snapshots/*.h5 2>/dev/null | tail -1 || true)

@@ -63,12 +63,29 @@ enum Command {
         /// Continue a run from one of its snapshots (DIR/snapshots/NNNNNN.h5).
         #[arg(long, value_name = "FILE.h5")]
         restart: Option<PathBuf>,
+        /// Draw the run's pictures into DIR/report/ at the end (as `fibersph report DIR`); on
+        /// by default for fills (reference.kind = "disk-fill").
+        #[arg(long, conflicts_with = "no_report")]
+        report: bool,
+        /// Do not draw the pictures at the end of a fill.
+        #[arg(long)]
+        no_report: bool,
     },
-    /// Draw a run's pictures into DIR/report/ (PNG): history curves, and for disk fills bottom
-    /// views coloured by speed and by |p2| at 17% and 63% fill and at the end.
+    /// Draw a run's pictures into DIR/report/ (PNG): history curves; bottom and side views of
+    /// the last snapshot's speed, pressure, |p2| (with orientation glyphs) and a11; the fill
+    /// time; for disk fills the bottom views at 17% and 63% fill. With --compare, several runs'
+    /// bottom views side by side on one colour scale.
     Report {
-        /// The run folder (holding history.csv and snapshots/).
-        dir: PathBuf,
+        /// The run folder (holding history.csv and snapshots/); with --compare, two or more.
+        #[arg(required = true, value_name = "DIR")]
+        dirs: Vec<PathBuf>,
+        /// Put the runs side by side (at 63% fill for fills, else their last snapshots), one
+        /// figure per field.
+        #[arg(long)]
+        compare: bool,
+        /// Output folder of --compare [default: runs/compare].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// Run a sweep over scene overrides and chart error against cost (study.csv, study.png).
     Study {
@@ -326,6 +343,8 @@ fn run(cli: Cli) -> Result<()> {
             quiet,
             plot,
             restart,
+            report,
+            no_report,
         } => {
             let s = load(&scene, quiet)?;
             let setup = fibersph::sim::setup::sph_setup(&s)?;
@@ -337,8 +356,10 @@ fn run(cli: Cli) -> Result<()> {
                 ));
             }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(sanitize(&s.name)));
+            let fill = setup.reference == Some(fibersph::scene::schema::ReferenceName::DiskFill);
+            let draw = report || (fill && !no_report);
             let opts = fibersph::sim::RunOptions {
-                out: Some(out),
+                out: Some(out.clone()),
                 threads: threads.unwrap_or(0),
                 restart,
             };
@@ -348,6 +369,16 @@ fn run(cli: Cli) -> Result<()> {
                 fibersph::analysis::squeeze_chart(&s, &col("gap"), &col("d1"), &col("d2"), &path)?;
                 if !quiet {
                     println!("wrote {}", path.display());
+                }
+            }
+            if draw {
+                let files = output::report::report(&out)?;
+                if !quiet {
+                    println!(
+                        "wrote {} pictures to {}",
+                        files.len(),
+                        out.join("report").display()
+                    );
                 }
             }
             Ok(())
@@ -368,8 +399,18 @@ fn run(cli: Cli) -> Result<()> {
             )?;
             Ok(())
         }
-        Command::Report { dir } => {
-            let files = output::report::report(&dir)?;
+        Command::Report { dirs, compare, out } => {
+            let files = if compare {
+                let out = out.unwrap_or_else(|| PathBuf::from("runs").join("compare"));
+                output::report::compare(&dirs, &out)?
+            } else {
+                if dirs.len() > 1 || out.is_some() {
+                    return Err(Error::Usage(
+                        "report: one run folder (several, and --out, go with --compare)".into(),
+                    ));
+                }
+                output::report::report(&dirs[0])?
+            };
             for f in &files {
                 println!("wrote {}", f.display());
             }

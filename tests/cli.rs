@@ -470,6 +470,7 @@ fn truncated_or_foreign_snapshots_are_named_errors() {
 fn report_draws_the_history_and_the_disk_bottom_views() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("disk");
+    // A fill draws its report at the end of the run (no --report needed).
     let o = fibersph(&[
         "run",
         "center-gated-disk",
@@ -481,15 +482,18 @@ fn report_draws_the_history_and_the_disk_bottom_views() {
         // takes a quarter of the steps of the scene's S = 15.
         "--set",
         "time.mass_scaling=60",
+        // Six snapshots: enough for the 17% view and the fill-time contours.
         "--set",
-        "output.snapshot_interval=0.02",
-        "--quiet",
+        "output.snapshot_interval=0.04",
         "--out",
         run.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = fibersph(&["report", run.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("pictures to"), "{}", stdout(&o));
+    let png = |dir: &std::path::Path, name: &str| {
+        let bytes = std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+    };
     for name in [
         "energy.png",
         "inertia.png",
@@ -498,16 +502,40 @@ fn report_draws_the_history_and_the_disk_bottom_views() {
         "fill_fraction.png",
         "front_radius.png",
         "disk_speed_17.png",
-        "disk_speed_end.png",
+        "disk_pressure_17.png",
+        "view_bottom_speed.png",
+        "view_bottom_pressure.png",
+        "view_side_speed.png",
+        "fill_time_bottom.png",
     ] {
-        let bytes =
-            std::fs::read(run.join("report").join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+        png(&run.join("report"), name);
     }
-    // A folder without a run is a named error.
+    // Two runs side by side (the same fill twice: the layout, not the physics).
+    let other = dir.path().join("disk-again");
+    std::fs::create_dir_all(other.join("snapshots")).unwrap();
+    for (_, p) in fibersph::output::snapshot::list_snapshots(&run) {
+        std::fs::copy(&p, other.join("snapshots").join(p.file_name().unwrap())).unwrap();
+    }
+    std::fs::copy(run.join("history.csv"), other.join("history.csv")).unwrap();
+    let cmp = dir.path().join("compare");
+    let o = fibersph(&[
+        "report",
+        "--compare",
+        run.to_str().unwrap(),
+        other.to_str().unwrap(),
+        "--out",
+        cmp.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    png(&cmp, "compare_speed.png");
+    png(&cmp, "compare_pressure.png");
+    // A folder without a run is a named error; so is --compare with one run.
     let o = fibersph(&["report", dir.path().to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no history.csv"), "{}", stderr(&o));
+    let o = fibersph(&["report", "--compare", run.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("two or more"), "{}", stderr(&o));
 }
 
 #[test]

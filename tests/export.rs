@@ -135,7 +135,7 @@ fn a_rotating_fiber_field_converges_at_second_order() {
             }
             let mut s = Sym3::ZERO;
             for &(j, wj) in &w {
-                s = s + a[j as usize] * wj;
+                s += a[j as usize] * wj;
             }
             let e = (s - exact(at)).norm();
             all = all.max(e);

@@ -29,7 +29,9 @@ use crate::sph::kernel::{with_kernel, Kernel, KernelName};
 use crate::sph::neighbors::CellGrid;
 use crate::walls::Wall;
 use glam::DVec3;
+use std::collections::HashMap;
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
 /// The Shepard sum m₀ at or above which a point is inside the part (dimensionless).
 pub const INSIDE_FILL: f64 = 0.5;
@@ -82,6 +84,15 @@ impl Interpolator {
         self.h
     }
 
+    /// The kernel's support radius, m.
+    pub fn support(&self) -> f64 {
+        self.support
+    }
+
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
     /// The particles' bounding box, m.
     pub fn bounds(&self) -> (DVec3, DVec3) {
         self.x.iter().fold(
@@ -95,6 +106,27 @@ impl Interpolator {
         let mut m0 = 0.0;
         self.for_each(at, |_, _, vw| m0 += vw);
         m0
+    }
+
+    /// Whether the Shepard sum at `at` reaches `level` (stops summing once it does).
+    pub fn fill_reaches(&self, at: DVec3, level: f64) -> bool {
+        let s2 = self.support * self.support;
+        let mut m0 = 0.0;
+        let mut reached = false;
+        self.grid.for_each_near(at, |j| {
+            if reached {
+                return;
+            }
+            let d2 = self
+                .domain
+                .separation(self.x[j as usize], at)
+                .length_squared();
+            if d2 < s2 {
+                m0 += self.vol[j as usize] * (self.w)(d2.sqrt(), self.h);
+                reached = m0 >= level;
+            }
+        });
+        reached
     }
 
     fn for_each(&self, at: DVec3, mut f: impl FnMut(u32, DVec3, f64)) {
@@ -127,7 +159,7 @@ impl Interpolator {
         let mut c = Sym3::ZERO;
         for &(j, vw) in out.iter() {
             let d = self.domain.separation(self.x[j as usize], at) - rbar;
-            c = c + Sym3::new(
+            c += Sym3::new(
                 d.x * d.x,
                 d.y * d.y,
                 d.z * d.z,
@@ -166,6 +198,22 @@ pub struct SnapshotFields {
     pub pressure: Vec<f64>,
     pub a2: Vec<Sym3>,
     pub has_fibers: bool,
+    /// The views sampled so far (see `crate::output::views::sample_view`).
+    pub view_cache: Mutex<HashMap<String, Arc<Vec<crate::output::views::Pixel>>>>,
+    /// For each view axis pair (u, v): the particles' columns, a 2-D occupancy grid of cell
+    /// h dilated by the kernel's support (built on first use).
+    columns: Mutex<HashMap<(usize, usize), Arc<Columns>>>,
+}
+
+/// Which (u, v) columns hold a particle within the kernel's support.
+struct Columns {
+    origin: (f64, f64),
+    cell: f64,
+    dims: (usize, usize),
+    occupied: Vec<bool>,
+    /// The lowest and highest particle coordinate along the third axis over each cell's
+    /// dilated footprint, m (a ray's fill is zero outside [lo − support, hi + support]).
+    depth: Vec<(f64, f64)>,
 }
 
 /// Interpolated values at one point.
@@ -227,6 +275,8 @@ impl SnapshotFields {
             pressure: p.p.clone(),
             a2: orientation(p),
             has_fibers: p.np > 0,
+            view_cache: Mutex::new(HashMap::new()),
+            columns: Mutex::new(HashMap::new()),
         })
     }
 
@@ -248,7 +298,7 @@ impl SnapshotFields {
             let j = j as usize;
             v += self.velocity[j] * w;
             p += self.pressure[j] * w;
-            a = a + self.a2[j] * w;
+            a += self.a2[j] * w;
         }
         Sample {
             fill,
@@ -256,6 +306,75 @@ impl SnapshotFields {
             velocity: v,
             pressure: p,
             a2: a,
+        }
+    }
+
+    /// Whether a ray along the third axis at (u, v) = (`cu`, `cv`) can meet a particle's
+    /// kernel (false only where none is within the support radius of its column; periodic
+    /// domains always true).
+    pub fn column_occupied(&self, u: usize, v: usize, cu: f64, cv: f64) -> bool {
+        self.column_depth(u, v, cu, cv).is_some()
+    }
+
+    /// The range of particle coordinates along the third axis that can reach a ray at
+    /// (u, v) = (`cu`, `cv`), m: None where no particle is within the support radius of its
+    /// column; unbounded in periodic domains.
+    pub fn column_depth(&self, u: usize, v: usize, cu: f64, cv: f64) -> Option<(f64, f64)> {
+        if self.interp.domain().periodic.iter().any(|p| *p) {
+            return Some((f64::NEG_INFINITY, f64::INFINITY));
+        }
+        let cols = {
+            let Ok(mut map) = self.columns.lock() else {
+                return Some((f64::NEG_INFINITY, f64::INFINITY));
+            };
+            map.entry((u, v))
+                .or_insert_with(|| Arc::new(self.build_columns(u, v)))
+                .clone()
+        };
+        let i = ((cu - cols.origin.0) / cols.cell).floor();
+        let j = ((cv - cols.origin.1) / cols.cell).floor();
+        if i < 0.0 || j < 0.0 || i >= cols.dims.0 as f64 || j >= cols.dims.1 as f64 {
+            return None;
+        }
+        let k = j as usize * cols.dims.0 + i as usize;
+        cols.occupied[k].then_some(cols.depth[k])
+    }
+
+    fn build_columns(&self, u: usize, v: usize) -> Columns {
+        let (lo, hi) = self.interp.bounds();
+        let cell = self.interp.h();
+        let reach = self.interp.support();
+        let origin = (lo[u] - reach - cell, lo[v] - reach - cell);
+        let dims = (
+            ((hi[u] - lo[u] + 2.0 * (reach + cell)) / cell).ceil() as usize + 1,
+            ((hi[v] - lo[v] + 2.0 * (reach + cell)) / cell).ceil() as usize + 1,
+        );
+        let mut occupied = vec![false; dims.0 * dims.1];
+        let a = 3 - u - v;
+        let mut depth = vec![(f64::INFINITY, f64::NEG_INFINITY); dims.0 * dims.1];
+        // A cell is occupied when some particle's column lies within the support of any point
+        // of the cell: dilate each particle's cell by ceil(support / cell) + 1.
+        let r = (reach / cell).ceil() as isize + 1;
+        for x in self.interp.positions() {
+            let ci = ((x[u] - origin.0) / cell).floor() as isize;
+            let cj = ((x[v] - origin.1) / cell).floor() as isize;
+            for dj in -r..=r {
+                for di in -r..=r {
+                    let (i, j) = (ci + di, cj + dj);
+                    if i >= 0 && j >= 0 && (i as usize) < dims.0 && (j as usize) < dims.1 {
+                        let k = j as usize * dims.0 + i as usize;
+                        occupied[k] = true;
+                        depth[k] = (depth[k].0.min(x[a]), depth[k].1.max(x[a]));
+                    }
+                }
+            }
+        }
+        Columns {
+            origin,
+            cell,
+            dims,
+            occupied,
+            depth,
         }
     }
 

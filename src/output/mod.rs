@@ -8,6 +8,7 @@ pub mod interp;
 pub mod plot;
 pub mod report;
 pub mod snapshot;
+pub mod views;
 pub mod vtk;
 
 use crate::error::{Error, Result};

@@ -1,12 +1,16 @@
 //! `fibersph report DIR`: PNG pictures of a finished (or interrupted) particle run for a report:
-//! the history curves from `history.csv` and, for disk-fill scenes, bottom views of the disk
-//! coloured by speed and by the in-plane orientation strength |p2| (seed Figs. 7-9).
+//! the history curves from `history.csv`; field pictures of the last snapshot (bottom and side
+//! views of speed, pressure, |p2| with orientation glyphs, and a11, interpolated on the
+//! pictures' pixels, see [`crate::output::views`]); the flow-front progression (fill time); for
+//! disk fills the bottom views at 17% and 63% fill (seed Figs. 7-9). `report --compare` puts
+//! several runs side by side on one colour scale.
 
 use crate::error::{Error, Result};
-use crate::output::plot::{register_font, xy_chart, Curve, FONT};
+use crate::output::interp::SnapshotFields;
+use crate::output::plot::{xy_chart, Curve};
 use crate::output::snapshot::{list_snapshots, Snapshot};
+use crate::output::views::{self, Look, Picture, Quantity};
 use plotters::prelude::*;
-use plotters::style::colors::colormaps::{ColorMap, ViridisRGB};
 use std::path::{Path, PathBuf};
 
 /// The columns of a history.csv: numeric columns by name, and the binding-limit column.
@@ -235,6 +239,7 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
         }
         written.extend(disk_views(dir, &out, &t, fill)?);
     }
+    written.extend(last_snapshot_views(dir, &out)?);
     if written.is_empty() {
         return Err(Error::Usage(format!(
             "{}: history.csv has no columns to draw",
@@ -244,89 +249,231 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(written)
 }
 
-/// Bottom views of a disk fill at 17% and 63% fill and at the end, coloured by speed and by
-/// |p2|, from the snapshots nearest in time.
+/// The snapshot of `snaps` nearest in time to `tc`, with every snapshot's time.
+fn nearest_snapshot(snaps: &[(u64, PathBuf)], times: &[f64], tc: f64) -> usize {
+    (0..times.len())
+        .min_by(|&a, &b| (times[a] - tc).abs().total_cmp(&(times[b] - tc).abs()))
+        .unwrap_or(0)
+        .min(snaps.len().saturating_sub(1))
+}
+
+/// Every snapshot's time, s (reading each file).
+fn snapshot_times(snaps: &[(u64, PathBuf)]) -> Result<Vec<f64>> {
+    snaps
+        .iter()
+        .map(|(_, p)| Ok(Snapshot::read(p)?.time))
+        .collect()
+}
+
+/// Bottom views of a disk fill at 17% and 63% fill, coloured by speed, pressure and |p2| (with
+/// the orientation glyphs), from the snapshots nearest in time (seed Figs. 7-9).
 fn disk_views(dir: &Path, out: &Path, t: &[f64], fill: &[f64]) -> Result<Vec<PathBuf>> {
     let snaps = list_snapshots(dir);
     if snaps.is_empty() {
         return Ok(Vec::new());
     }
-    // Snapshot times from the file names' order: read each one's time attribute cheaply by
-    // reading the file (snapshots are small for report-sized runs).
-    let mut times = Vec::new();
-    for (_, p) in &snaps {
-        times.push(Snapshot::read(p)?.time);
-    }
-    let crossing = |x0: f64| -> Option<f64> {
-        (1..fill.len())
-            .find(|&k| fill[k - 1] < x0 && fill[k] >= x0)
-            .map(|k| t[k])
-    };
-    let mut targets: Vec<(String, f64)> = Vec::new();
-    for (label, f) in [("17", 0.17), ("63", 0.63)] {
-        if let Some(tc) = crossing(f) {
-            targets.push((label.into(), tc));
-        }
-    }
-    targets.push(("end".into(), *times.last().unwrap_or(&0.0)));
+    let times = snapshot_times(&snaps)?;
     let mut written = Vec::new();
-    for (label, tc) in targets {
-        let k = (0..times.len())
-            .min_by(|&a, &b| {
-                (times[a] - tc)
-                    .abs()
-                    .partial_cmp(&(times[b] - tc).abs())
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            })
-            .unwrap_or(0);
-        let snap = Snapshot::read(&snaps[k].1)?;
-        let p = &snap.particles;
-        // The bottom layer: the lowest quarter of the particles by height.
-        let mut zs: Vec<f64> = p.x.iter().map(|x| x.z).collect();
-        zs.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
-        let zcut = zs[zs.len() / 4];
-        let sel: Vec<usize> = (0..p.len()).filter(|&i| p.x[i].z <= zcut).collect();
-        let xy: Vec<(f64, f64)> = sel
-            .iter()
-            .map(|&i| (p.x[i].x * 1e3, p.x[i].y * 1e3))
-            .collect();
-        let speed: Vec<f64> = sel.iter().map(|&i| p.v[i].length() * 1e3).collect();
-        let p2: Vec<f64> = sel
-            .iter()
-            .map(|&i| {
-                if p.np == 0 {
-                    0.0
-                } else {
-                    let a = p.fibers(i).a2();
-                    ((a.xx - a.yy).powi(2) + 4.0 * a.xy * a.xy).sqrt()
-                }
-            })
-            .collect();
-        let fill_here = interpolate(t, fill, snap.time);
-        let when = format!("t = {:.3} s, fill {:.0}%", snap.time, 100.0 * fill_here);
-        let vmax = speed.iter().copied().fold(0.0, f64::max).max(1e-12);
-        let path = out.join(format!("disk_speed_{label}.png"));
-        bottom_view(
-            &path,
-            &format!("bottom view, speed ({when})"),
-            &xy,
-            &speed,
-            (0.0, vmax),
-            "speed |v| (mm/s)",
-        )?;
-        written.push(path);
-        if p.np > 0 {
-            let path = out.join(format!("disk_p2_{label}.png"));
-            bottom_view(
-                &path,
-                &format!("bottom view, orientation |p2| ({when})"),
-                &xy,
-                &p2,
-                (0.0, 1.0),
-                "|p2| = √((a11−a22)² + 4a12²) (1)",
-            )?;
+    for (label, f0) in [("17", 0.17), ("63", 0.63)] {
+        let Some(tc) = crossing(t, fill, f0) else {
+            continue;
+        };
+        let (_, path) = &snaps[nearest_snapshot(&snaps, &times, tc)];
+        let snap = Snapshot::read(path)?;
+        let fields = SnapshotFields::new(&snap, path)?;
+        let when = format!(
+            "t = {:.3} s, fill {:.0}%",
+            snap.time,
+            100.0 * interpolate(t, fill, snap.time)
+        );
+        written.extend(field_pictures(
+            out,
+            &format!("disk_{{q}}_{label}.png"),
+            &fields,
+            &[Look::Bottom],
+            &when,
+        )?);
+    }
+    Ok(written)
+}
+
+/// The time at which `fill` first reaches `x0` (linear in the history rows).
+fn crossing(t: &[f64], fill: &[f64], x0: f64) -> Option<f64> {
+    (1..fill.len())
+        .find(|&k| fill[k - 1] < x0 && fill[k] >= x0)
+        .map(|k| t[k])
+}
+
+/// The quantities a run's pictures show: speed and pressure, and with fibers |p2| (with
+/// glyphs) and a11.
+fn quantities(f: &SnapshotFields) -> Vec<Quantity> {
+    let mut q = vec![Quantity::Speed, Quantity::Pressure];
+    if f.has_fibers {
+        q.extend([Quantity::P2, Quantity::A11]);
+    }
+    q
+}
+
+/// The colour scale of `q` (None: the picture's own): orientation measures on [0, 1].
+fn fixed_range(q: Quantity) -> Option<(f64, f64)> {
+    matches!(q, Quantity::P2 | Quantity::A11).then_some((0.0, 1.0))
+}
+
+fn quantity_title(q: Quantity) -> &'static str {
+    match q {
+        Quantity::Speed => "speed",
+        Quantity::Pressure => "pressure",
+        Quantity::P2 => "orientation |p2| and principal direction",
+        Quantity::A11 => "orientation a11",
+    }
+}
+
+/// One PNG per quantity and look, named by `pattern` with `{q}` the quantity (and `{look}` the
+/// look), of one snapshot's fields.
+fn field_pictures(
+    out: &Path,
+    pattern: &str,
+    f: &SnapshotFields,
+    looks: &[Look],
+    when: &str,
+) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    for &look in looks {
+        for q in quantities(f) {
+            let name = pattern
+                .replace("{q}", q.file())
+                .replace("{look}", &look.file());
+            let path = out.join(name);
+            let pic = Picture {
+                title: format!("{}, {} ({when})", look.name(), quantity_title(q)),
+                look,
+                quantity: q,
+                glyphs: q == Quantity::P2,
+                fields: f,
+            };
+            views::draw(&path, &[pic], fixed_range(q))?;
             written.push(path);
         }
+    }
+    Ok(written)
+}
+
+/// Field pictures of the last snapshot seen from below and from the side, and for a run whose
+/// part changes shape (any run with walls or a free surface) the flow-front progression from
+/// below over every snapshot.
+fn last_snapshot_views(dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
+    let snaps = list_snapshots(dir);
+    let Some((_, last)) = snaps.last() else {
+        return Ok(Vec::new());
+    };
+    let snap = Snapshot::read(last)?;
+    let f = SnapshotFields::new(&snap, last)?;
+    let when = format!("t = {:.3} s", snap.time);
+    let mut written = field_pictures(
+        out,
+        "view_{look}_{q}.png",
+        &f,
+        &[Look::Bottom, Look::Side],
+        &when,
+    )?;
+    let periodic = crate::scene::from_str(
+        &snap.scene,
+        "(snapshot)",
+        crate::scene::SceneSource::File(last.clone()),
+        &[],
+    )
+    .ok()
+    .and_then(|s| match s.setup {
+        crate::scene::SceneSetup::Sph(sp) => Some(sp.domain.periodic.iter().all(|p| *p)),
+        _ => None,
+    })
+    .unwrap_or(false);
+    if !periodic && snaps.len() >= 3 {
+        let paths: Vec<PathBuf> = snaps.iter().map(|(_, p)| p.clone()).collect();
+        let path = out.join("fill_time_bottom.png");
+        let panel = views::fill_time_panel(
+            &paths,
+            &f,
+            Look::Bottom,
+            format!(
+                "bottom view, fill time: a contour at each of the {} snapshots' fronts",
+                paths.len()
+            ),
+        );
+        views::draw_panels(&path, &[panel], "fill time (s)", None, false)?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// `fibersph report --compare`: the runs' bottom views side by side, one figure per quantity
+/// on one shared colour scale, at 63% fill where every run has reached it (disk fills), else
+/// at each run's last snapshot. Returns the files written into `out`.
+pub fn compare(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
+    if dirs.len() < 2 {
+        return Err(Error::Usage(format!(
+            "report --compare: {} run folder(s) given; compare needs two or more",
+            dirs.len()
+        )));
+    }
+    let mut fields = Vec::new();
+    let mut labels = Vec::new();
+    for dir in dirs {
+        let snaps = list_snapshots(dir);
+        if snaps.is_empty() {
+            return Err(Error::Usage(format!(
+                "{}: no snapshots (expected {}/snapshots/NNNNNN.h5)",
+                dir.display(),
+                dir.display()
+            )));
+        }
+        let hist = dir.join("history.csv");
+        let h = if hist.exists() {
+            Some(History::read(&hist)?)
+        } else {
+            None
+        };
+        let times = snapshot_times(&snaps)?;
+        let mut k = snaps.len() - 1;
+        let mut label = String::new();
+        if let Some(h) = &h {
+            if let (Some(t), Some(fill)) = (h.get("time"), h.get("fill_fraction")) {
+                if let Some(tc) = crossing(t, fill, 0.63) {
+                    k = nearest_snapshot(&snaps, &times, tc);
+                }
+                label = format!(", fill {:.0}%", 100.0 * interpolate(t, fill, times[k]));
+            }
+        }
+        let path = &snaps[k].1;
+        let snap = Snapshot::read(path)?;
+        let name = dir.file_name().map_or_else(
+            || dir.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        labels.push(format!("{name}: t = {:.3} s{label}", snap.time));
+        fields.push(SnapshotFields::new(&snap, path)?);
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let mut qs = vec![Quantity::Speed, Quantity::Pressure];
+    if fields.iter().all(|f| f.has_fibers) {
+        qs.extend([Quantity::P2, Quantity::A11]);
+    }
+    let mut written = Vec::new();
+    for q in qs {
+        let pics: Vec<Picture> = fields
+            .iter()
+            .zip(&labels)
+            .map(|(f, l)| Picture {
+                title: format!("{l}, {}", quantity_title(q)),
+                look: Look::Bottom,
+                quantity: q,
+                glyphs: q == Quantity::P2,
+                fields: f,
+            })
+            .collect();
+        let path = out.join(format!("compare_{}.png", q.file()));
+        views::draw(&path, &pics, fixed_range(q))?;
+        written.push(path);
     }
     Ok(written)
 }
@@ -339,80 +486,4 @@ fn interpolate(x: &[f64], y: &[f64], x0: f64) -> f64 {
         }
     }
     y.last().copied().unwrap_or(f64::NAN)
-}
-
-/// A scatter of points (mm) coloured by `value` on the viridis scale over `range`, with a
-/// colour bar labelled `unit`.
-fn bottom_view(
-    path: &Path,
-    title: &str,
-    xy: &[(f64, f64)],
-    value: &[f64],
-    range: (f64, f64),
-    unit: &str,
-) -> Result<()> {
-    register_font();
-    let err = |e: String| Error::Plot {
-        path: path.to_path_buf(),
-        message: e,
-    };
-    let half = xy
-        .iter()
-        .map(|p| p.0.abs().max(p.1.abs()))
-        .fold(0.0, f64::max)
-        * 1.05
-        + 1e-9;
-    let tmp = super::temp_path(path).with_extension("png");
-    {
-        let root = BitMapBackend::new(&tmp, (900, 760)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-        let (left, right) = root.split_horizontally(740);
-        let mut chart = ChartBuilder::on(&left)
-            .margin(20)
-            .caption(title, (FONT, 20))
-            .x_label_area_size(50)
-            .y_label_area_size(60)
-            .build_cartesian_2d(-half..half, -half..half)
-            .map_err(|e| err(e.to_string()))?;
-        chart
-            .configure_mesh()
-            .x_desc("x1 (mm)")
-            .y_desc("x2 (mm)")
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 17))
-            .draw()
-            .map_err(|e| err(e.to_string()))?;
-        let (lo, hi) = range;
-        chart
-            .draw_series(xy.iter().zip(value).map(|(p, v)| {
-                let c = ViridisRGB.get_color_normalized(v.clamp(lo, hi), lo, hi);
-                Circle::new(*p, 3, c.filled())
-            }))
-            .map_err(|e| err(e.to_string()))?;
-        let mut bar = ChartBuilder::on(&right)
-            .margin_top(60)
-            .margin_bottom(70)
-            .margin_right(10)
-            .y_label_area_size(55)
-            .build_cartesian_2d(0.0..1.0, lo..hi)
-            .map_err(|e| err(e.to_string()))?;
-        bar.configure_mesh()
-            .disable_x_mesh()
-            .disable_x_axis()
-            .y_desc(unit)
-            .label_style((FONT, 14))
-            .axis_desc_style((FONT, 15))
-            .draw()
-            .map_err(|e| err(e.to_string()))?;
-        let steps = 100;
-        bar.draw_series((0..steps).map(|k| {
-            let a = lo + (hi - lo) * k as f64 / steps as f64;
-            let b = lo + (hi - lo) * (k + 1) as f64 / steps as f64;
-            let c = ViridisRGB.get_color_normalized(0.5 * (a + b), lo, hi);
-            Rectangle::new([(0.0, a), (1.0, b)], c.filled())
-        }))
-        .map_err(|e| err(e.to_string()))?;
-        root.present().map_err(|e| err(e.to_string()))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
