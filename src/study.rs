@@ -402,6 +402,24 @@ fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
     write_atomic(path, |f| f.write_all(&bytes))
 }
 
+/// A log axis tick's label: the 1, 2 and 5 of each decade (the others stay unlabelled, so
+/// that labels do not overlap).
+fn log_tick(v: f64, fmt: impl Fn(f64) -> String) -> String {
+    if v.is_nan() || v <= 0.0 {
+        return String::new();
+    }
+    let decade = 10f64.powf(v.log10().floor());
+    let m = v / decade;
+    [1.0, 2.0, 5.0]
+        .iter()
+        .find(|&&d| (m - d).abs() < 1e-6 * d)
+        .map_or(String::new(), |&d| {
+            let x = d * decade;
+            // Round away the float noise of the decade (e.g. 0.30000000000000004).
+            fmt((x * 1e12).round() / 1e12)
+        })
+}
+
 /// Log–log chart of |error| against wall seconds, the Pareto front joined.
 fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
     register_font();
@@ -450,8 +468,8 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
             .map_err(|e| err(e.to_string()))?;
         c.configure_mesh()
             .light_line_style(WHITE)
-            .x_label_formatter(&|v| format!("{v:.3}"))
-            .y_label_formatter(&|v| format!("{v:.1e}"))
+            .x_label_formatter(&|v| log_tick(*v, |v| format!("{v}")))
+            .y_label_formatter(&|v| log_tick(*v, |v| format!("{v:.0e}")))
             .x_desc("wall time per run (s, this machine)")
             .y_desc(format!("|{}| (1)", file.metric))
             .label_style((FONT, 15))
@@ -483,13 +501,80 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
         .map_err(|e| err(e.to_string()))?
         .label(format!("target |error| = {}", o.target_error))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-        for (k, p) in &ok {
-            c.draw_series(std::iter::once(Text::new(
-                o.points[*k].labels.join(", "),
-                (p.0 * 1.08, p.1),
-                (FONT, 12).into_font(),
-            )))
-            .map_err(|e| err(e.to_string()))?;
+        if let Some(r) = o.recommended.and_then(|r| ok.iter().find(|p| p.0 == r)) {
+            let green = RGBColor(0, 150, 0);
+            c.draw_series(std::iter::once(Circle::new(r.1, 11, green.stroke_width(3))))
+                .map_err(|e| err(e.to_string()))?
+                .label(format!(
+                    "recommended: the cheapest with |error| <= {}",
+                    o.target_error
+                ))
+                .legend(move |(x, y)| Circle::new((x + 10, y), 6, green.stroke_width(3)));
+        }
+        // Each point's label names every axis with its value, placed beside the point where it
+        // overlaps no other label or marker (candidates around the point, then farther out
+        // with a leader line).
+        let font = (FONT, 12).into_font();
+        let (xr, yr) = c.plotting_area().get_pixel_range();
+        let screen: Vec<(i32, i32)> = ok.iter().map(|p| c.backend_coord(&p.1)).collect();
+        let mut taken: Vec<(i32, i32, i32, i32)> = screen
+            .iter()
+            .map(|&(x, y)| (x - 7, y - 7, x + 7, y + 7))
+            .collect();
+        let overlaps = |a: &(i32, i32, i32, i32), b: &(i32, i32, i32, i32)| {
+            a.0 < b.2 && b.0 < a.2 && a.1 < b.3 && b.1 < a.3
+        };
+        for (n, (k, _)) in ok.iter().enumerate() {
+            let text: String = o
+                .axes
+                .iter()
+                .zip(&o.points[*k].labels)
+                .map(|(a, l)| format!("{a} = {l}"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let (w, h) = root
+                .estimate_text_size(&text, &TextStyle::from(font.clone()))
+                .map_err(|e| err(e.to_string()))?;
+            let (w, h) = (w as i32, h as i32);
+            let (px, py) = screen[n];
+            let mut choice = None;
+            'search: for dist in [10, 24, 40, 60] {
+                for (dx, dy) in [
+                    (dist, -h / 2),
+                    (-w - dist, -h / 2),
+                    (-w / 2, -h - dist),
+                    (-w / 2, dist),
+                    (dist, -h - dist / 2),
+                    (dist, dist / 2),
+                    (-w - dist, -h - dist / 2),
+                    (-w - dist, dist / 2),
+                ] {
+                    let b = (px + dx, py + dy, px + dx + w, py + dy + h);
+                    let inside =
+                        b.0 >= xr.start && b.2 <= xr.end && b.1 >= yr.start && b.3 <= yr.end;
+                    if inside && !taken.iter().any(|t| overlaps(t, &b)) {
+                        choice = Some((b, dist > 10));
+                        break 'search;
+                    }
+                }
+            }
+            let (b, leader) =
+                choice.unwrap_or(((px + 10, py - h / 2, px + 10 + w, py + h / 2), false));
+            if leader {
+                let (lx, ly) = ((b.0 + b.2) / 2, (b.1 + b.3) / 2);
+                let (ex, ey) = (
+                    lx.clamp(b.0, b.2).min(b.2).max(b.0),
+                    if ly > py { b.1 } else { b.3 },
+                );
+                root.draw(&PathElement::new(
+                    vec![(px, py), (ex, ey)],
+                    RGBColor(150, 150, 150),
+                ))
+                .map_err(|e| err(e.to_string()))?;
+            }
+            root.draw(&Text::new(text, (b.0, b.1), font.clone()))
+                .map_err(|e| err(e.to_string()))?;
+            taken.push(b);
         }
         c.configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)

@@ -185,6 +185,47 @@ impl Interpolator {
     }
 }
 
+/// The scene of a snapshot, parsed from its resolved TOML. A mesh wall's file is relative to
+/// the scene file's folder: the scene file named by the run's `summary.json` (`scene`), else
+/// the snapshot's own folder; where neither holds it, the scene is read without its mesh walls
+/// (they only draw the mold's outline in pictures).
+pub fn snapshot_scene(snap: &Snapshot, path: &Path) -> Result<crate::scene::Scene> {
+    let display = format!("{} (its scene)", path.display());
+    let parse = |text: &str, source: &Path| {
+        crate::scene::from_str(text, &display, SceneSource::File(source.to_path_buf()), &[])
+    };
+    let first = parse(&snap.scene, path);
+    if first.is_ok() {
+        return first;
+    }
+    // DIR/snapshots/NNNNNN.h5 → DIR/summary.json.
+    let summary = path
+        .parent()
+        .and_then(Path::parent)
+        .map(|d| d.join("summary.json"))
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    if let Some(scene) = summary
+        .as_ref()
+        .and_then(|v| v.get("scene"))
+        .and_then(|v| v.as_str())
+    {
+        if let Ok(s) = parse(&snap.scene, Path::new(scene)) {
+            return Ok(s);
+        }
+    }
+    let Ok(mut table) = snap.scene.parse::<toml::Table>() else {
+        return first;
+    };
+    if let Some(toml::Value::Array(walls)) = table.get_mut("walls") {
+        walls.retain(|w| w.get("shape").and_then(|s| s.as_str()) != Some("mesh"));
+    }
+    match toml::to_string(&table) {
+        Ok(text) => parse(&text, path).or(first),
+        Err(_) => first,
+    }
+}
+
 /// A snapshot's particles and walls, with the fields a user interpolates.
 pub struct SnapshotFields {
     pub interp: Interpolator,
@@ -238,12 +279,7 @@ impl SnapshotFields {
             path: path.to_path_buf(),
             message: m,
         };
-        let scene = crate::scene::from_str(
-            &snap.scene,
-            &format!("{} (its scene)", path.display()),
-            SceneSource::File(path.to_path_buf()),
-            &[],
-        )?;
+        let scene = snapshot_scene(snap, path)?;
         let SceneSetup::Sph(setup) = scene.setup else {
             return Err(bad("its scene is not a particle scene".into()));
         };

@@ -376,18 +376,13 @@ fn last_snapshot_views(dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         &[Look::Bottom, Look::Side],
         &when,
     )?;
-    let periodic = crate::scene::from_str(
-        &snap.scene,
-        "(snapshot)",
-        crate::scene::SceneSource::File(last.clone()),
-        &[],
-    )
-    .ok()
-    .and_then(|s| match s.setup {
-        crate::scene::SceneSetup::Sph(sp) => Some(sp.domain.periodic.iter().all(|p| *p)),
-        _ => None,
-    })
-    .unwrap_or(false);
+    let periodic = crate::output::interp::snapshot_scene(&snap, last)
+        .ok()
+        .and_then(|s| match s.setup {
+            crate::scene::SceneSetup::Sph(sp) => Some(sp.domain.periodic.iter().all(|p| *p)),
+            _ => None,
+        })
+        .unwrap_or(false);
     if !periodic && snaps.len() >= 3 {
         let paths: Vec<PathBuf> = snaps.iter().map(|(_, p)| p.clone()).collect();
         let path = out.join("fill_time_bottom.png");
