@@ -86,6 +86,10 @@ enum Command {
         /// Output folder of --compare [default: runs/compare].
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        /// A further view of the last snapshot (repeatable): top, bottom, side, or a section
+        /// plane x1=V, x2=V or x3=V (V in m), drawn as view_{top,section_x3_1.000mm,...}_FIELD.png.
+        #[arg(long, value_name = "VIEW")]
+        view: Vec<String>,
     },
     /// Run a sweep over scene overrides and chart error against cost (study.csv, study.png).
     Study {
@@ -399,7 +403,24 @@ fn run(cli: Cli) -> Result<()> {
             )?;
             Ok(())
         }
-        Command::Report { dirs, compare, out } => {
+        Command::Report {
+            dirs,
+            compare,
+            out,
+            view,
+        } => {
+            let looks = view
+                .iter()
+                .map(|v| {
+                    output::views::Look::parse(v).map_err(|m| Error::Usage(format!("--view: {m}")))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            if compare && !looks.is_empty() {
+                return Err(Error::Usage(
+                    "report: --view draws one run's further views; --compare draws bottom views"
+                        .into(),
+                ));
+            }
             let files = if compare {
                 let out = out.unwrap_or_else(|| PathBuf::from("runs").join("compare"));
                 output::report::compare(&dirs, &out)?
@@ -409,7 +430,7 @@ fn run(cli: Cli) -> Result<()> {
                         "report: one run folder (several, and --out, go with --compare)".into(),
                     ));
                 }
-                output::report::report(&dirs[0])?
+                output::report::report_with(&dirs[0], &looks)?
             };
             for f in &files {
                 println!("wrote {}", f.display());

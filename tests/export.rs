@@ -161,3 +161,27 @@ fn a_rotating_fiber_field_converges_at_second_order() {
         "a2 error {e10:.3e} -> {e20:.3e}: not second order"
     );
 }
+
+#[test]
+fn report_views_parse_with_named_errors() {
+    use fibersph::output::views::Look;
+    assert_eq!(Look::parse("top"), Ok(Look::Top));
+    assert_eq!(
+        Look::parse("x3 = 1e-3"),
+        Ok(Look::Section {
+            axis: 2,
+            offset: 1e-3
+        })
+    );
+    for (bad, says) in [
+        ("front", "`front` is not a view"),
+        ("x4=1", "`x4` is not an axis"),
+        ("x1=nan", "`nan` is not a finite number"),
+    ] {
+        let e = Look::parse(bad).unwrap_err();
+        assert!(
+            e.contains(says) && e.contains("allowed: bottom, top, side"),
+            "{e}"
+        );
+    }
+}

@@ -94,6 +94,11 @@ const BLACK_: RGBColor = RGBColor(0, 0, 0);
 
 /// Writes the report PNGs into `DIR/report/` and returns their paths.
 pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
+    report_with(dir, &[])
+}
+
+/// [`report`] with further views of the last snapshot (`report --view`).
+pub fn report_with(dir: &Path, extra: &[Look]) -> Result<Vec<PathBuf>> {
     let hist_path = dir.join("history.csv");
     if !hist_path.exists() {
         return Err(Error::Usage(format!(
@@ -239,7 +244,7 @@ pub fn report(dir: &Path) -> Result<Vec<PathBuf>> {
         }
         written.extend(disk_views(dir, &out, &t, fill)?);
     }
-    written.extend(last_snapshot_views(dir, &out)?);
+    written.extend(last_snapshot_views(dir, &out, extra)?);
     if written.is_empty() {
         return Err(Error::Usage(format!(
             "{}: history.csv has no columns to draw",
@@ -358,10 +363,11 @@ fn field_pictures(
     Ok(written)
 }
 
-/// Field pictures of the last snapshot seen from below and from the side, and for a run whose
+/// Field pictures of the last snapshot seen from below and from the side (and in the `extra`
+/// looks), and for a run whose
 /// part changes shape (any run with walls or a free surface) the flow-front progression from
 /// below over every snapshot.
-fn last_snapshot_views(dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
+fn last_snapshot_views(dir: &Path, out: &Path, extra: &[Look]) -> Result<Vec<PathBuf>> {
     let snaps = list_snapshots(dir);
     let Some((_, last)) = snaps.last() else {
         return Ok(Vec::new());
@@ -373,7 +379,7 @@ fn last_snapshot_views(dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         out,
         "view_{look}_{q}.png",
         &f,
-        &[Look::Bottom, Look::Side],
+        &[&[Look::Bottom, Look::Side][..], extra].concat(),
         &when,
     )?;
     let periodic = crate::output::interp::snapshot_scene(&snap, last)

@@ -47,13 +47,45 @@ impl Look {
         }
     }
 
+    /// Parses `bottom`, `top`, `side` or a section `x1=V`, `x2=V`, `x3=V` (V in m).
+    pub fn parse(text: &str) -> std::result::Result<Look, String> {
+        let allowed = "allowed: bottom, top, side, or a section plane x1=V, x2=V or x3=V (V in m)";
+        match text.trim() {
+            "bottom" => Ok(Look::Bottom),
+            "top" => Ok(Look::Top),
+            "side" => Ok(Look::Side),
+            t => {
+                let (axis, value) = t
+                    .split_once('=')
+                    .ok_or_else(|| format!("`{t}` is not a view; {allowed}"))?;
+                let axis = match axis.trim() {
+                    "x1" => 0,
+                    "x2" => 1,
+                    "x3" => 2,
+                    a => return Err(format!("`{a}` is not an axis; {allowed}")),
+                };
+                let offset: f64 = value
+                    .trim()
+                    .parse()
+                    .ok()
+                    .filter(|v: &f64| v.is_finite())
+                    .ok_or_else(|| {
+                        format!("`{}` is not a finite number; {allowed}", value.trim())
+                    })?;
+                Ok(Look::Section { axis, offset })
+            }
+        }
+    }
+
     /// The look's word in file names.
     pub fn file(self) -> String {
         match self {
             Look::Bottom => "bottom".into(),
             Look::Top => "top".into(),
             Look::Side => "side".into(),
-            Look::Section { axis, .. } => format!("section_x{}", axis + 1),
+            Look::Section { axis, offset } => {
+                format!("section_x{}_{:.3}mm", axis + 1, offset * 1e3)
+            }
         }
     }
 
