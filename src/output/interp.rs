@@ -145,29 +145,20 @@ impl Interpolator {
     /// outside the part (m₀ < [`INSIDE_FILL`]).
     pub fn weights(&self, at: DVec3, out: &mut Vec<(u32, f64)>) -> f64 {
         out.clear();
-        let (mut m0, mut m1) = (0.0, DVec3::ZERO);
+        let (mut m0, mut m1, mut m2) = (0.0, DVec3::ZERO, Sym3::ZERO);
         self.for_each(at, |j, r, vw| {
             out.push((j, vw));
             m0 += vw;
             m1 += vw * r;
+            m2 += Sym3::dyad(r) * vw;
         });
         if m0 < INSIDE_FILL {
             out.clear();
             return m0;
         }
         let rbar = m1 / m0;
-        let mut c = Sym3::ZERO;
-        for &(j, vw) in out.iter() {
-            let d = self.domain.separation(self.x[j as usize], at) - rbar;
-            c += Sym3::new(
-                d.x * d.x,
-                d.y * d.y,
-                d.z * d.z,
-                d.y * d.z,
-                d.x * d.z,
-                d.x * d.y,
-            ) * vw;
-        }
+        // The weighted covariance Σ V W (r − r̄)(r − r̄)ᵀ = Σ V W r rᵀ − m₀ r̄ r̄ᵀ.
+        let c = m2 - Sym3::dyad(rbar) * m0;
         // C⁺ r̄ on the spanned directions.
         let (val, vec) = c.eigen();
         let top = val.iter().fold(0.0_f64, |a, b| a.max(*b));
