@@ -59,7 +59,13 @@ pub const POINT_COLUMNS: [&str; 24] = [
 /// Reads a CSV of points, m: three numbers a row (x, y, z), an optional header row of names,
 /// `#` comments and blank lines skipped.
 pub fn read_points(path: &Path) -> Result<Vec<DVec3>> {
-    let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    // A points file that cannot be read is bad input (exit 2), named with the reason.
+    let text = std::fs::read(path).map_err(|e| {
+        Error::Usage(format!(
+            "--at {}: cannot be read ({e}): expected a CSV of points x, y, z in m",
+            path.display()
+        ))
+    })?;
     let text = String::from_utf8(text).map_err(|e| {
         Error::Usage(format!(
             "{}: not UTF-8 text (byte {}): expected CSV rows x, y, z in m",
@@ -167,9 +173,10 @@ pub fn grid_over(f: &SnapshotFields, d: f64) -> Result<(DVec3, [u64; 3])> {
     let (lo, hi) = f.interp.bounds();
     let pad = f.interp.h();
     let (lo, hi) = (lo - DVec3::splat(pad), hi + DVec3::splat(pad));
-    let n = ((hi - lo) / d).to_array().map(|v| v.floor() as u64 + 1);
-    let total = n[0] as f64 * n[1] as f64 * n[2] as f64;
-    if total > MAX_GRID_POINTS as f64 {
+    // Counted in f64 first: a tiny spacing must not wrap the integer counts.
+    let nf = ((hi - lo) / d).to_array().map(|v| v.floor() + 1.0);
+    let total = nf[0] * nf[1] * nf[2];
+    if !(total <= MAX_GRID_POINTS as f64) {
         let min = ((hi - lo).x * (hi - lo).y * (hi - lo).z / MAX_GRID_POINTS as f64).cbrt();
         return Err(Error::range(
             "--spacing",
@@ -182,7 +189,7 @@ pub fn grid_over(f: &SnapshotFields, d: f64) -> Result<(DVec3, [u64; 3])> {
             ),
         ));
     }
-    Ok((lo, n))
+    Ok((lo, nf.map(|v| v as u64)))
 }
 
 /// `export grid`: writes the fields of snapshot `index` of run `dir` on a regular grid of

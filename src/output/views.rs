@@ -4,7 +4,7 @@
 //! glyphs, and the fill-time (flow-front progression) picture over a run's snapshots.
 //!
 //! A view looks along one axis from one side. Each pixel's ray is marched from outside the
-//! particles' box in steps of dx/4 until it enters the part (the kernel sum of volumes reaches
+//! particles' box in steps of dx/2 until it enters the part (the kernel sum of volumes reaches
 //! 1/2, [`crate::output::interp::INSIDE_FILL`]); the fields are sampled half a particle spacing
 //! further in, inside the outer particle layer, by the linearly corrected interpolation of
 //! [`crate::output::interp`]. A section view samples one plane instead.
@@ -221,8 +221,7 @@ pub fn sample_view(
 
 fn sample_pixels(f: &SnapshotFields, look: Look, win: Window, nu: usize, nv: usize) -> Vec<Pixel> {
     let (a, _, _, _) = look.axes();
-    let (lo, hi) = f.interp.bounds();
-    let mid = 0.5 * (lo[a] + hi[a]);
+    let mid = wall_depth(f, look, win);
     (0..nu * nv)
         .into_par_iter()
         .map_init(Vec::new, |buf, k| {
@@ -279,11 +278,32 @@ pub fn coverage(
         .collect()
 }
 
-/// Whether each pixel shows a wall (at the part's mid-depth along the view axis).
+/// The depth along the view axis at which a view draws the walls, m: half a particle spacing
+/// inside the layer the view sees (the median entry depth over a 64 × 64 raster of the
+/// window), so that a bottom view shows the mold's cavity at its floor even while the charge
+/// still stands tall in a reservoir above it; the particles' mid-depth where no ray hits.
+fn wall_depth(f: &SnapshotFields, look: Look, win: Window) -> f64 {
+    let (a, _, _, _) = look.axes();
+    let n = 64;
+    let mut depths: Vec<f64> = (0..n * n)
+        .into_par_iter()
+        .filter_map(|k| {
+            march(f, look, pixel_point(look, win, n, n, k % n, k / n), false)
+                .map(|(x, a, dir)| x[a] + dir * 0.5 * f.dx)
+        })
+        .collect();
+    if depths.is_empty() {
+        let (lo, hi) = f.interp.bounds();
+        return 0.5 * (lo[a] + hi[a]);
+    }
+    depths.sort_by(f64::total_cmp);
+    depths[depths.len() / 2]
+}
+
+/// Whether each pixel shows a wall (at the depth of [`wall_depth`]).
 pub fn wall_mask(f: &SnapshotFields, look: Look, win: Window, nu: usize, nv: usize) -> Vec<bool> {
     let (a, _, _, _) = look.axes();
-    let (lo, hi) = f.interp.bounds();
-    let mid = 0.5 * (lo[a] + hi[a]);
+    let mid = wall_depth(f, look, win);
     (0..nu * nv)
         .into_par_iter()
         .map(|k| {
