@@ -176,7 +176,7 @@ pub fn grid_over(f: &SnapshotFields, d: f64) -> Result<(DVec3, [u64; 3])> {
     // Counted in f64 first: a tiny spacing must not wrap the integer counts.
     let nf = ((hi - lo) / d).to_array().map(|v| v.floor() + 1.0);
     let total = nf[0] * nf[1] * nf[2];
-    if !(total <= MAX_GRID_POINTS as f64) {
+    if total.is_nan() || total > MAX_GRID_POINTS as f64 {
         let min = ((hi - lo).x * (hi - lo).y * (hi - lo).z / MAX_GRID_POINTS as f64).cbrt();
         return Err(Error::range(
             "--spacing",
