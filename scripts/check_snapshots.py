@@ -123,6 +123,10 @@ def main():
                     got = np.asarray(m.point_data[name]).reshape(f[f"particles/{name}"].shape)
                     if not np.array_equal(got, f[f"particles/{name}"][()]):
                         fail(f"{vtu}: {name} differs from the snapshot")
+                for k in range(3):
+                    got = np.asarray(m.point_data[f"a2_principal_{k + 1}"])
+                    if not np.array_equal(got, f["particles/a2_principal"][()][:, k, :]):
+                        fail(f"{vtu}: a2_principal_{k + 1} differs from the snapshot")
             else:
                 fail(f"{vtu} missing (run `fibersph export vtk {run}` first)")
     # The XDMF index, read as a time series by meshio's XDMF reader: one step per snapshot,
