@@ -6,7 +6,7 @@
 
 use crate::error::{Error, Result};
 use crate::output::interp::{Sample, SnapshotFields};
-use crate::output::snapshot::{list_snapshots, Snapshot};
+use crate::output::snapshot::{require_snapshots, Snapshot};
 use crate::output::write_atomic;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -23,14 +23,8 @@ pub const MAX_POINTS: usize = 50_000_000;
 
 /// The snapshot `index` of run folder `dir` (the last one when `None`): its path and contents.
 pub fn pick_snapshot(dir: &Path, index: Option<u64>) -> Result<(PathBuf, Snapshot)> {
-    let list = list_snapshots(dir);
-    let Some(last) = list.last() else {
-        return Err(Error::Usage(format!(
-            "{}: no snapshots (expected {}/snapshots/NNNNNN.h5)",
-            dir.display(),
-            dir.display()
-        )));
-    };
+    let list = require_snapshots(dir)?;
+    let last = &list[list.len() - 1];
     let path = match index {
         None => last.1.clone(),
         Some(k) => match list.iter().find(|(i, _)| *i == k) {

@@ -336,13 +336,6 @@ impl SnapshotFields {
         }
     }
 
-    /// Whether a ray along the third axis at (u, v) = (`cu`, `cv`) can meet a particle's
-    /// kernel (false only where none is within the support radius of its column; periodic
-    /// domains always true).
-    pub fn column_occupied(&self, u: usize, v: usize, cu: f64, cv: f64) -> bool {
-        self.column_depth(u, v, cu, cv).is_some()
-    }
-
     /// The range of particle coordinates along the third axis that can reach a ray at
     /// (u, v) = (`cu`, `cv`), m: None where no particle is within the support radius of its
     /// column; unbounded in periodic domains.

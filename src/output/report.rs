@@ -8,7 +8,7 @@
 use crate::error::{Error, Result};
 use crate::output::interp::SnapshotFields;
 use crate::output::plot::{xy_chart, Curve};
-use crate::output::snapshot::{list_snapshots, Snapshot};
+use crate::output::snapshot::{list_snapshots, require_snapshots, Snapshot};
 use crate::output::views::{self, Look, Picture, Quantity};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -382,13 +382,7 @@ fn last_snapshot_views(dir: &Path, out: &Path, extra: &[Look]) -> Result<Vec<Pat
         &[&[Look::Bottom, Look::Side][..], extra].concat(),
         &when,
     )?;
-    let periodic = crate::output::interp::snapshot_scene(&snap, last)
-        .ok()
-        .and_then(|s| match s.setup {
-            crate::scene::SceneSetup::Sph(sp) => Some(sp.domain.periodic.iter().all(|p| *p)),
-            _ => None,
-        })
-        .unwrap_or(false);
+    let periodic = f.interp.domain().periodic.iter().all(|p| *p);
     if !periodic && snaps.len() >= 3 {
         let paths: Vec<PathBuf> = snaps.iter().map(|(_, p)| p.clone()).collect();
         let path = out.join("fill_time_bottom.png");
@@ -420,14 +414,7 @@ pub fn compare(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     let mut fields = Vec::new();
     let mut labels = Vec::new();
     for dir in dirs {
-        let snaps = list_snapshots(dir);
-        if snaps.is_empty() {
-            return Err(Error::Usage(format!(
-                "{}: no snapshots (expected {}/snapshots/NNNNNN.h5)",
-                dir.display(),
-                dir.display()
-            )));
-        }
+        let snaps = require_snapshots(dir)?;
         let hist = dir.join("history.csv");
         let h = if hist.exists() {
             Some(History::read(&hist)?)

@@ -469,6 +469,19 @@ pub fn list_snapshots(dir: &Path) -> Vec<(u64, PathBuf)> {
     out
 }
 
+/// [`list_snapshots`], with a folder that has none a named error (bad input).
+pub fn require_snapshots(dir: &Path) -> Result<Vec<(u64, PathBuf)>> {
+    let list = list_snapshots(dir);
+    if list.is_empty() {
+        return Err(Error::Usage(format!(
+            "{}: no snapshots (expected {}/snapshots/NNNNNN.h5)",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    Ok(list)
+}
+
 /// Writes `DIR/fibersph.xdmf`: an XDMF 3 temporal collection of the snapshots `list`
 /// ((index, time, particles)), each a poly-vertex grid whose attributes point at the HDF5
 /// datasets, so that ParaView's XDMF reader opens the series directly.

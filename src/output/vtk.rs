@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::output::snapshot::{
-    flat3, flat6, list_snapshots, orientation, principal_axes, Snapshot,
+    flat3, flat6, orientation, principal_axes, require_snapshots, Snapshot,
 };
 use crate::output::write_atomic;
 use std::path::{Path, PathBuf};
@@ -67,14 +67,7 @@ pub fn snapshot_vtk(s: &Snapshot) -> Vtk {
 /// Writes `out/NNNNNN.vtu` for every snapshot of run folder `dir` and `out/fibersph.pvd`.
 /// Returns the files written.
 pub fn export(dir: &Path, out: &Path) -> Result<Vec<PathBuf>> {
-    let list = list_snapshots(dir);
-    if list.is_empty() {
-        return Err(Error::Usage(format!(
-            "{}: no snapshots (expected {}/snapshots/NNNNNN.h5)",
-            dir.display(),
-            dir.display()
-        )));
-    }
+    let list = require_snapshots(dir)?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let mut written = Vec::new();
     let mut series = Vec::new();
