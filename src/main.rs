@@ -104,6 +104,9 @@ enum Command {
         /// Run only the first N points (in order, the last axis varying fastest).
         #[arg(long, value_name = "N")]
         max_points: Option<usize>,
+        /// Run no point: redraw study.png from the study.csv in the output folder.
+        #[arg(long, conflicts_with_all = ["threads", "max_points"])]
+        chart_only: bool,
     },
     /// Convert a run's snapshots for other tools.
     Export {
@@ -376,7 +379,16 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             if draw {
-                let files = output::report::report(&out)?;
+                // The run's results are written whatever happens to its pictures: say so, and
+                // how to draw them again, before the report's error ends the process.
+                let files = output::report::report(&out).inspect_err(|_| {
+                    eprintln!(
+                        "note: the run finished and its results are in {}; its report failed \
+                         (below); draw it again with `fibersph report {}`",
+                        out.display(),
+                        out.display()
+                    )
+                })?;
                 if !quiet {
                     println!(
                         "wrote {} pictures to {}",
@@ -392,8 +404,13 @@ fn run(cli: Cli) -> Result<()> {
             out,
             threads,
             max_points,
+            chart_only,
         } => {
             let out = out.unwrap_or_else(|| fibersph::study::default_out(&study));
+            if chart_only {
+                fibersph::study::redraw(&study, &out, &Console::new(false))?;
+                return Ok(());
+            }
             fibersph::study::run(
                 &study,
                 &out,

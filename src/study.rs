@@ -282,7 +282,27 @@ pub fn run(
         };
         write_csv(&out.join("study.csv"), &partial)?;
     }
-    let recommended = points
+    let outcome = StudyOutcome {
+        axes: axes.iter().map(|a| a.name.clone()).collect(),
+        record: file.record.clone(),
+        recommended: recommend(&points, target),
+        points,
+        target_error: target,
+    };
+    write_csv(&out.join("study.csv"), &outcome)?;
+    chart(&out.join("study.png"), &file, &outcome)?;
+    say_outcome(&outcome, &say);
+    say(format!(
+        "wrote {} and {}",
+        out.join("study.csv").display(),
+        out.join("study.png").display()
+    ));
+    Ok(outcome)
+}
+
+/// The cheapest (in wall time) point whose |error| is within the target.
+fn recommend(points: &[Point], target: f64) -> Option<usize> {
+    points
         .iter()
         .enumerate()
         .filter_map(|(k, p)| p.outcome.as_ref().ok().map(|o| (k, o)))
@@ -292,17 +312,13 @@ pub fn run(
                 .partial_cmp(&b.1 .1)
                 .unwrap_or(std::cmp::Ordering::Equal)
         })
-        .map(|(k, _)| k);
-    let outcome = StudyOutcome {
-        axes: axes.iter().map(|a| a.name.clone()).collect(),
-        record: file.record.clone(),
-        points,
-        target_error: target,
-        recommended,
-    };
-    write_csv(&out.join("study.csv"), &outcome)?;
-    chart(&out.join("study.png"), &file, &outcome)?;
-    match recommended {
+        .map(|(k, _)| k)
+}
+
+/// Prints the recommended point (or that none reached the target).
+fn say_outcome(outcome: &StudyOutcome, say: &dyn Fn(String)) {
+    let target = outcome.target_error;
+    match outcome.recommended {
         Some(k) => {
             let p = &outcome.points[k];
             let (e, w, _, _) = p.outcome.clone().expect("recommended points succeeded");
@@ -319,11 +335,155 @@ pub fn run(
         }
         None => say(format!("no point reached |error| <= {target}")),
     }
+}
+
+/// `fibersph study STUDY.toml --chart-only`: redraws `study.png` from the `study.csv` that a
+/// run of the same study wrote into `out`, without running any point (a chart after a change of
+/// its drawing, or of a study whose points took hours). The CSV's axis columns must be the
+/// study's axes, in order, and each row's labels one of its axes' labels; a point's
+/// `particle_steps` and `steps` may be empty.
+pub fn redraw(path: &Path, out: &Path, reporter: &dyn Reporter) -> Result<StudyOutcome> {
+    let say = |line: String| reporter.report(Event::Line(&line));
+    let (file, axes) = parse(path)?;
+    let csv_path = out.join("study.csv");
+    if !csv_path.is_file() {
+        return Err(Error::invalid(
+            "--chart-only",
+            format!(
+                "{} does not exist; run the study first, or give the folder it wrote with --out",
+                csv_path.display()
+            ),
+        ));
+    }
+    let text = std::fs::read_to_string(&csv_path).map_err(|e| Error::io(&csv_path, e))?;
+    let bad = |row: usize, message: String| Error::Invalid {
+        path: format!("{} row {row}", csv_path.display()),
+        message,
+    };
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    let mut rows = reader.records();
+    let header = match rows.next() {
+        Some(Ok(h)) => h,
+        Some(Err(e)) => return Err(bad(1, e.to_string())),
+        None => return Err(bad(1, "the file is empty; it needs a header row".into())),
+    };
+    let names: Vec<String> = axes.iter().map(|a| a.name.clone()).collect();
+    let expected = csv_header(&names, &file.record);
+    let got: Vec<&str> = header.iter().collect();
+    if got != expected {
+        return Err(bad(
+            1,
+            format!(
+                "the header is `{}`; this study's is `{}` (was the CSV written by another study?)",
+                got.join(","),
+                expected.join(",")
+            ),
+        ));
+    }
+    let n_axes = axes.len();
+    let mut points = Vec::new();
+    for (k, rec) in rows.enumerate() {
+        let row = k + 2;
+        let rec = rec.map_err(|e| bad(row, e.to_string()))?;
+        if rec.len() != expected.len() {
+            return Err(bad(
+                row,
+                format!(
+                    "has {} fields; the header has {}",
+                    rec.len(),
+                    expected.len()
+                ),
+            ));
+        }
+        let labels: Vec<String> = rec.iter().take(n_axes).map(String::from).collect();
+        for (a, l) in axes.iter().zip(&labels) {
+            if !a.labels.contains(l) {
+                return Err(bad(
+                    row,
+                    format!(
+                        "`{l}` is not a value of axis `{}` (its values: {})",
+                        a.name,
+                        a.labels.join(", ")
+                    ),
+                ));
+            }
+        }
+        let number = |col: usize| -> Result<f64> {
+            let field = &rec[col];
+            field
+                .trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    bad(
+                        row,
+                        format!("`{}` = `{field}` is not a finite number", expected[col]),
+                    )
+                })
+        };
+        let outcome = match &rec[n_axes] {
+            "ok" => {
+                // The chart reads the error and the wall time; the counts may be empty (NaN
+                // and 0 here), as in a table transcribed from a report.
+                let counted = |col: usize| -> Result<Option<f64>> {
+                    if rec[col].trim().is_empty() {
+                        Ok(None)
+                    } else {
+                        number(col).map(Some)
+                    }
+                };
+                let steps = counted(n_axes + 5)?;
+                if let Some(n) = steps.filter(|n| *n < 0.0 || n.fract() != 0.0) {
+                    return Err(bad(row, format!("`steps` = {n} is not a count")));
+                }
+                Ok((
+                    number(n_axes + 1)?,
+                    number(n_axes + 3)?,
+                    counted(n_axes + 4)?.unwrap_or(f64::NAN),
+                    steps.map_or(0, |n| n as u64),
+                ))
+            }
+            "failed" => Err(rec[n_axes + 6].to_string()),
+            other => {
+                return Err(bad(
+                    row,
+                    format!("`status` = `{other}`; allowed: ok, failed"),
+                ))
+            }
+        };
+        let extra = (0..file.record.len())
+            .map(|j| rec[n_axes + 7 + j].trim().parse::<f64>().ok())
+            .collect();
+        points.push(Point {
+            labels,
+            outcome,
+            extra,
+        });
+    }
+    if points.is_empty() {
+        return Err(bad(2, "the file has no points".into()));
+    }
+    let target = file.target_error.unwrap_or(0.01);
+    let outcome = StudyOutcome {
+        axes: axes.iter().map(|a| a.name.clone()).collect(),
+        record: file.record.clone(),
+        recommended: recommend(&points, target),
+        points,
+        target_error: target,
+    };
+    chart(&out.join("study.png"), &file, &outcome)?;
     say(format!(
-        "wrote {} and {}",
-        out.join("study.csv").display(),
-        out.join("study.png").display()
+        "study {}: {} points read from {}",
+        path.display(),
+        outcome.points.len(),
+        csv_path.display()
     ));
+    say_outcome(&outcome, &say);
+    say(format!("wrote {}", out.join("study.png").display()));
     Ok(outcome)
 }
 
@@ -347,9 +507,9 @@ pub fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
     front
 }
 
-fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    let mut header: Vec<String> = o.axes.clone();
+/// The columns of `study.csv`: the axes, the outcome, the recorded metrics.
+fn csv_header(axes: &[String], record: &[String]) -> Vec<String> {
+    let mut header = axes.to_vec();
     header.extend(
         [
             "status",
@@ -362,7 +522,13 @@ fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
         ]
         .map(String::from),
     );
-    header.extend(o.record.iter().cloned());
+    header.extend(record.iter().cloned());
+    header
+}
+
+fn write_csv(path: &Path, o: &StudyOutcome) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = csv_header(&o.axes, &o.record);
     // The CSV is encoded in memory, then written atomically: an encoding failure is a failure of
     // the run (exit status 1), not bad input.
     let io = |e: csv::Error| Error::io(path, e.into());
@@ -524,6 +690,50 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
         let overlaps = |a: &(i32, i32, i32, i32), b: &(i32, i32, i32, i32)| {
             a.0 < b.2 && b.0 < a.2 && a.1 < b.3 && b.1 < a.3
         };
+        // The legend goes to the plot's corner that covers the fewest points, and labels keep
+        // out of it.
+        let mut legend_texts = vec![
+            "study points".to_string(),
+            "Pareto front".to_string(),
+            format!("target |error| = {}", o.target_error),
+        ];
+        if o.recommended.is_some() {
+            legend_texts.push(format!(
+                "recommended: the cheapest with |error| <= {}",
+                o.target_error
+            ));
+        }
+        let legend_font = TextStyle::from((FONT, 15).into_font());
+        let mut legend_w = 0;
+        for t in &legend_texts {
+            let (w, _) = root
+                .estimate_text_size(t, &legend_font)
+                .map_err(|e| err(e.to_string()))?;
+            legend_w = legend_w.max(w as i32);
+        }
+        // Marker, gaps and frame (plotters' legend layout, with a few pixels to spare).
+        let (legend_w, legend_h) = (legend_w + 50, 22 * legend_texts.len() as i32 + 16);
+        let corners = [
+            (
+                SeriesLabelPosition::UpperRight,
+                (xr.end - legend_w, yr.start),
+            ),
+            (SeriesLabelPosition::UpperLeft, (xr.start, yr.start)),
+            (
+                SeriesLabelPosition::LowerRight,
+                (xr.end - legend_w, yr.end - legend_h),
+            ),
+            (
+                SeriesLabelPosition::LowerLeft,
+                (xr.start, yr.end - legend_h),
+            ),
+        ];
+        let (legend_at, legend_box) = corners
+            .iter()
+            .map(|(pos, (x, y))| (pos.clone(), (*x, *y, x + legend_w, y + legend_h)))
+            .min_by_key(|(_, b)| taken.iter().filter(|t| overlaps(t, b)).count())
+            .expect("four corners");
+        taken.push(legend_box);
         for (n, (k, _)) in ok.iter().enumerate() {
             let text: String = o
                 .axes
@@ -577,7 +787,7 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
             taken.push(b);
         }
         c.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(legend_at)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font((FONT, 15))

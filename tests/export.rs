@@ -185,3 +185,133 @@ fn report_views_parse_with_named_errors() {
         );
     }
 }
+
+/// The report's field pictures against the part they show: a slab of particles, periodic in x1
+/// and free in x2 and x3 (so its outline is straight, without corners, whose rounding by the
+/// kernel has no simple closed form), seen from below and from the side. Each image column's
+/// run of part pixels is the slab's width L (the lattice's volume boundary, n·dx: independent
+/// of the interpolation), and a pressure linear in x2 is drawn exactly (bilinear infill of
+/// samples of a linear field is exact) where the pixel's four coarse samples are inside, and to
+/// within one coarse pixel's change of it at the part's edge, where the nearest sample is drawn.
+#[test]
+fn field_pictures_show_the_part_where_it_is_and_its_fields_as_they_are() {
+    use fibersph::output::interp::SnapshotFields;
+    use fibersph::output::views::{field_panels, window, Look, Picture, Quantity};
+    let dir = tempfile::tempdir().unwrap();
+    // 8 × 8 × 8 particles of dx = 1 mm on the lattice (no jitter), at rest.
+    let scene = fibersph::scene::load(
+        "at-rest",
+        &[
+            "geometry.periodic=[true, false, false]".into(),
+            "particles.jitter=0.0".into(),
+            "time.end=1e-6".into(),
+        ],
+    )
+    .unwrap();
+    fibersph::sim::run(
+        &scene,
+        &fibersph::sim::RunOptions {
+            out: Some(dir.path().to_path_buf()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let (_, path) = fibersph::output::snapshot::list_snapshots(dir.path())[0].clone();
+    let mut snap = fibersph::output::snapshot::Snapshot::read(&path).unwrap();
+    let (l, dx) = (8e-3, 1e-3);
+    // 10 kPa + 1 kPa/mm across the slab: pictured in kPa.
+    let p = |y: f64| 1e4 + 1e6 * y;
+    for i in 0..snap.particles.len() {
+        let y = snap.particles.x[i].y;
+        snap.particles.p[i] = p(y);
+    }
+    let f = SnapshotFields::new(&snap, &path).unwrap();
+    let (lo, hi) = f.interp.bounds();
+    assert!((lo.y - 0.5 * dx).abs() < 1e-12 && (hi.y - (l - 0.5 * dx)).abs() < 1e-12);
+    for (look, v_axis) in [(Look::Bottom, 1), (Look::Side, 2)] {
+        let pics = [Picture {
+            title: String::new(),
+            look,
+            quantity: Quantity::Pressure,
+            glyphs: false,
+            fields: &f,
+        }];
+        let (nu, nv) = (60, 480);
+        let img = (field_panels(&pics, 1e3)[0].image)(nu, nv).unwrap();
+        let win = window(&f, look);
+        let (du, dv) = (
+            (win.0 .1 - win.0 .0) / nu as f64,
+            (win.1 .1 - win.1 .0) / nv as f64,
+        );
+        // The mask reads the nearest of the samples taken every second pixel: each edge is
+        // placed to within half a coarse pixel (dv), plus where the Shepard sum crosses 1/2 on
+        // a lattice face, within 0.1 dx of the volume boundary (the continuous kernel's
+        // crossing is on it).
+        let tol = 2.0 * dv + 2.0 * 0.1 * dx;
+        let mut exact = 0.0_f64;
+        let mut edge = 0.0_f64;
+        let mut widest = 0.0_f64;
+        for i in 0..nu {
+            let u = win.0 .0 + (i as f64 + 0.5) * du;
+            // Periodic in x1: every column but those past the box in x3 (the side view's u is
+            // x1 too) shows the slab.
+            let width = (0..nv).filter(|&j| img.part[j * nu + i]).count() as f64 * dv;
+            widest = widest.max((width - l).abs());
+            assert!(
+                (width - l).abs() <= tol,
+                "{look:?}: column at u = {u:.5} m: width {width:e} m, slab {l:e} m, tol {tol:e}"
+            );
+            for j in 0..nv {
+                let k = j * nu + i;
+                if !img.part[k] {
+                    assert!(img.values[k].is_nan());
+                    continue;
+                }
+                let y = if v_axis == 1 {
+                    win.1 .0 + (j as f64 + 0.5) * dv
+                } else {
+                    // The side view's v is x3; the field is uniform in it, and the ray enters
+                    // at the slab's low x2 face: the sample is half a spacing inside it.
+                    0.5 * dx
+                };
+                let err = (img.values[k] - p(y) / 1e3).abs();
+                let inner = if v_axis == 1 {
+                    (2..nv - 2).contains(&j)
+                        && img.part[(j - 2) * nu + i]
+                        && img.part[(j + 2) * nu + i]
+                } else {
+                    // Within a kernel support of the slab's x3 faces a ray meets the Shepard
+                    // sum's 1/2 deeper (it is below 1/2 on the edge between two faces), and
+                    // samples deeper: there the value is only within the slab's range.
+                    let z = win.1 .0 + (j as f64 + 0.5) * dv;
+                    let inside = img.values[k] >= p(0.0) / 1e3 && img.values[k] <= p(l) / 1e3;
+                    assert!(inside, "{look:?}: {} kPa at x3 = {z:e}", img.values[k]);
+                    z > 2.0 * f.interp.h() && z < l - 2.0 * f.interp.h()
+                };
+                if inner {
+                    exact = exact.max(err);
+                } else {
+                    edge = edge.max(err);
+                }
+            }
+        }
+        eprintln!("{look:?}: width error {widest:e} m (tol {tol:e}), interior {exact:e} kPa, edge {edge:e} kPa");
+        if v_axis == 1 {
+            // Round-off of the linear fit over ~60 neighbours, in kPa of size ~20.
+            assert!(exact < 1e-9, "{look:?}: interior error {exact:e} kPa");
+            // At the edge the nearest coarse sample, at most a coarse pixel's diagonal away:
+            // 1 kPa/mm × 2√2 pixels.
+            let bound = 1e3 * 2.0 * (du * du + dv * dv).sqrt() * 1.0001;
+            assert!(
+                edge <= bound,
+                "{look:?}: edge error {edge:e} kPa > {bound:e}"
+            );
+        } else {
+            // Seen from the low-x2 side, every pixel samples half a spacing in from where the
+            // ray enters, and the entry is the Shepard sum's 1/2 crossing (within 0.1 dx of
+            // the face, as above) found to dx/16 (a march of dx/2, three bisections).
+            let bound = 1.0 * (0.1 + 1.0 / 16.0) * (dx * 1e3);
+            assert!(exact <= bound, "{look:?}: error {exact:e} kPa > {bound:e}");
+        }
+    }
+}

@@ -171,6 +171,73 @@ values = [-1.0, 1.0e6]
     assert!(r[0][7].contains("material.bulk_modulus"));
 }
 
+/// `--chart-only` reads back what the study wrote: the same points, errors (to the CSV's ten
+/// significant digits), failures with their reasons and the same recommendation, and a chart;
+/// a CSV that is not this study's is a named error naming the file, the row and the field.
+#[test]
+fn a_chart_is_redrawn_from_the_study_csv_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("s.toml");
+    std::fs::write(
+        &file,
+        r#"
+scene = "at-rest"
+metric = "max_speed_over_sound_speed"
+target_error = 1e-6
+set = ["time.end=1e-5"]
+record = ["max_speed"]
+[[axis]]
+name = "bulk modulus"
+key = "material.bulk_modulus"
+values = [-1.0, 1.0e6, 2.0e6]
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let missing = study::redraw(&file, &out, &()).err().expect("no csv yet");
+    assert!(
+        missing.to_string().contains("study.csv does not exist"),
+        "{missing}"
+    );
+    assert_eq!(missing.exit_code(), 2);
+    let ran = study::run(&file, &out, 0, usize::MAX, &()).unwrap();
+    std::fs::remove_file(out.join("study.png")).unwrap();
+    let back = study::redraw(&file, &out, &()).unwrap();
+    assert_eq!(back.recommended, ran.recommended);
+    assert_eq!(back.points.len(), 3);
+    for (a, b) in ran.points.iter().zip(&back.points) {
+        assert_eq!(a.labels, b.labels);
+        match (&a.outcome, &b.outcome) {
+            (Ok(x), Ok(y)) => {
+                // The CSV holds the error with ten significant digits.
+                assert!((x.0 - y.0).abs() <= 1e-9 * x.0.abs(), "{} vs {}", x.0, y.0);
+                assert_eq!((x.2, x.3), (y.2, y.3));
+            }
+            (Err(x), Err(y)) => assert_eq!(x, y),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(a.extra.len(), b.extra.len());
+    }
+    let png = std::fs::read(out.join("study.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let good = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    for (mangle, expect) in [
+        (good.replacen("bulk modulus", "bulk", 1), "row 1"),
+        (good.replacen(",ok,", ",fine,", 1), "`status` = `fine`"),
+        (
+            good.replacen("1000000", "7", 1),
+            "not a value of axis `bulk modulus`",
+        ),
+        (good.lines().next().unwrap().to_string(), "no points"),
+    ] {
+        std::fs::write(out.join("study.csv"), &mangle).unwrap();
+        let e = study::redraw(&file, &out, &()).err().expect("an error");
+        assert!(e.to_string().contains(expect), "{expect}: {e}");
+        assert!(e.to_string().contains("study.csv"), "{e}");
+        assert_eq!(e.exit_code(), 2);
+    }
+}
+
 #[test]
 fn bad_study_files_are_named_errors() {
     let dir = tempfile::tempdir().unwrap();

@@ -396,12 +396,12 @@ pub struct Image {
 }
 
 /// A panel to draw: its title, image axes (u, v), window and a function that fills its image
-/// for the plot's `nu` × `nv` pixels.
+/// for the plot's `nu` × `nv` pixels (or fails, naming what it could not read).
 pub struct Panel<'a> {
     pub title: String,
     pub axes: (usize, usize),
     pub win: Window,
-    pub image: Box<dyn Fn(usize, usize) -> Image + Sync + 'a>,
+    pub image: Box<dyn Fn(usize, usize) -> Result<Image> + Sync + 'a>,
 }
 
 const PANEL: (u32, u32) = (740, 760);
@@ -479,7 +479,7 @@ pub fn field_panels<'a>(pics: &'a [Picture<'a>], p_scale: f64) -> Vec<Panel<'a>>
                             }
                         }
                     }
-                    Image {
+                    Ok(Image {
                         nu,
                         nv,
                         values,
@@ -487,7 +487,7 @@ pub fn field_panels<'a>(pics: &'a [Picture<'a>], p_scale: f64) -> Vec<Panel<'a>>
                         wall,
                         glyphs,
                         contours: false,
-                    }
+                    })
                 }),
             }
         })
@@ -562,7 +562,7 @@ pub fn draw_panels(
                 .map_err(|e| err(e.to_string()))?;
             let (xr, yr) = chart.plotting_area().get_pixel_range();
             let (nu, nv) = ((xr.end - xr.start) as usize, (yr.end - yr.start) as usize);
-            drawn.push((xr.start, yr.end - 1, (panel.image)(nu, nv)));
+            drawn.push((xr.start, yr.end - 1, (panel.image)(nu, nv)?));
         }
         let finite = || {
             drawn
@@ -716,12 +716,10 @@ pub fn fill_time_panel<'a>(
             let (nu2, nv2) = (nu.div_ceil(2), nv.div_ceil(2));
             let mut t = vec![f64::NAN; nu2 * nv2];
             for path in snaps {
-                let Ok(snap) = crate::output::snapshot::Snapshot::read(path) else {
-                    continue;
-                };
-                let Ok(f) = SnapshotFields::new(&snap, path) else {
-                    continue;
-                };
+                // A snapshot that cannot be read is the picture's error (it would leave a
+                // front out), named with its file.
+                let snap = crate::output::snapshot::Snapshot::read(path)?;
+                let f = SnapshotFields::new(&snap, path)?;
                 // Only the pixels not covered yet are tested (a covered pixel keeps its
                 // first time).
                 let open: Vec<bool> = t.iter().map(|x| x.is_nan()).collect();
@@ -737,7 +735,7 @@ pub fn fill_time_panel<'a>(
             let t: Vec<f64> = (0..nu * nv)
                 .map(|k| t[(k / nu) / 2 * nu2 + (k % nu) / 2])
                 .collect();
-            Image {
+            Ok(Image {
                 nu,
                 nv,
                 part: t.iter().map(|x| x.is_finite()).collect(),
@@ -745,7 +743,7 @@ pub fn fill_time_panel<'a>(
                 wall: wall_mask(last, look, win, nu, nv),
                 glyphs: Vec::new(),
                 contours: true,
-            }
+            })
         }),
     }
 }
