@@ -713,6 +713,8 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
         }
         // Marker, gaps and frame (plotters' legend layout, with a few pixels to spare).
         let (legend_w, legend_h) = (legend_w + 50, 22 * legend_texts.len() as i32 + 16);
+        // Where plotters puts it may be a few pixels off the estimate: keep labels clear by 12.
+        let slack = 12;
         let corners = [
             (
                 SeriesLabelPosition::UpperRight,
@@ -730,7 +732,15 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
         ];
         let (legend_at, legend_box) = corners
             .iter()
-            .map(|(pos, (x, y))| (pos.clone(), (*x, *y, x + legend_w, y + legend_h)))
+            .map(|(pos, (x, y))| {
+                let b = (
+                    x - slack,
+                    y - slack,
+                    x + legend_w + slack,
+                    y + legend_h + slack,
+                );
+                (pos.clone(), b)
+            })
             .min_by_key(|(_, b)| taken.iter().filter(|t| overlaps(t, b)).count())
             .expect("four corners");
         taken.push(legend_box);
@@ -747,8 +757,15 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
                 .map_err(|e| err(e.to_string()))?;
             let (w, h) = (w as i32, h as i32);
             let (px, py) = screen[n];
-            let mut choice = None;
-            'search: for dist in [10, 24, 40, 60] {
+            // The first place, nearest first, that overlaps nothing; where every place
+            // overlaps something, the one that overlaps least (in pixels).
+            let overlap = |a: &(i32, i32, i32, i32), b: &(i32, i32, i32, i32)| -> i64 {
+                let wx = (a.2.min(b.2) - a.0.max(b.0)).max(0) as i64;
+                let wy = (a.3.min(b.3) - a.1.max(b.1)).max(0) as i64;
+                wx * wy
+            };
+            let mut best: Option<((i32, i32, i32, i32), bool, i64)> = None;
+            'search: for dist in [10, 24, 40, 60, 90, 130] {
                 for (dx, dy) in [
                     (dist, -h / 2),
                     (-w - dist, -h / 2),
@@ -762,14 +779,22 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
                     let b = (px + dx, py + dy, px + dx + w, py + dy + h);
                     let inside =
                         b.0 >= xr.start && b.2 <= xr.end && b.1 >= yr.start && b.3 <= yr.end;
-                    if inside && !taken.iter().any(|t| overlaps(t, &b)) {
-                        choice = Some((b, dist > 10));
+                    if !inside {
+                        continue;
+                    }
+                    let score: i64 = taken.iter().map(|t| overlap(t, &b)).sum();
+                    if best.is_none_or(|(_, _, s)| score < s) {
+                        best = Some((b, dist > 10, score));
+                    }
+                    if score == 0 {
                         break 'search;
                     }
                 }
             }
-            let (b, leader) =
-                choice.unwrap_or(((px + 10, py - h / 2, px + 10 + w, py + h / 2), false));
+            let (b, leader) = best.map_or(
+                ((px + 10, py - h / 2, px + 10 + w, py + h / 2), false),
+                |(b, l, _)| (b, l),
+            );
             if leader {
                 let (lx, ly) = ((b.0 + b.2) / 2, (b.1 + b.3) / 2);
                 let (ex, ey) = (

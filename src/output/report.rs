@@ -442,15 +442,20 @@ pub fn compare(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
         fields.push(SnapshotFields::new(&snap, path)?);
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    // Speed and pressure of every run; the orientation of the runs with fibers (an isotropic
+    // run has none to show).
+    let fibers = fields.iter().filter(|f| f.has_fibers).count();
     let mut qs = vec![Quantity::Speed, Quantity::Pressure];
-    if fields.iter().all(|f| f.has_fibers) {
+    if fibers > 0 {
         qs.extend([Quantity::P2, Quantity::A11]);
     }
     let mut written = Vec::new();
     for q in qs {
+        let orientation = matches!(q, Quantity::P2 | Quantity::A11);
         let pics: Vec<Picture> = fields
             .iter()
             .zip(&labels)
+            .filter(|(f, _)| f.has_fibers || !orientation)
             .map(|(f, l)| Picture {
                 title: format!("{l}, {}", quantity_title(q)),
                 look: Look::Bottom,

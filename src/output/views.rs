@@ -411,10 +411,22 @@ const GLYPH_CELL: usize = 24;
 
 /// The field pictures' panels: one per picture, values in the colour bar's unit.
 pub fn field_panels<'a>(pics: &'a [Picture<'a>], p_scale: f64) -> Vec<Panel<'a>> {
+    // Pictures side by side that look the same way share one window, so that their parts are
+    // drawn to one scale at one place.
+    let shared = (pics.len() > 1 && pics.iter().all(|p| p.look == pics[0].look)).then(|| {
+        let wins: Vec<Window> = pics.iter().map(|p| window(p.fields, p.look)).collect();
+        let lo = |f: fn(&Window) -> f64| wins.iter().map(f).fold(f64::INFINITY, f64::min);
+        let hi = |f: fn(&Window) -> f64| wins.iter().map(f).fold(f64::NEG_INFINITY, f64::max);
+        let (u0, u1) = (lo(|w| w.0 .0), hi(|w| w.0 .1));
+        let (v0, v1) = (lo(|w| w.1 .0), hi(|w| w.1 .1));
+        let half = 0.5 * (u1 - u0).max(v1 - v0);
+        let (cu, cv) = (0.5 * (u0 + u1), 0.5 * (v0 + v1));
+        ((cu - half, cu + half), (cv - half, cv + half))
+    });
     pics.iter()
         .map(|pic| {
             let (_, u, v, _) = pic.look.axes();
-            let win = window(pic.fields, pic.look);
+            let win = shared.unwrap_or_else(|| window(pic.fields, pic.look));
             Panel {
                 title: pic.title.clone(),
                 axes: (u, v),
