@@ -74,6 +74,13 @@ def main():
                     fail(f"{path}: {name} has shape {f[name].shape}, expected {shape(n, npf)}")
                 if not np.all(np.isfinite(f[name][()])):
                     fail(f"{path}: {name} is not finite")
+            # Every dataset carries the Fletcher32 checksum filter (h5py verifies it as it
+            # reads, above).
+            unchecked = []
+            f.visititems(lambda k, o: unchecked.append(k)
+                         if isinstance(o, h5py.Dataset) and not o.fletcher32 else None)
+            if unchecked:
+                fail(f"{path}: datasets without the Fletcher32 filter: {unchecked}")
             if f["particles/id"].dtype != np.uint64:
                 fail(f"{path}: id dtype {f['particles/id'].dtype}")
             ids = f["particles/id"][()]

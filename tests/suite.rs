@@ -12,6 +12,7 @@ mod element;
 mod export;
 mod implicit;
 mod material;
+mod reliability;
 mod scenes;
 mod sph;
 mod stability;

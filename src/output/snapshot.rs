@@ -22,6 +22,10 @@
 //!
 //! Root attributes: `time` (s), `step`, `scene` (the resolved scene TOML), `fibersph_version`,
 //! `format` (= [`FORMAT`]), `snapshot_index`, `fibers_per_particle`, `wall_names`.
+//!
+//! Every dataset is stored chunked with HDF5's Fletcher32 checksum filter (h5py and the HDF5
+//! library verify it too); [`Snapshot::read`] reads every dataset, so a flipped byte in any of
+//! them is a named error naming the dataset.
 
 use crate::error::{Error, Result};
 use crate::material::Sym3;
@@ -131,22 +135,27 @@ impl Snapshot {
 
         let mut g = b.create_group("particles");
         g.create_dataset("position")
+            .with_fletcher32()
             .with_f64_data(&flat3(&p.x))
             .with_shape(&[n, 3])
             .set_attr("units", AttrValue::String("m".into()));
         g.create_dataset("velocity")
+            .with_fletcher32()
             .with_f64_data(&flat3(&p.v))
             .with_shape(&[n, 3])
             .set_attr("units", AttrValue::String("m/s".into()));
         g.create_dataset("pressure")
+            .with_fletcher32()
             .with_f64_data(&p.p)
             .with_shape(&[n])
             .set_attr("units", AttrValue::String("Pa".into()));
         g.create_dataset("density")
+            .with_fletcher32()
             .with_f64_data(&p.rho)
             .with_shape(&[n])
             .set_attr("units", AttrValue::String("kg/m^3".into()));
         g.create_dataset("stress")
+            .with_fletcher32()
             .with_f64_data(&flat6(&p.tau))
             .with_shape(&[n, 6])
             .set_attr(
@@ -155,6 +164,7 @@ impl Snapshot {
             );
         let a2 = orientation(p);
         g.create_dataset("a2")
+            .with_fletcher32()
             .with_f64_data(&flat6(&a2))
             .with_shape(&[n, 6])
             .set_attr(
@@ -163,6 +173,7 @@ impl Snapshot {
             );
         let (eig, principal) = principal_axes(&a2);
         g.create_dataset("a2_eigenvalues")
+            .with_fletcher32()
             .with_f64_data(&eig)
             .with_shape(&[n, 3])
             .set_attr(
@@ -170,6 +181,7 @@ impl Snapshot {
                 AttrValue::String("1; a2's eigenvalues, largest first".into()),
             );
         g.create_dataset("a2_principal")
+            .with_fletcher32()
             .with_f64_data(&principal)
             .with_shape(&[n, 3, 3])
             .set_attr(
@@ -180,17 +192,23 @@ impl Snapshot {
             );
         if np > 0 {
             g.create_dataset("fiber_direction")
+                .with_fletcher32()
                 .with_f64_data(&flat3(&p.fiber_dir))
                 .with_shape(&[n, np, 3]);
             g.create_dataset("fiber_weight")
+                .with_fletcher32()
                 .with_f64_data(&p.fiber_w)
                 .with_shape(&[n, np]);
         }
-        g.create_dataset("id").with_u64_data(&p.id).with_shape(&[n]);
+        g.create_dataset("id")
+            .with_fletcher32()
+            .with_u64_data(&p.id)
+            .with_shape(&[n]);
         b.add_group(g.finish());
         // One vertex cell per particle, for readers that want the topology spelled out.
         let mut topo = b.create_group("topology");
         topo.create_dataset("vertices")
+            .with_fletcher32()
             .with_u64_data(&(0..n).collect::<Vec<u64>>())
             .with_shape(&[n, 1]);
         b.add_group(topo.finish());
@@ -199,6 +217,7 @@ impl Snapshot {
         let mut w = b.create_group("walls");
         if nw > 0 {
             w.create_dataset("displacement")
+                .with_fletcher32()
                 .with_f64_data(&flat3(&self.wall_displacement))
                 .with_shape(&[nw, 3])
                 .set_attr("units", AttrValue::String("m".into()));
@@ -208,6 +227,7 @@ impl Snapshot {
                 .flat_map(|s| [s.travel, s.speed])
                 .collect();
             w.create_dataset("force_state")
+                .with_fletcher32()
                 .with_f64_data(&fs)
                 .with_shape(&[nw, 2])
                 .set_attr("units", AttrValue::String("travel m, speed m/s".into()));
@@ -219,23 +239,29 @@ impl Snapshot {
         r.set_attr("wall_corrections", AttrValue::U64(self.wall_corrections));
         r.set_attr("rebuilds", AttrValue::U64(self.rebuilds));
         r.create_dataset("mass")
+            .with_fletcher32()
             .with_f64_data(&p.m)
             .with_shape(&[n]);
         r.create_dataset("reference_density")
+            .with_fletcher32()
             .with_f64_data(&p.rho0)
             .with_shape(&[n]);
         r.create_dataset("acceleration")
+            .with_fletcher32()
             .with_f64_data(&flat3(&p.a))
             .with_shape(&[n, 3]);
         let l: Vec<f64> = p.l.iter().flat_map(|m| m.to_cols_array()).collect();
         r.create_dataset("velocity_gradient")
+            .with_fletcher32()
             .with_f64_data(&l)
             .with_shape(&[n, 9]);
         r.create_dataset("lambda_max")
+            .with_fletcher32()
             .with_f64_data(&p.lambda_max)
             .with_shape(&[n]);
         if nw > 0 {
             r.create_dataset("wall_beta")
+                .with_fletcher32()
                 .with_f64_data(&p.wall_beta)
                 .with_shape(&[n, nw]);
         }
@@ -246,6 +272,7 @@ impl Snapshot {
             .unwrap_or(0) as u64;
         if rows > 0 {
             r.create_dataset("history")
+                .with_fletcher32()
                 .with_f64_data(&self.history)
                 .with_shape(&[rows, self.history_width as u64]);
         }
@@ -335,8 +362,17 @@ impl Snapshot {
                     "dataset `/{name}` has shape {got:?}, expected {shape:?}"
                 )));
             }
-            ds.read_f64()
-                .map_err(|e| bad(format!("dataset `/{name}` unreadable ({e})")))
+            let data = ds
+                .read_f64()
+                .map_err(|e| bad(format!("dataset `/{name}` unreadable ({e})")))?;
+            let want: u64 = shape.iter().product();
+            if data.len() as u64 != want {
+                return Err(bad(format!(
+                    "dataset `/{name}` holds {} values, its shape {shape:?} {want}",
+                    data.len()
+                )));
+            }
+            Ok(data)
         };
         let id_ds = file
             .dataset("particles/id")
@@ -417,6 +453,25 @@ impl Snapshot {
                 _ => Err(bad(format!("attribute `/restart/{name}` is missing"))),
             }
         };
+        // Every dataset is stored with HDF5's Fletcher32 checksum filter, which reading
+        // verifies: a flipped byte is the error of the dataset that holds it. The derived
+        // datasets a restart does not read are read here for that check alone.
+        for name in [
+            "particles/a2",
+            "particles/a2_eigenvalues",
+            "particles/a2_principal",
+            "topology/vertices",
+        ] {
+            let ds = file
+                .dataset(name)
+                .map_err(|e| bad(format!("dataset `/{name}` is missing ({e})")))?;
+            let read = if name.starts_with("topology") {
+                ds.read_u64().map(drop)
+            } else {
+                ds.read_f64().map(drop)
+            };
+            read.map_err(|e| bad(format!("dataset `/{name}` unreadable ({e})")))?;
+        }
         let (history, history_width) = match file.dataset("restart/history") {
             Ok(ds) => {
                 let shape = ds
@@ -428,6 +483,12 @@ impl Snapshot {
                 let data = ds
                     .read_f64()
                     .map_err(|e| bad(format!("dataset `/restart/history` unreadable ({e})")))?;
+                if data.len() as u64 != shape[0] * shape[1] || shape[1] == 0 {
+                    return Err(bad(format!(
+                        "dataset `/restart/history` holds {} values, its shape {shape:?}",
+                        data.len()
+                    )));
+                }
                 (data, shape[1] as usize)
             }
             Err(_) => (Vec::new(), 0),

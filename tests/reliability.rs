@@ -1,0 +1,149 @@
+//! What a run keeps when things go wrong around it (issue: corrupted snapshots, output that
+//! cannot be written, interrupted runs, panics in worker threads).
+
+use fibersph::output::snapshot::{list_snapshots, Snapshot};
+use rand::Rng;
+
+/// A small run's snapshots: the squeeze (walls, fibers) at t = 0 and its end.
+fn squeeze_snapshots(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let scene = fibersph::scene::load(
+        "squeeze-flow",
+        &[
+            "squeeze.h0_over_h=1.001".into(),
+            "time.mass_scaling=1000.0".into(),
+        ],
+    )
+    .unwrap();
+    fibersph::sim::run(
+        &scene,
+        &fibersph::sim::RunOptions {
+            out: Some(dir.to_path_buf()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    list_snapshots(dir).into_iter().map(|(_, p)| p).collect()
+}
+
+/// One bit flipped at each of 3,000 seeded random places of a snapshot (with walls and
+/// fibers): the file either reads back the same snapshot (the bit was in padding or unused
+/// space of the file) or is a named snapshot error, never a panic and never a snapshot with
+/// other values. Flips inside datasets name the dataset (its Fletcher32 checksum).
+#[test]
+fn a_flipped_bit_anywhere_in_a_snapshot_is_a_named_error_or_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = squeeze_snapshots(dir.path()).pop().unwrap();
+    let good = std::fs::read(&path).unwrap();
+    let reference = format!("{:?}", Snapshot::read(&path).unwrap());
+    let bad_path = dir.path().join("mutated.h5");
+    let mut r = crate::common::rng(18);
+    let (mut same, mut named, mut dataset) = (0, 0, 0);
+    let mut silent = Vec::new();
+    for _ in 0..3000 {
+        let at = r.random_range(0..good.len());
+        let bit = r.random_range(0..8);
+        let mut b = good.clone();
+        b[at] ^= 1 << bit;
+        std::fs::write(&bad_path, &b).unwrap();
+        let read = std::panic::catch_unwind(|| Snapshot::read(&bad_path))
+            .unwrap_or_else(|_| panic!("byte {at} bit {bit}: the reader panicked"));
+        match read {
+            Ok(s) if format!("{s:?}") == reference => same += 1,
+            Ok(s) => {
+                let got = format!("{s:?}");
+                let k = got
+                    .bytes()
+                    .zip(reference.bytes())
+                    .position(|(a, b)| a != b)
+                    .unwrap_or(0);
+                eprintln!(
+                    "byte {at}: {}",
+                    &got[k.saturating_sub(80)..(k + 40).min(got.len())]
+                );
+                silent.push(at)
+            }
+            Err(e) => {
+                let m = e.to_string();
+                assert_eq!(e.exit_code(), 2, "{m}");
+                assert!(m.contains("mutated.h5"), "{m}");
+                named += 1;
+                if m.contains("dataset `/") {
+                    dataset += 1;
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{} bytes: {same} flips changed nothing, {named} named errors ({dataset} naming a dataset), {} silent",
+        good.len(),
+        silent.len()
+    );
+    assert!(
+        silent.is_empty(),
+        "flips read as other values at bytes {silent:?}"
+    );
+}
+
+/// A snapshot with a flipped bit inside `/particles/position` stops `run --restart`,
+/// `export vtk`, `export points` and `report` with exit status 2 and an error that names the
+/// file and the dataset.
+#[test]
+fn a_corrupted_snapshot_is_refused_by_restart_export_and_report_naming_the_dataset() {
+    use crate::common::{fibersph, stderr};
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let snaps = squeeze_snapshots(&run);
+    let last = snaps.last().unwrap().clone();
+    let good = std::fs::read(&last).unwrap();
+    // A flip the reader traces to the positions (found by trying seeded random places).
+    let mut r = crate::common::rng(5);
+    let probe = dir.path().join("probe.h5");
+    let bad = (0..5000)
+        .find_map(|_| {
+            let mut b = good.clone();
+            b[r.random_range(0..good.len())] ^= 1 << r.random_range(0..8);
+            std::fs::write(&probe, &b).unwrap();
+            match Snapshot::read(&probe) {
+                Err(e) if e.to_string().contains("dataset `/particles/position`") => Some(b),
+                _ => None,
+            }
+        })
+        .expect("a flip inside the positions");
+    std::fs::write(&last, &bad).unwrap();
+    let at = dir.path().join("at.csv");
+    std::fs::write(&at, "x,y,z\n0,0,0.001\n").unwrap();
+    let (run_s, last_s, at_s) = (
+        run.to_str().unwrap(),
+        last.to_str().unwrap(),
+        at.to_str().unwrap(),
+    );
+    let out2 = dir.path().join("again");
+    for args in [
+        vec![
+            "run",
+            "squeeze-flow",
+            "--set",
+            "squeeze.h0_over_h=1.001",
+            "--set",
+            "time.mass_scaling=1000.0",
+            "--quiet",
+            "--restart",
+            last_s,
+            "--out",
+            out2.to_str().unwrap(),
+        ],
+        vec!["export", "vtk", run_s],
+        vec!["export", "points", run_s, "--at", at_s],
+        vec!["report", run_s],
+    ] {
+        let o = fibersph(&args);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert!(
+            e.contains("dataset `/particles/position`")
+                && e.contains(".h5")
+                && !e.contains("panicked"),
+            "{args:?}: {e}"
+        );
+    }
+}
