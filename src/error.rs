@@ -66,6 +66,16 @@ pub enum Error {
         message: String,
     },
 
+    /// A panic in the step (a worker thread's, carried to the run loop by rayon): a bug, not
+    /// bad input. The run keeps its history and its snapshots so far.
+    #[error("internal error at step {step} (t = {time} s), in the {pass} pass: {message}; the history so far is in history.csv and the last good snapshot is kept (restart from it); please report this")]
+    Panicked {
+        step: u64,
+        time: f64,
+        pass: &'static str,
+        message: String,
+    },
+
     /// A snapshot file that is truncated, foreign or does not fit the scene.
     #[error("snapshot {}: {message}", path.display())]
     Snapshot { path: PathBuf, message: String },
@@ -116,6 +126,7 @@ impl Error {
         match self {
             Error::Io { .. }
             | Error::Diverged { .. }
+            | Error::Panicked { .. }
             | Error::SolveFailed { .. }
             | Error::Plot { .. }
             | Error::Hdf5 { .. }

@@ -147,3 +147,63 @@ fn a_corrupted_snapshot_is_refused_by_restart_export_and_report_naming_the_datas
         );
     }
 }
+
+/// A panic in a worker thread of a pass (injected with `FIBERSPH_INJECT_PANIC=PASS:STEP`)
+/// stops the run with exit status 1 and an error naming the step and the pass; the snapshots
+/// written before it stay readable (none is written from the broken state), history.csv holds
+/// the rows so far, and the run restarts from its last snapshot to the end.
+#[test]
+fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot() {
+    use crate::common::stderr;
+    for pass in ["forces", "material"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let args = |extra: &[&str]| -> Vec<String> {
+            let mut a: Vec<String> = [
+                "run",
+                "squeeze-flow",
+                "--set",
+                "squeeze.h0_over_h=1.01",
+                "--set",
+                "time.mass_scaling=1000.0",
+                "--threads",
+                "2",
+                "--quiet",
+                "--out",
+                out.to_str().unwrap(),
+            ]
+            .map(String::from)
+            .to_vec();
+            a.extend(extra.iter().map(|s| s.to_string()));
+            a
+        };
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+            .args(args(&[]))
+            .env("FIBERSPH_INJECT_PANIC", format!("{pass}:6"))
+            .output()
+            .unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{pass}: {e}");
+        assert!(
+            e.contains("internal error at step 6") && e.contains(&format!("in the {pass} pass")),
+            "{pass}: {e}"
+        );
+        assert!(e.contains("injected fault"), "{e}");
+        // Snapshots 0 … 5 (one a step here), all readable, the last at step 5.
+        let snaps = list_snapshots(&out);
+        assert!(!snaps.is_empty());
+        for (_, p) in &snaps {
+            Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let (_, last) = snaps.last().unwrap().clone();
+        assert_eq!(Snapshot::read(&last).unwrap().step, 5, "{pass}");
+        let mut r = csv::Reader::from_path(out.join("history.csv")).unwrap();
+        let rows: Vec<_> = r.records().map(|x| x.unwrap()).collect();
+        assert!(!rows.is_empty());
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+            .args(args(&["--restart", last.to_str().unwrap()]))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+}

@@ -271,7 +271,28 @@ impl<'a> Run<'a> {
         let start = Instant::now();
         while self.solver.state.time < end * (1.0 - 1e-12) {
             let remaining = end - self.solver.state.time;
-            let info = self.solver.advance(remaining);
+            // A panic in the step (in a worker thread or this one) stops the run with a named
+            // error; the state it leaves is not written, the snapshots so far stay as they are.
+            let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                self.solver.advance(remaining)
+            }));
+            let info = match stepped {
+                Ok(info) => info,
+                Err(payload) => {
+                    let message = payload
+                        .downcast_ref::<&str>()
+                        .map(|s| s.to_string())
+                        .or_else(|| payload.downcast_ref::<String>().cloned())
+                        .unwrap_or_else(|| "a panic without a message".into());
+                    self.keep_record()?;
+                    return Err(Error::Panicked {
+                        step: self.solver.state.step + 1,
+                        time: self.solver.state.time,
+                        pass: self.solver.pass,
+                        message,
+                    });
+                }
+            };
             if let Some(why) = self.solver.failure.take() {
                 let (step, time) = (self.solver.state.step, self.solver.state.time);
                 self.history.push(self.row(info.dt, info.binding));

@@ -84,6 +84,21 @@ pub struct Solver {
     /// Whether a solve of this step used block Jacobi alone because the two-level
     /// preconditioner's coarse matrix did not factor.
     implicit_coarse_fallback: bool,
+    /// The pass the step is in (for the error of a panic in it).
+    pub pass: &'static str,
+}
+
+/// The fault `FIBERSPH_INJECT_PANIC=PASS:STEP` asks for (read once; None when unset or
+/// malformed).
+fn injected_panic() -> Option<&'static (String, u64)> {
+    static FAULT: std::sync::OnceLock<Option<(String, u64)>> = std::sync::OnceLock::new();
+    FAULT
+        .get_or_init(|| {
+            let v = std::env::var("FIBERSPH_INJECT_PANIC").ok()?;
+            let (pass, step) = v.rsplit_once(':')?;
+            Some((pass.to_string(), step.trim().parse().ok()?))
+        })
+        .as_ref()
 }
 
 /// The Coulomb walls' active set in the implicit step stops when no particle changes and no
@@ -173,10 +188,28 @@ impl Solver {
             implicit_coarse_fallback: false,
             failure: None,
             implicit: ImplicitScratch::default(),
+            pass: "setup",
         };
         s.rebuild(true);
         s.refresh_stress_state();
         s
+    }
+
+    /// Marks the start of pass `name` of the step (a panic in it is reported with its name),
+    /// and injects the fault `FIBERSPH_INJECT_PANIC=PASS:STEP` names, for the reliability
+    /// tests: a panic in a worker thread of that pass at that step (1-based).
+    fn enter(&mut self, name: &'static str) {
+        self.pass = name;
+        if let Some((pass, step)) = injected_panic() {
+            if pass == name && *step == self.state.step + 1 {
+                let n = self.state.particles.len().max(2);
+                (0..n).into_par_iter().for_each(|i| {
+                    if i == n / 2 {
+                        panic!("injected fault (FIBERSPH_INJECT_PANIC={pass}:{step})");
+                    }
+                });
+            }
+        }
     }
 
     /// The particles.
@@ -525,6 +558,7 @@ impl Solver {
         v0: &[glam::DVec3],
         v1: &mut [glam::DVec3],
     ) -> Result<super::implicit::SolveInfo, super::implicit::SolveInfo> {
+        self.enter("implicit solve");
         let affine = self.config.fiber_update == crate::material::FiberUpdate::Affine;
         // The scratch is taken out for the solve, so that the operator can borrow the solver.
         let mut scratch = std::mem::take(&mut self.implicit);
@@ -677,6 +711,7 @@ impl Solver {
     /// The start of a step at time `t` (s): the walls move, and the lists are rebuilt where the
     /// particles and walls moved more than half the skin (otherwise the ghosts follow).
     fn begin(&mut self, t: f64) {
+        self.enter("neighbours");
         let wall_disp = self.boundary.begin_step(t);
         let disp = {
             let t0 = Instant::now();
@@ -698,6 +733,7 @@ impl Solver {
 
     /// Stage: the wall ghosts' stresses after the material pass.
     fn stage_ghost_stress(&mut self) {
+        self.enter("wall stress");
         let t0 = Instant::now();
         let st = &self.state;
         let b = &mut self.boundary;
@@ -718,6 +754,7 @@ impl Solver {
     /// The end of a step of `dt` (s): the force-controlled tools move, the contact keeps the
     /// particles inside the mold, the clock advances.
     fn end(&mut self, dt: f64) {
+        self.enter("walls");
         let t = self.state.time;
         let t0 = Instant::now();
         let n = self.state.particles.len();
@@ -771,6 +808,7 @@ impl Solver {
 
     /// Stage: the gradient pass.
     pub fn stage_gradient(&mut self) {
+        self.enter("gradient");
         let t0 = Instant::now();
         let params = GradientParams {
             h: self.config.h,
@@ -797,6 +835,7 @@ impl Solver {
 
     /// Stage: the material pass with step `dt` (s), integrated as `step` says.
     pub fn stage_material(&mut self, dt: f64, step: passes::material::MaterialStep) {
+        self.enter("material");
         let t0 = Instant::now();
         let affine = self.config.fiber_update == crate::material::FiberUpdate::Affine;
         passes::material::material(
@@ -813,6 +852,7 @@ impl Solver {
 
     /// Stage: the force pass.
     pub fn stage_forces(&mut self) {
+        self.enter("forces");
         let t0 = Instant::now();
         let params = ForceParams {
             h: self.config.h,
@@ -842,6 +882,7 @@ impl Solver {
 
     /// Stage: the volume-consistency gradient ([`passes::volume`]), when it is on.
     pub fn stage_volume(&mut self) {
+        self.enter("volume");
         if self.config.volume_shifting <= 0.0 {
             self.vol_grad.clear();
             return;
@@ -866,6 +907,7 @@ impl Solver {
     /// Stage: the integration with step `dt`: the kick and the shifts, the shift's Jacobian
     /// (when a shift is on and the shifted volume follows it), then the drift.
     pub fn stage_integrate(&mut self, dt: f64) {
+        self.enter("integrate");
         let t0 = Instant::now();
         let shifted = passes::integrate::kick(
             &mut self.state.particles,
