@@ -76,6 +76,17 @@ pub enum Error {
         message: String,
     },
 
+    /// A run stopped by SIGINT or SIGTERM, with its last snapshot and summary written.
+    #[error("stopped by {signal} at step {step} (t = {time} s): the last snapshot is {}; `--restart` from it continues the run bit for bit", snapshot.display())]
+    Interrupted {
+        signal: &'static str,
+        /// The signal's number (the exit status is 128 + it).
+        signo: i32,
+        step: u64,
+        time: f64,
+        snapshot: PathBuf,
+    },
+
     /// A snapshot file that is truncated, foreign or does not fit the scene.
     #[error("snapshot {}: {message}", path.display())]
     Snapshot { path: PathBuf, message: String },
@@ -121,9 +132,11 @@ impl Error {
     }
 
     /// Process exit code: 2 for bad input, 1 for failures during a run (I/O, encoding, a
-    /// diverged run, an exceeded limit).
+    /// diverged run, an exceeded limit, a panic), 128 + the signal for a run a signal stopped.
     pub fn exit_code(&self) -> u8 {
         match self {
+            // 130 for SIGINT, 143 for SIGTERM, as a shell reports a process the signal ended.
+            Error::Interrupted { signo, .. } => (128 + signo).clamp(1, 255) as u8,
             Error::Io { .. }
             | Error::Diverged { .. }
             | Error::Panicked { .. }

@@ -369,6 +369,7 @@ fn run(cli: Cli) -> Result<()> {
                 out: Some(out.clone()),
                 threads: threads.unwrap_or(0),
                 restart,
+                stop: Some(stop_on_signals()?),
             };
             let o = fibersph::sim::run_with(&s, &opts, &Console::new(quiet))?;
             if let Some(path) = plot {
@@ -633,6 +634,29 @@ fn sanitize(name: &str) -> String {
             }
         })
         .collect()
+}
+
+/// SIGINT and SIGTERM ask the run to stop (it writes a snapshot to restart from, its history
+/// and summary, and exits with 128 + the signal); a second one ends the process at once, with
+/// the same status.
+fn stop_on_signals() -> Result<std::sync::Arc<std::sync::atomic::AtomicUsize>> {
+    use std::sync::atomic::{AtomicBool, AtomicUsize};
+    use std::sync::Arc;
+    let stop = Arc::new(AtomicUsize::new(0));
+    #[cfg(unix)]
+    {
+        use signal_hook::{consts, flag};
+        let armed = Arc::new(AtomicBool::new(false));
+        for sig in [consts::SIGINT, consts::SIGTERM] {
+            let registered = flag::register_conditional_shutdown(sig, 128 + sig, armed.clone())
+                .and_then(|_| flag::register(sig, armed.clone()))
+                .and_then(|_| flag::register_usize(sig, stop.clone(), sig as usize));
+            registered.map_err(|e| Error::Usage(format!("cannot handle signal {sig}: {e}")))?;
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = AtomicBool::new(false);
+    Ok(stop)
 }
 
 /// The binary's reporter: the pre-flight report and the end of a run on stdout (unless quiet),

@@ -232,6 +232,7 @@ pub fn run(
                     out: None,
                     threads,
                     restart: None,
+                    stop: None,
                 },
             )
             .map_err(|e| e.to_string())?;

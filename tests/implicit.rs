@@ -611,6 +611,7 @@ fn budgeted_run(
         out: Some(out.to_path_buf()),
         threads: 0,
         restart: None,
+        stop: None,
     };
     fibersph::sim::run::run(&s, &opts)
 }
@@ -1040,6 +1041,7 @@ fn repeats_bitwise(extra: &[&str]) -> fibersph::sim::run::RunOutcome {
                 out,
                 threads,
                 restart,
+                stop: None,
             };
             match fibersph::sim::run::run(&s, &opts) {
                 Ok(o) => o,

@@ -34,6 +34,7 @@ fn good_scenes_load_and_run() {
                 out: None,
                 threads: 0,
                 restart: None,
+                stop: None,
             };
             let run = fibersph::sim::run::run(&s, &opts)
                 .unwrap_or_else(|e| panic!("{}: {e}", f.display()));

@@ -15,6 +15,7 @@ fn opts(threads: usize) -> RunOptions {
         out: None,
         threads,
         restart: None,
+        stop: None,
     }
 }
 

@@ -845,6 +845,7 @@ fn a_force_controlled_plunger_moves_as_the_lubrication_law_says() {
             out: None,
             threads: 0,
             restart: None,
+            stop: None,
         },
     )
     .unwrap();

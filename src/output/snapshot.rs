@@ -31,6 +31,7 @@ use crate::error::{Error, Result};
 use crate::material::Sym3;
 use crate::output::write_atomic;
 use crate::sph::particles::Particles;
+use crate::sph::solver::BuildState;
 use crate::walls::ForceState;
 use glam::{DMat3, DVec3};
 use hdf5_pure::{AttrValue, File, FileBuilder};
@@ -63,6 +64,11 @@ pub struct Snapshot {
     /// History rows so far (numeric columns, see `crate::sim::history`), row-major, `history_width` wide.
     pub history: Vec<f64>,
     pub history_width: usize,
+    /// What the run's lists were built from, in a snapshot a signal stopped the run at (off
+    /// its schedule): a restart rebuilds them from it, not anew, and so continues the run
+    /// bitwise; it writes the next scheduled snapshot under this one's index. None for a
+    /// snapshot on the run's schedule (the run rebuilt its lists as it wrote it).
+    pub build: Option<BuildState>,
 }
 
 /// The file of snapshot `index` in run folder `dir`.
@@ -238,6 +244,33 @@ impl Snapshot {
         r.set_attr("leaks", AttrValue::U64(self.leaks));
         r.set_attr("wall_corrections", AttrValue::U64(self.wall_corrections));
         r.set_attr("rebuilds", AttrValue::U64(self.rebuilds));
+        if let Some(bs) = &self.build {
+            r.set_attr("stopped", AttrValue::U64(1));
+            r.set_attr("build_time", AttrValue::F64(bs.time));
+            r.set_attr(
+                "rebuilds_since_reorder",
+                AttrValue::U64(bs.rebuilds_since_reorder.into()),
+            );
+            r.create_dataset("build_position")
+                .with_fletcher32()
+                .with_f64_data(&flat3(&bs.x))
+                .with_shape(&[n, 3]);
+            r.create_dataset("lambda_min")
+                .with_fletcher32()
+                .with_f64_data(&bs.lambda_min)
+                .with_shape(&[n]);
+            if nw > 0 {
+                let fs: Vec<f64> = bs
+                    .wall_force_state
+                    .iter()
+                    .flat_map(|s| [s.travel, s.speed])
+                    .collect();
+                r.create_dataset("build_force_state")
+                    .with_fletcher32()
+                    .with_f64_data(&fs)
+                    .with_shape(&[nw, 2]);
+            }
+        }
         r.create_dataset("mass")
             .with_fletcher32()
             .with_f64_data(&p.m)
@@ -493,6 +526,43 @@ impl Snapshot {
             }
             Err(_) => (Vec::new(), 0),
         };
+        let build = match rattrs.get("stopped") {
+            None => None,
+            Some(AttrValue::U64(1)) => {
+                let build_time = match rattrs.get("build_time") {
+                    Some(AttrValue::F64(t)) => *t,
+                    _ => return Err(bad("attribute `/restart/build_time` is missing".into())),
+                };
+                let since = match rattrs.get("rebuilds_since_reorder") {
+                    Some(AttrValue::U64(v)) if *v <= u64::from(u32::MAX) => *v as u32,
+                    _ => {
+                        return Err(bad(
+                            "attribute `/restart/rebuilds_since_reorder` is missing".into(),
+                        ))
+                    }
+                };
+                let wall_force_state = if nw > 0 {
+                    f64s("restart/build_force_state", &[nw as u64, 2])?
+                        .chunks_exact(2)
+                        .map(|c| ForceState {
+                            travel: c[0],
+                            speed: c[1],
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                Some(BuildState {
+                    x: vec3(f64s("restart/build_position", &[n, 3])?),
+                    time: build_time,
+                    wall_force_state,
+                    lambda_min: f64s("restart/lambda_min", &[n])?,
+                    lambda_max: particles.lambda_max.clone(),
+                    rebuilds_since_reorder: since,
+                })
+            }
+            Some(_) => return Err(bad("attribute `/restart/stopped` is not 1".into())),
+        };
         Ok(Snapshot {
             time,
             step,
@@ -508,6 +578,7 @@ impl Snapshot {
             rebuilds: counter("rebuilds")?,
             history,
             history_width,
+            build,
         })
     }
 }

@@ -29,6 +29,7 @@ pub fn snapshot(solver: &Solver, index: u64, scene: &str, history: &[HistoryRow]
         rebuilds: st.rebuilds,
         history_width: rows.first().map_or(0, Vec::len),
         history: rows.concat(),
+        build: None,
     }
 }
 
@@ -56,6 +57,7 @@ pub fn restore(solver: &mut Solver, snap: &Snapshot) -> std::result::Result<(), 
         leaks: snap.leaks,
         wall_corrections: snap.wall_corrections,
         wall_force_state: snap.wall_force_state.clone(),
+        build: snap.build.clone(),
     });
     Ok(())
 }
@@ -81,6 +83,29 @@ pub fn write_snapshot(
     write_xdmf(dir, written)?;
     solver.resync();
     Ok(())
+}
+
+/// Writes snapshot `index` of a run stopped between steps, off its schedule, with what its
+/// lists were built from ([`Solver::build_state`]): the solver is not resynchronised, and a
+/// restart from the file rebuilds the very same lists, so that it continues as this run would
+/// have, bitwise. Returns the file's path.
+pub fn write_stop_snapshot(
+    dir: &Path,
+    scene: &str,
+    solver: &Solver,
+    index: u64,
+    history: &[HistoryRow],
+    written: &mut Written,
+) -> Result<std::path::PathBuf> {
+    let mut snap = snapshot(solver, index, scene, history);
+    snap.build = Some(solver.build_state());
+    let path = snapshot_path(dir, index);
+    snap.write(&path)?;
+    written.retain(|w| w.0 < index);
+    let p = &solver.state.particles;
+    written.push((index, solver.state.time, p.len(), p.np));
+    write_xdmf(dir, written)?;
+    Ok(path)
 }
 
 /// Reads a snapshot for a restart and checks it against the solver's scene.

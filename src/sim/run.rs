@@ -28,6 +28,20 @@ pub struct RunOptions {
     pub threads: usize,
     /// Continue from this snapshot instead of starting at t = 0.
     pub restart: Option<PathBuf>,
+    /// A signal's number, set (by a signal handler) to ask the run to stop: it stops after
+    /// the step under way, writing a snapshot from which a restart repeats the uninterrupted
+    /// run bitwise, history.csv and summary.json, and returns [`Error::Interrupted`].
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicUsize>>,
+}
+
+/// The name of a stop signal.
+fn signal_name(signo: i32) -> &'static str {
+    match signo {
+        2 => "SIGINT",
+        15 => "SIGTERM",
+        1 => "SIGHUP",
+        _ => "a signal",
+    }
 }
 
 /// The result of a run.
@@ -200,7 +214,9 @@ impl<'a> Run<'a> {
             .chunks_exact(width)
             .map(|r| HistoryRow::from_values(r, nw))
             .collect();
-        self.next_index = snap.index + 1;
+        // A snapshot a signal stopped the run at is off the schedule: the next scheduled one
+        // takes its index.
+        self.next_index = snap.index + u64::from(snap.build.is_none());
         if let Some(dir) = &self.opts.out {
             for (k, p) in list_snapshots(dir) {
                 if k <= snap.index {
@@ -253,6 +269,56 @@ impl<'a> Run<'a> {
             &names,
             &self.history,
         )
+    }
+
+    /// The signal that asks the run to stop, if one came.
+    fn stop_signal(&self) -> Option<i32> {
+        let flag = self.opts.stop.as_ref()?;
+        let signo = flag.load(std::sync::atomic::Ordering::SeqCst);
+        (signo != 0).then_some(signo as i32)
+    }
+
+    /// Stops the run after this step: the snapshot just written on schedule (`scheduled`),
+    /// or a snapshot with what the lists were built from, either of which a restart continues
+    /// bitwise; then history.csv and summary.json. Returns the error to end with.
+    fn stop_now(&mut self, signo: i32, scheduled: bool, start: Instant) -> Result<Error> {
+        let snapshot = match &self.opts.out {
+            None => PathBuf::new(),
+            Some(dir) if scheduled => {
+                crate::output::snapshot::snapshot_path(dir, self.next_index - 1)
+            }
+            Some(dir) => checkpoint::write_stop_snapshot(
+                dir,
+                &self.scene.resolved,
+                &self.solver,
+                self.next_index,
+                &self.history,
+                &mut self.written,
+            )?,
+        };
+        self.keep_record()?;
+        let (step, time) = (self.solver.state.step, self.solver.state.time);
+        let signal = signal_name(signo);
+        if let Some(dir) = &self.opts.out {
+            let summary = json!({
+                "scene": self.scene.name,
+                "stopped_by": signal,
+                "steps": step,
+                "simulated_time": time,
+                "end_time": self.setup.end,
+                "wall_seconds": start.elapsed().as_secs_f64(),
+                "last_snapshot": snapshot,
+            });
+            let text = serde_json::to_string_pretty(&summary).expect("a JSON value serialises");
+            write_atomic(&dir.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
+        }
+        Ok(Error::Interrupted {
+            signal,
+            signo,
+            step,
+            time,
+            snapshot,
+        })
     }
 
     /// Steps to the end time: a history row every few steps (and at the end), snapshots at
@@ -372,8 +438,12 @@ impl<'a> Run<'a> {
                     }
                 }
             }
-            if last || (interval > 0.0 && time >= self.next_index as f64 * interval) {
+            let scheduled = last || (interval > 0.0 && time >= self.next_index as f64 * interval);
+            if scheduled {
                 self.snapshot()?;
+            }
+            if let Some(signo) = self.stop_signal().filter(|_| !last) {
+                return Err(self.stop_now(signo, scheduled, start)?);
             }
             self.reporter.report(Event::Progress(Progress {
                 time,

@@ -137,6 +137,27 @@ pub struct Resume {
     pub wall_corrections: u64,
     /// The force-controlled walls' state, one per wall.
     pub wall_force_state: Vec<crate::walls::ForceState>,
+    /// Where the stored run built its lists last (None: rebuild them now, with reordering,
+    /// as writing a snapshot does, [`Solver::resync`]).
+    pub build: Option<BuildState>,
+}
+
+/// What a solver's neighbour lists and wall ghosts were built from: with it a stored state
+/// resumes with the very lists and ghosts its run had, so that it continues that run bitwise
+/// from any step (not only from one that rebuilt them, as a scheduled snapshot does).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildState {
+    /// Particle positions at the last build, m (in the particles' order).
+    pub x: Vec<glam::DVec3>,
+    /// Time of the last build, s.
+    pub time: f64,
+    /// The force-controlled walls' state at the last build, one per wall.
+    pub wall_force_state: Vec<crate::walls::ForceState>,
+    /// λ_min, λ_max of each particle from its fibers at the last build, Pa·s.
+    pub lambda_min: Vec<f64>,
+    pub lambda_max: Vec<f64>,
+    /// List rebuilds since the last reordering one.
+    pub rebuilds_since_reorder: u32,
 }
 
 fn rho0_min(p: &Particles) -> f64 {
@@ -252,6 +273,7 @@ impl Solver {
             st.rebuilds_since_reorder += 1;
         }
         st.lists = neighbors::build_lists(&st.particles.x, &self.domain, radius);
+        st.time_build = st.time;
         st.rebuilds += 1;
         self.boundary
             .rebuild(&st.particles, &self.domain, &self.config, st.time);
@@ -798,7 +820,48 @@ impl Solver {
         self.boundary.wall_corrections = r.wall_corrections;
         self.state.rebuilds = r.rebuilds;
         self.rho0_min = rho0_min(&self.state.particles);
-        self.rebuild(true);
+        match r.build {
+            Some(b) => self.rebuild_as(b),
+            None => self.rebuild(true),
+        }
+    }
+
+    /// What the current lists and ghosts were built from ([`BuildState`]).
+    pub fn build_state(&self) -> BuildState {
+        let p = &self.state.particles;
+        BuildState {
+            x: self.state.lists.x_build.clone(),
+            time: self.state.time_build,
+            wall_force_state: self.boundary.force_state_build.clone(),
+            lambda_min: p.lambda_min.clone(),
+            lambda_max: p.lambda_max.clone(),
+            rebuilds_since_reorder: self.state.rebuilds_since_reorder,
+        }
+    }
+
+    /// Builds the lists and ghosts from `b` as the stored run built them (no reordering, the
+    /// rebuild counter unchanged): the fluid lists from the positions at that build, the ghosts
+    /// from them with the walls where they were then, λ from the fibers then. The ghosts'
+    /// kinematics follow the particles now at the next step's start, as they did in that run.
+    fn rebuild_as(&mut self, b: BuildState) {
+        let radius = self.list_radius();
+        let st = &mut self.state;
+        st.lists = neighbors::build_lists(&b.x, &self.domain, radius);
+        st.time_build = b.time;
+        st.rebuilds_since_reorder = b.rebuilds_since_reorder;
+        let now: Vec<_> = self.boundary.walls.iter().map(|w| w.force_state).collect();
+        for (w, fs) in self.boundary.walls.iter_mut().zip(&b.wall_force_state) {
+            w.force_state = *fs;
+        }
+        let mut then = st.particles.clone();
+        then.x = b.x;
+        self.boundary
+            .rebuild(&then, &self.domain, &self.config, b.time);
+        for (w, fs) in self.boundary.walls.iter_mut().zip(now) {
+            w.force_state = fs;
+        }
+        st.particles.lambda_min = b.lambda_min;
+        st.particles.lambda_max = b.lambda_max;
     }
 
     /// Stage: neighbour lists rebuilt unconditionally (benchmarks).

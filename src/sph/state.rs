@@ -18,4 +18,6 @@ pub struct State {
     pub rebuilds: u64,
     /// Rebuilds since the last locality reorder.
     pub rebuilds_since_reorder: u32,
+    /// Time of the last list build, s.
+    pub time_build: f64,
 }

@@ -40,6 +40,8 @@ pub struct Boundary {
     disp_build: Vec<DVec3>,
     /// Wall displacements at the start of the step, m.
     disp_start: Vec<DVec3>,
+    /// The force-controlled walls' state when the lists were built.
+    pub force_state_build: Vec<crate::walls::ForceState>,
     /// How far each wall moved in the step, m.
     moved: Vec<f64>,
     /// The stick sources' stress gradients ([`Ghosts::update_stress`]).
@@ -67,6 +69,7 @@ impl Boundary {
         Boundary {
             disp_build: vec![DVec3::ZERO; nw],
             disp_start: vec![DVec3::ZERO; nw],
+            force_state_build: Vec::new(),
             moved: vec![0.0; nw],
             wall_force: vec![DVec3::ZERO; n * nw],
             creases: walls.iter().map(Wall::creases).collect(),
@@ -106,6 +109,7 @@ impl Boundary {
         for (w, wall) in self.walls.iter().enumerate() {
             self.disp_build[w] = wall.displacement(t);
         }
+        self.force_state_build = self.walls.iter().map(|w| w.force_state).collect();
     }
 
     /// Records where the walls are at the start of a step at time `t` (s) and returns the
@@ -114,6 +118,11 @@ impl Boundary {
         for (d, w) in self.disp_start.iter_mut().zip(&self.walls) {
             *d = w.displacement(t);
         }
+        self.displacement_since_build(t)
+    }
+
+    /// The largest wall displacement at time `t` (s) since the last list build, m.
+    pub fn displacement_since_build(&self, t: f64) -> f64 {
         self.walls
             .iter()
             .zip(&self.disp_build)
