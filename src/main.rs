@@ -231,9 +231,12 @@ fn main() -> ExitCode {
     // Behave like other command-line tools when the reader of stdout goes away (`| head`):
     // end quietly instead of failing on the broken pipe.
     #[cfg(unix)]
-    // SAFETY: restoring the default SIGPIPE disposition at start-up, before any thread exists.
+    // SAFETY: setting signal dispositions at start-up, before any thread exists.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        // A file-size limit (ulimit -f) that a write would pass makes the write fail with
+        // EFBIG, a named error like a full disk's, instead of ending the process.
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     let cli = Cli::parse();
     match run(cli) {

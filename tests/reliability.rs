@@ -311,3 +311,118 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
         );
     }
 }
+
+/// A run under a file-size limit (`ulimit -f`, the same failed write as a full disk's, EFBIG
+/// instead of ENOSPC) between the sizes of its first and its last snapshot (each holds the
+/// history so far, so they grow): it stops mid-run with exit status 1 and an error naming the
+/// snapshot it could not write; every snapshot written before is readable, no temporary file
+/// is left, and history.csv holds the rows so far as valid CSV. With a limit of 0 bytes
+/// (nothing can be written) the run stops at its first snapshot the same way; where the test
+/// does not run as root, a read-only output folder too.
+#[test]
+fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
+    use crate::common::stderr;
+    use std::os::unix::process::CommandExt;
+    let base = tempfile::tempdir().unwrap();
+    let args = |out: &std::path::Path| -> Vec<String> {
+        [
+            "run",
+            "squeeze-flow",
+            "--set",
+            "squeeze.h0_over_h=1.05",
+            "--set",
+            "output.snapshot_interval=0.01",
+            "--set",
+            "time.mass_scaling=1000.0",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let limited = |out: &std::path::Path, bytes: u64| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"));
+        c.args(args(out));
+        // SAFETY: setrlimit(2) in the child between fork and exec, touching no shared state.
+        unsafe {
+            c.pre_exec(move || {
+                let lim = libc::rlimit {
+                    rlim_cur: bytes as libc::rlim_t,
+                    rlim_max: bytes as libc::rlim_t,
+                };
+                if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        c.output().unwrap()
+    };
+    let full = base.path().join("full");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args(&full))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sizes: Vec<u64> = list_snapshots(&full)
+        .iter()
+        .map(|(_, p)| std::fs::metadata(p).unwrap().len())
+        .collect();
+    let (first, last) = (sizes[0], *sizes.last().unwrap());
+    assert!(last > first + 1000, "the snapshots grow: {sizes:?}");
+    let limit = (first + last) / 2;
+    let fits = sizes.iter().take_while(|&&s| s <= limit).count();
+    assert!(
+        fits > 1 && fits < sizes.len(),
+        "mid-run: {fits} of {sizes:?}"
+    );
+    let cut = base.path().join("cut");
+    let o = limited(&cut, limit);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains(".h5") && e.contains("File too large"), "{e}");
+    let kept = list_snapshots(&cut);
+    assert_eq!(
+        kept.len(),
+        fits,
+        "the snapshots that fit the limit: {sizes:?}"
+    );
+    for (_, p) in &kept {
+        Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let names: Vec<String> = std::fs::read_dir(cut.join("snapshots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+    let mut r = csv::Reader::from_path(cut.join("history.csv")).unwrap();
+    let width = r.headers().unwrap().len();
+    let rows: Vec<_> = r.records().map(|x| x.unwrap()).collect();
+    assert!(!rows.is_empty() && rows.iter().all(|x| x.len() == width));
+    // Nothing can be written.
+    let none = base.path().join("none");
+    let o = limited(&none, 0);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("000000.h5") && e.contains("File too large"),
+        "{e}"
+    );
+    // A read-only folder (root writes into one regardless).
+    if unsafe { libc::geteuid() } != 0 {
+        use std::os::unix::fs::PermissionsExt;
+        let ro = base.path().join("ro");
+        std::fs::create_dir_all(ro.join("snapshots")).unwrap();
+        for d in [ro.join("snapshots"), ro.clone()] {
+            std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o555)).unwrap();
+        }
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+            .args(args(&ro))
+            .output()
+            .unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{e}");
+        assert!(e.contains("Permission denied"), "{e}");
+    }
+}

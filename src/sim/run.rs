@@ -235,17 +235,24 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
-    /// Writes the next snapshot (when the run writes files).
+    /// Writes the next snapshot (when the run writes files). A snapshot that cannot be written
+    /// (a full disk, a file-size limit, a folder made read-only) ends the run with that error,
+    /// after an attempt to write history.csv with the rows so far; the files written before
+    /// stay as they were (each is written to a temporary name and renamed).
     fn snapshot(&mut self) -> Result<()> {
         if let Some(dir) = &self.opts.out {
-            write_snapshot(
+            let written = write_snapshot(
                 dir,
                 &self.scene.resolved,
                 &mut self.solver,
                 self.next_index,
                 &self.history,
                 &mut self.written,
-            )?;
+            );
+            if let Err(e) = written {
+                let _ = self.keep_record();
+                return Err(e);
+            }
             self.next_index += 1;
         }
         Ok(())
