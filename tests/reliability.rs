@@ -222,7 +222,7 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
             "run",
             "squeeze-flow",
             "--set",
-            "squeeze.h0_over_h=1.2",
+            "squeeze.h0_over_h=1.1",
             "--set",
             "output.snapshot_interval=0.01",
             "--set",
