@@ -441,9 +441,16 @@ pub fn redraw(path: &Path, out: &Path, reporter: &dyn Reporter) -> Result<StudyO
                 if let Some(n) = steps.filter(|n| *n < 0.0 || n.fract() != 0.0) {
                     return Err(bad(row, format!("`steps` = {n} is not a count")));
                 }
+                let wall = number(n_axes + 3)?;
+                if wall <= 0.0 {
+                    return Err(bad(
+                        row,
+                        format!("`wall_seconds` = {wall}; the chart's log axis needs > 0"),
+                    ));
+                }
                 Ok((
                     number(n_axes + 1)?,
-                    number(n_axes + 3)?,
+                    wall,
                     counted(n_axes + 4)?.unwrap_or(f64::NAN),
                     steps.map_or(0, |n| n as u64),
                 ))
@@ -456,9 +463,17 @@ pub fn redraw(path: &Path, out: &Path, reporter: &dyn Reporter) -> Result<StudyO
                 ))
             }
         };
+        // A recorded metric is empty where the run had none, else a number.
         let extra = (0..file.record.len())
-            .map(|j| rec[n_axes + 7 + j].trim().parse::<f64>().ok())
-            .collect();
+            .map(|j| {
+                let col = n_axes + 7 + j;
+                if rec[col].trim().is_empty() {
+                    Ok(None)
+                } else {
+                    number(col).map(Some)
+                }
+            })
+            .collect::<Result<Vec<_>>>()?;
         points.push(Point {
             labels,
             outcome,

@@ -245,70 +245,90 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
     assert!(o.status.success(), "{}", stderr(&o));
     let total = list_snapshots(&full).len();
     for (signal, name) in [(libc::SIGTERM, "SIGTERM"), (libc::SIGINT, "SIGINT")] {
-        let cut = base.path().join(name);
-        let child = Command::new(env!("CARGO_BIN_EXE_fibersph"))
-            .args(args(&cut))
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
-        while list_snapshots(&cut).len() < total / 3 {
-            assert!(std::time::Instant::now() < deadline, "no progress");
-            std::thread::sleep(std::time::Duration::from_millis(20));
+        // A signal that lands on the step of a scheduled snapshot (about 1 in 130) stops there,
+        // which restarts bitwise by the older path: tried again, 40 ms later each time.
+        for attempt in 0..4 {
+            let cut = base.path().join(format!("{name}-{attempt}"));
+            let child = Command::new(env!("CARGO_BIN_EXE_fibersph"))
+                .args(args(&cut))
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap();
+            let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+            while list_snapshots(&cut).len() < total / 3 {
+                assert!(std::time::Instant::now() < deadline, "no progress");
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            // Some 50 steps past that snapshot (about 3 ms a step here; the next is 130 steps on):
+            // the stop is off the schedule, where the lists were built some steps before.
+            std::thread::sleep(std::time::Duration::from_millis(150 + 40 * attempt));
+            // SAFETY: kill(2) on the child's pid, which the test owns and has not reaped.
+            assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
+            let o = child.wait_with_output().unwrap();
+            let e = stderr(&o);
+            assert_eq!(o.status.code(), Some(128 + signal), "{name}: {e}");
+            assert!(
+                e.contains(&format!("stopped by {name}")) && e.contains("bit for bit"),
+                "{name}: {e}"
+            );
+            let s = summary(&cut);
+            assert_eq!(s["stopped_by"], name);
+            let (_, last) = list_snapshots(&cut).pop().unwrap();
+            assert!(
+                list_snapshots(&cut).len() < total,
+                "{name}: stopped before the end"
+            );
+            assert_eq!(s["last_snapshot"], last.to_str().unwrap());
+            let stopped = Snapshot::read(&last).unwrap();
+            if stopped.build.is_none() && attempt < 3 {
+                continue;
+            }
+            assert!(stopped.build.is_some(), "{name}: stopped off the schedule");
+            let mut a = args(&cut);
+            a.extend(["--restart".to_string(), last.to_str().unwrap().to_string()]);
+            let o = Command::new(env!("CARGO_BIN_EXE_fibersph"))
+                .args(&a)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", stderr(&o));
+            let (ka, pa) = list_snapshots(&full).pop().unwrap();
+            let (kb, pb) = list_snapshots(&cut).pop().unwrap();
+            assert_eq!(ka, kb, "{name}: the same snapshot schedule");
+            let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
+            assert_eq!(
+                (x.step, x.time.to_bits()),
+                (y.step, y.time.to_bits()),
+                "{name}"
+            );
+            let bits3 = |v: &[glam::DVec3]| -> Vec<[u64; 3]> {
+                v.iter().map(|a| a.to_array().map(f64::to_bits)).collect()
+            };
+            let bits = |v: &[f64]| -> Vec<u64> { v.iter().map(|a| a.to_bits()).collect() };
+            let (p, q) = (&x.particles, &y.particles);
+            assert_eq!(p.id, q.id, "{name}");
+            assert_eq!(bits3(&p.x), bits3(&q.x), "{name}: positions");
+            assert_eq!(bits3(&p.v), bits3(&q.v), "{name}: velocities");
+            assert_eq!(bits(&p.rho), bits(&q.rho), "{name}: densities");
+            assert_eq!(bits3(&p.fiber_dir), bits3(&q.fiber_dir), "{name}: fibers");
+            let tau = |p: &fibersph::sph::particles::Particles| -> Vec<u64> {
+                p.tau
+                    .iter()
+                    .flat_map(|t| t.to_array().map(f64::to_bits))
+                    .collect()
+            };
+            assert_eq!(tau(p), tau(q), "{name}: stresses");
+            assert_eq!(
+                bits(&p.wall_beta),
+                bits(&q.wall_beta),
+                "{name}: stick fractions"
+            );
+            assert_eq!(
+                std::fs::read_to_string(full.join("history.csv")).unwrap(),
+                std::fs::read_to_string(cut.join("history.csv")).unwrap(),
+                "{name}: history"
+            );
+            break;
         }
-        // Some 50 steps past that snapshot (about 3 ms a step here; the next is 130 steps on):
-        // the stop is off the schedule, where the lists were built some steps before.
-        std::thread::sleep(std::time::Duration::from_millis(150));
-        // SAFETY: kill(2) on the child's pid, which the test owns and has not reaped.
-        assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
-        let o = child.wait_with_output().unwrap();
-        let e = stderr(&o);
-        assert_eq!(o.status.code(), Some(128 + signal), "{name}: {e}");
-        assert!(
-            e.contains(&format!("stopped by {name}")) && e.contains("bit for bit"),
-            "{name}: {e}"
-        );
-        let s = summary(&cut);
-        assert_eq!(s["stopped_by"], name);
-        let (_, last) = list_snapshots(&cut).pop().unwrap();
-        assert!(
-            list_snapshots(&cut).len() < total,
-            "{name}: stopped before the end"
-        );
-        assert_eq!(s["last_snapshot"], last.to_str().unwrap());
-        let stopped = Snapshot::read(&last).unwrap();
-        assert!(stopped.build.is_some(), "{name}: stopped off the schedule");
-        let mut a = args(&cut);
-        a.extend(["--restart".to_string(), last.to_str().unwrap().to_string()]);
-        let o = Command::new(env!("CARGO_BIN_EXE_fibersph"))
-            .args(&a)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", stderr(&o));
-        let (ka, pa) = list_snapshots(&full).pop().unwrap();
-        let (kb, pb) = list_snapshots(&cut).pop().unwrap();
-        assert_eq!(ka, kb, "{name}: the same snapshot schedule");
-        let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
-        assert_eq!(
-            (x.step, x.time.to_bits()),
-            (y.step, y.time.to_bits()),
-            "{name}"
-        );
-        let bits3 = |v: &[glam::DVec3]| -> Vec<[u64; 3]> {
-            v.iter().map(|a| a.to_array().map(f64::to_bits)).collect()
-        };
-        let bits = |v: &[f64]| -> Vec<u64> { v.iter().map(|a| a.to_bits()).collect() };
-        let (p, q) = (&x.particles, &y.particles);
-        assert_eq!(p.id, q.id, "{name}");
-        assert_eq!(bits3(&p.x), bits3(&q.x), "{name}: positions");
-        assert_eq!(bits3(&p.v), bits3(&q.v), "{name}: velocities");
-        assert_eq!(bits(&p.rho), bits(&q.rho), "{name}: densities");
-        assert_eq!(bits3(&p.fiber_dir), bits3(&q.fiber_dir), "{name}: fibers");
-        assert_eq!(
-            std::fs::read_to_string(full.join("history.csv")).unwrap(),
-            std::fs::read_to_string(cut.join("history.csv")).unwrap(),
-            "{name}: history"
-        );
     }
 }
 

@@ -211,12 +211,21 @@ values = [-1.0, 1.0e6, 2.0e6]
             (Ok(x), Ok(y)) => {
                 // The CSV holds the error with ten significant digits.
                 assert!((x.0 - y.0).abs() <= 1e-9 * x.0.abs(), "{} vs {}", x.0, y.0);
+                // Wall seconds with three decimals.
+                assert!((x.1 - y.1).abs() <= 5e-4, "{} vs {}", x.1, y.1);
                 assert_eq!((x.2, x.3), (y.2, y.3));
             }
             (Err(x), Err(y)) => assert_eq!(x, y),
             other => panic!("{other:?}"),
         }
         assert_eq!(a.extra.len(), b.extra.len());
+        for (x, y) in a.extra.iter().zip(&b.extra) {
+            match (x, y) {
+                (Some(x), Some(y)) => assert!((x - y).abs() <= 1e-9 * x.abs(), "{x} vs {y}"),
+                (None, None) => {}
+                other => panic!("recorded metric {other:?}"),
+            }
+        }
     }
     let png = std::fs::read(out.join("study.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");

@@ -488,16 +488,17 @@ impl Snapshot {
         };
         // Every dataset is stored with HDF5's Fletcher32 checksum filter, which reading
         // verifies: a flipped byte is the error of the dataset that holds it. The derived
-        // datasets a restart does not read are read here for that check alone.
+        // datasets a restart does not read are read here for that check alone (where the file
+        // has them: a2's eigenpairs came on 2026-12-23).
         for name in [
             "particles/a2",
             "particles/a2_eigenvalues",
             "particles/a2_principal",
             "topology/vertices",
         ] {
-            let ds = file
-                .dataset(name)
-                .map_err(|e| bad(format!("dataset `/{name}` is missing ({e})")))?;
+            let Ok(ds) = file.dataset(name) else {
+                continue;
+            };
             let read = if name.starts_with("topology") {
                 ds.read_u64().map(drop)
             } else {

@@ -37,9 +37,10 @@ pub struct RunOptions {
 /// The name of a stop signal.
 fn signal_name(signo: i32) -> &'static str {
     match signo {
-        2 => "SIGINT",
-        15 => "SIGTERM",
-        1 => "SIGHUP",
+        #[cfg(unix)]
+        libc::SIGINT => "SIGINT",
+        #[cfg(unix)]
+        libc::SIGTERM => "SIGTERM",
         _ => "a signal",
     }
 }
@@ -294,14 +295,23 @@ impl<'a> Run<'a> {
             Some(dir) if scheduled => {
                 crate::output::snapshot::snapshot_path(dir, self.next_index - 1)
             }
-            Some(dir) => checkpoint::write_stop_snapshot(
-                dir,
-                &self.scene.resolved,
-                &self.solver,
-                self.next_index,
-                &self.history,
-                &mut self.written,
-            )?,
+            Some(dir) => {
+                let written = checkpoint::write_stop_snapshot(
+                    dir,
+                    &self.scene.resolved,
+                    &self.solver,
+                    self.next_index,
+                    &self.history,
+                    &mut self.written,
+                );
+                match written {
+                    Ok(path) => path,
+                    Err(e) => {
+                        let _ = self.keep_record();
+                        return Err(e);
+                    }
+                }
+            }
         };
         self.keep_record()?;
         let (step, time) = (self.solver.state.step, self.solver.state.time);
@@ -357,7 +367,8 @@ impl<'a> Run<'a> {
                         .map(|s| s.to_string())
                         .or_else(|| payload.downcast_ref::<String>().cloned())
                         .unwrap_or_else(|| "a panic without a message".into());
-                    self.keep_record()?;
+                    // The panic is the error to report, even if the history cannot be written.
+                    let _ = self.keep_record();
                     return Err(Error::Panicked {
                         step: self.solver.state.step + 1,
                         time: self.solver.state.time,

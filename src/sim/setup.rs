@@ -120,7 +120,10 @@ pub fn memory_estimate(particles: usize, np: usize, nw: usize, neighbors_with_sk
     (particles as f64 * (per as f64 + 2.0 * lists + snapshot)) as u64
 }
 
-/// The snapshot writer holds the fields' flat copies, the datasets' bytes and the file's
-/// (hdf5-pure builds the file in memory): 3.5 times the file at its peak, measured with
-/// heaptrack on the seed-resolution disk (180 MB for a 51.6 MB file).
-pub const SNAPSHOT_WRITE_FACTOR: f64 = 3.5;
+/// The snapshot writer holds the fields' flat copies, the datasets' bytes, their chunks through
+/// the Fletcher32 filter and the file's (hdf5-pure builds the file in memory): 3.5 times the
+/// file at its peak before the filter (heaptrack, seed-resolution disk: 180 MB for a 51.6 MB
+/// file), 6.0 times with it (`tests/alloc.rs`'s counting allocator on the 4-across disk: a
+/// 23.9 MB peak, of which 8.1 MB the solver's, for a 2.6 MB file); 6.5 with a margin for
+/// other wall and fiber counts.
+pub const SNAPSHOT_WRITE_FACTOR: f64 = 6.5;
