@@ -87,7 +87,7 @@ pub struct StudyOutcome {
 }
 
 fn parse(path: &Path) -> Result<(StudyFile, Vec<Axis>)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::scene::read_text(path)?;
     let display = path.display().to_string();
     let de = toml::Deserializer::parse(&text).map_err(|e| Error::Syntax {
         source_name: display.clone(),
@@ -336,6 +336,36 @@ fn say_outcome(outcome: &StudyOutcome, say: &dyn Fn(String)) {
         }
         None => say(format!("no point reached |error| <= {target}")),
     }
+}
+
+/// Reads and validates the study at `path` without running it: its own fields, and every
+/// point's scene with its overrides. Returns the number of points.
+pub fn validate(path: &Path) -> Result<usize> {
+    let (file, axes) = parse(path)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let scene_ref = if crate::scene::builtin::find(&file.scene).is_some() {
+        file.scene.clone()
+    } else {
+        base.join(&file.scene).to_string_lossy().into_owned()
+    };
+    let mut combos: Vec<Vec<String>> = vec![file.set.clone()];
+    for a in &axes {
+        combos = combos
+            .into_iter()
+            .flat_map(|c| {
+                a.sets.iter().map(move |s| {
+                    let mut c = c.clone();
+                    c.extend(s.iter().cloned());
+                    c
+                })
+            })
+            .take(10_000)
+            .collect();
+    }
+    for sets in &combos {
+        crate::scene::load(&scene_ref, sets)?;
+    }
+    Ok(combos.len())
 }
 
 /// `fibersph study STUDY.toml --chart-only`: redraws `study.png` from the `study.csv` that a

@@ -55,7 +55,8 @@ fn bad_scenes_fail_with_the_message_in_their_first_line() {
         bad.len()
     );
     for f in bad {
-        let text = std::fs::read_to_string(&f).unwrap();
+        // Bytes: a file of the corpus may not be UTF-8 past its first line.
+        let text = String::from_utf8_lossy(&std::fs::read(&f).unwrap()).into_owned();
         let expected = text
             .lines()
             .next()

@@ -10,6 +10,7 @@ mod common;
 mod cli;
 mod element;
 mod export;
+mod fuzz;
 mod implicit;
 mod material;
 mod reliability;

@@ -39,7 +39,7 @@ pub fn load(name_or_path: &str, overrides: &[String]) -> Result<Scene> {
                 available: builtin::names().join(", "),
             });
         }
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = read_text(path)?;
         (
             text,
             SceneSource::File(path.to_path_buf()),
@@ -47,6 +47,19 @@ pub fn load(name_or_path: &str, overrides: &[String]) -> Result<Scene> {
         )
     };
     from_str(&text, &display, source, overrides)
+}
+
+/// A text file's contents; bytes that are not UTF-8 are bad input (a TOML syntax error naming
+/// the offset), not a failure to read.
+pub fn read_text(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    String::from_utf8(bytes).map_err(|e| Error::Syntax {
+        source_name: path.display().to_string(),
+        message: format!(
+            "not UTF-8 text (byte {} is not): the file must be TOML, which is UTF-8",
+            e.utf8_error().valid_up_to()
+        ),
+    })
 }
 
 /// Parses and validates scene text (`display` names it in messages).
