@@ -810,7 +810,9 @@ fn chart(path: &Path, file: &StudyFile, o: &StudyOutcome) -> Result<()> {
                 let wy = (a.3.min(b.3) - a.1.max(b.1)).max(0) as i64;
                 wx * wy
             };
-            let mut best: Option<((i32, i32, i32, i32), bool, i64)> = None;
+            // (box, leader line, overlap in pixels)
+            type Place = ((i32, i32, i32, i32), bool, i64);
+            let mut best: Option<Place> = None;
             'search: for dist in [10, 24, 40, 60, 90, 130] {
                 for (dx, dy) in [
                     (dist, -h / 2),

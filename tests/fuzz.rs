@@ -37,7 +37,7 @@ fn mutate(seed: &[u8], ops: &[Op]) -> Vec<u8> {
         let i = if n == 0 {
             0
         } else {
-            (at as u64 * n as u64 >> 32) as usize
+            ((at as u64 * n as u64) >> 32) as usize
         };
         let len = len as usize;
         match kind % 7 {
