@@ -203,24 +203,7 @@ fn a_run_killed_at_an_arbitrary_moment_restarts_to_the_same_final_state_bitwise(
     let (kb, pb) = last_snapshot(&cut);
     assert_eq!(ka, kb);
     let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
-    assert_eq!((x.step, x.time.to_bits()), (y.step, y.time.to_bits()));
-    let bits3 = |v: &[glam::DVec3]| -> Vec<[u64; 3]> {
-        v.iter().map(|a| a.to_array().map(f64::to_bits)).collect()
-    };
-    let bits = |v: &[f64]| -> Vec<u64> { v.iter().map(|a| a.to_bits()).collect() };
-    let (p, q) = (&x.particles, &y.particles);
-    assert_eq!(p.id, q.id);
-    assert_eq!(bits3(&p.x), bits3(&q.x), "positions");
-    assert_eq!(bits3(&p.v), bits3(&q.v), "velocities");
-    assert_eq!(bits(&p.rho), bits(&q.rho), "densities");
-    assert_eq!(bits3(&p.fiber_dir), bits3(&q.fiber_dir), "fibers");
-    let tau = |p: &fibersph::sph::particles::Particles| -> Vec<u64> {
-        p.tau
-            .iter()
-            .flat_map(|t| t.to_array().map(f64::to_bits))
-            .collect()
-    };
-    assert_eq!(tau(p), tau(q), "stresses");
+    crate::common::assert_same_state(&x, &y, "SIGKILL");
     // The restarted run's history continues the interrupted one's.
     assert_eq!(
         std::fs::read_to_string(full.join("history.csv")).unwrap(),

@@ -295,33 +295,7 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
             let (kb, pb) = list_snapshots(&cut).pop().unwrap();
             assert_eq!(ka, kb, "{name}: the same snapshot schedule");
             let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
-            assert_eq!(
-                (x.step, x.time.to_bits()),
-                (y.step, y.time.to_bits()),
-                "{name}"
-            );
-            let bits3 = |v: &[glam::DVec3]| -> Vec<[u64; 3]> {
-                v.iter().map(|a| a.to_array().map(f64::to_bits)).collect()
-            };
-            let bits = |v: &[f64]| -> Vec<u64> { v.iter().map(|a| a.to_bits()).collect() };
-            let (p, q) = (&x.particles, &y.particles);
-            assert_eq!(p.id, q.id, "{name}");
-            assert_eq!(bits3(&p.x), bits3(&q.x), "{name}: positions");
-            assert_eq!(bits3(&p.v), bits3(&q.v), "{name}: velocities");
-            assert_eq!(bits(&p.rho), bits(&q.rho), "{name}: densities");
-            assert_eq!(bits3(&p.fiber_dir), bits3(&q.fiber_dir), "{name}: fibers");
-            let tau = |p: &fibersph::sph::particles::Particles| -> Vec<u64> {
-                p.tau
-                    .iter()
-                    .flat_map(|t| t.to_array().map(f64::to_bits))
-                    .collect()
-            };
-            assert_eq!(tau(p), tau(q), "{name}: stresses");
-            assert_eq!(
-                bits(&p.wall_beta),
-                bits(&q.wall_beta),
-                "{name}: stick fractions"
-            );
+            crate::common::assert_same_state(&x, &y, name);
             assert_eq!(
                 std::fs::read_to_string(full.join("history.csv")).unwrap(),
                 std::fs::read_to_string(cut.join("history.csv")).unwrap(),

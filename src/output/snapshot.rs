@@ -71,6 +71,18 @@ pub struct Snapshot {
     pub build: Option<BuildState>,
 }
 
+/// Force-control states as rows (travel m, speed m/s), and a row back.
+fn flat_force_state(v: &[ForceState]) -> Vec<f64> {
+    v.iter().flat_map(|s| [s.travel, s.speed]).collect()
+}
+
+fn force_state(c: &[f64]) -> ForceState {
+    ForceState {
+        travel: c[0],
+        speed: c[1],
+    }
+}
+
 /// The file of snapshot `index` in run folder `dir`.
 pub fn snapshot_path(dir: &Path, index: u64) -> PathBuf {
     dir.join("snapshots").join(format!("{index:06}.h5"))
@@ -227,11 +239,7 @@ impl Snapshot {
                 .with_f64_data(&flat3(&self.wall_displacement))
                 .with_shape(&[nw, 3])
                 .set_attr("units", AttrValue::String("m".into()));
-            let fs: Vec<f64> = self
-                .wall_force_state
-                .iter()
-                .flat_map(|s| [s.travel, s.speed])
-                .collect();
+            let fs = flat_force_state(&self.wall_force_state);
             w.create_dataset("force_state")
                 .with_fletcher32()
                 .with_f64_data(&fs)
@@ -260,11 +268,7 @@ impl Snapshot {
                 .with_f64_data(&bs.lambda_min)
                 .with_shape(&[n]);
             if nw > 0 {
-                let fs: Vec<f64> = bs
-                    .wall_force_state
-                    .iter()
-                    .flat_map(|s| [s.travel, s.speed])
-                    .collect();
+                let fs = flat_force_state(&bs.wall_force_state);
                 r.create_dataset("build_force_state")
                     .with_fletcher32()
                     .with_f64_data(&fs)
@@ -466,12 +470,7 @@ impl Snapshot {
             let fs = f64s("walls/force_state", &[nw as u64, 2])?;
             (
                 vec3(f64s("walls/displacement", &[nw as u64, 3])?),
-                fs.chunks_exact(2)
-                    .map(|c| ForceState {
-                        travel: c[0],
-                        speed: c[1],
-                    })
-                    .collect(),
+                fs.chunks_exact(2).map(force_state).collect(),
             )
         } else {
             (Vec::new(), Vec::new())
@@ -545,10 +544,7 @@ impl Snapshot {
                 let wall_force_state = if nw > 0 {
                     f64s("restart/build_force_state", &[nw as u64, 2])?
                         .chunks_exact(2)
-                        .map(|c| ForceState {
-                            travel: c[0],
-                            speed: c[1],
-                        })
+                        .map(force_state)
                         .collect()
                 } else {
                     Vec::new()

@@ -161,3 +161,39 @@ pub fn summary(dir: &std::path::Path) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     serde_json::from_str(&text).unwrap()
 }
+
+/// Asserts that two snapshots hold the same state to the bit: step, time, ids, positions,
+/// velocities, densities, fibers, stresses and stick fractions (`what` names the case).
+pub fn assert_same_state(
+    x: &fibersph::output::snapshot::Snapshot,
+    y: &fibersph::output::snapshot::Snapshot,
+    what: &str,
+) {
+    assert_eq!(
+        (x.step, x.time.to_bits()),
+        (y.step, y.time.to_bits()),
+        "{what}: step and time"
+    );
+    let bits3 = |v: &[DVec3]| -> Vec<[u64; 3]> {
+        v.iter().map(|a| a.to_array().map(f64::to_bits)).collect()
+    };
+    let bits = |v: &[f64]| -> Vec<u64> { v.iter().map(|a| a.to_bits()).collect() };
+    let tau = |p: &fibersph::sph::particles::Particles| -> Vec<u64> {
+        p.tau
+            .iter()
+            .flat_map(|t| t.to_array().map(f64::to_bits))
+            .collect()
+    };
+    let (p, q) = (&x.particles, &y.particles);
+    assert_eq!(p.id, q.id, "{what}: ids");
+    assert_eq!(bits3(&p.x), bits3(&q.x), "{what}: positions");
+    assert_eq!(bits3(&p.v), bits3(&q.v), "{what}: velocities");
+    assert_eq!(bits(&p.rho), bits(&q.rho), "{what}: densities");
+    assert_eq!(bits3(&p.fiber_dir), bits3(&q.fiber_dir), "{what}: fibers");
+    assert_eq!(tau(p), tau(q), "{what}: stresses");
+    assert_eq!(
+        bits(&p.wall_beta),
+        bits(&q.wall_beta),
+        "{what}: stick fractions"
+    );
+}
