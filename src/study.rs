@@ -86,6 +86,27 @@ pub struct StudyOutcome {
     pub recommended: Option<usize>,
 }
 
+impl StudyFile {
+    /// The |error| wanted (default 0.01).
+    fn target(&self) -> f64 {
+        self.target_error.unwrap_or(0.01)
+    }
+}
+
+impl StudyOutcome {
+    /// The outcome of `points` of the study `file` over `axes`, with its recommended point.
+    fn of(file: &StudyFile, axes: &[Axis], points: Vec<Point>) -> StudyOutcome {
+        let target = file.target();
+        StudyOutcome {
+            axes: axes.iter().map(|a| a.name.clone()).collect(),
+            record: file.record.clone(),
+            recommended: recommend(&points, target),
+            points,
+            target_error: target,
+        }
+    }
+}
+
 fn parse(path: &Path) -> Result<(StudyFile, Vec<Axis>)> {
     let text = crate::scene::read_text(path)?;
     let display = path.display().to_string();
@@ -103,7 +124,7 @@ fn parse(path: &Path) -> Result<(StudyFile, Vec<Axis>)> {
             "a study needs at least one [[axis]]",
         ));
     }
-    let target = file.target_error.unwrap_or(0.01);
+    let target = file.target();
     if !(target > 0.0 && target.is_finite()) {
         return Err(Error::range("target_error", target, "a number > 0"));
     }
@@ -202,7 +223,6 @@ pub fn run(
     }
     combos.truncate(max_points.max(1));
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let target = file.target_error.unwrap_or(0.01);
     say(format!(
         "study {}: {} points of `{}`, metric `{}`{}",
         path.display(),
@@ -274,22 +294,12 @@ pub fn run(
             extra,
         });
         // The record so far, so that a long study can be read while it runs.
-        let partial = StudyOutcome {
-            axes: axes.iter().map(|a| a.name.clone()).collect(),
-            record: file.record.clone(),
-            points: points.clone(),
-            target_error: target,
-            recommended: None,
-        };
-        write_csv(&out.join("study.csv"), &partial)?;
+        write_csv(
+            &out.join("study.csv"),
+            &StudyOutcome::of(&file, &axes, points.clone()),
+        )?;
     }
-    let outcome = StudyOutcome {
-        axes: axes.iter().map(|a| a.name.clone()).collect(),
-        record: file.record.clone(),
-        recommended: recommend(&points, target),
-        points,
-        target_error: target,
-    };
+    let outcome = StudyOutcome::of(&file, &axes, points);
     write_csv(&out.join("study.csv"), &outcome)?;
     chart(&out.join("study.png"), &file, &outcome)?;
     say_outcome(&outcome, &say);
@@ -513,14 +523,7 @@ pub fn redraw(path: &Path, out: &Path, reporter: &dyn Reporter) -> Result<StudyO
     if points.is_empty() {
         return Err(bad(2, "the file has no points".into()));
     }
-    let target = file.target_error.unwrap_or(0.01);
-    let outcome = StudyOutcome {
-        axes: axes.iter().map(|a| a.name.clone()).collect(),
-        record: file.record.clone(),
-        recommended: recommend(&points, target),
-        points,
-        target_error: target,
-    };
+    let outcome = StudyOutcome::of(&file, &axes, points);
     chart(&out.join("study.png"), &file, &outcome)?;
     say(format!(
         "study {}: {} points read from {}",

@@ -141,24 +141,23 @@ fn the_disk_study_runs_its_quick_version() {
     check_quick("scenes/studies/disk.toml", &[None]);
 }
 
+/// A study of the at-rest box over the bulk modulus `values` (a TOML list; a negative one is
+/// refused by the scene), with `extra` lines; its file in `dir`.
+fn bulk_modulus_study(dir: &Path, extra: &str, values: &str) -> std::path::PathBuf {
+    let file = dir.join("s.toml");
+    let text = format!(
+        "scene = \"at-rest\"\nmetric = \"max_speed_over_sound_speed\"\ntarget_error = 1e-6\n\
+         set = [\"time.end=1e-5\"]\n{extra}\n[[axis]]\nname = \"bulk modulus\"\n\
+         key = \"material.bulk_modulus\"\nvalues = {values}\n"
+    );
+    std::fs::write(&file, text).unwrap();
+    file
+}
+
 #[test]
 fn a_failed_point_is_recorded_with_its_reason_and_the_study_goes_on() {
     let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("s.toml");
-    std::fs::write(
-        &file,
-        r#"
-scene = "at-rest"
-metric = "max_speed_over_sound_speed"
-target_error = 1e-6
-set = ["time.end=1e-5"]
-[[axis]]
-name = "bulk modulus"
-key = "material.bulk_modulus"
-values = [-1.0, 1.0e6]
-"#,
-    )
-    .unwrap();
+    let file = bulk_modulus_study(dir.path(), "", "[-1.0, 1.0e6]");
     let out = dir.path().join("out");
     let o = study::run(&file, &out, 0, usize::MAX, &()).unwrap();
     let why = o.points[0].outcome.clone().unwrap_err();
@@ -177,22 +176,11 @@ values = [-1.0, 1.0e6]
 #[test]
 fn a_chart_is_redrawn_from_the_study_csv_alone() {
     let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("s.toml");
-    std::fs::write(
-        &file,
-        r#"
-scene = "at-rest"
-metric = "max_speed_over_sound_speed"
-target_error = 1e-6
-set = ["time.end=1e-5"]
-record = ["max_speed"]
-[[axis]]
-name = "bulk modulus"
-key = "material.bulk_modulus"
-values = [-1.0, 1.0e6, 2.0e6]
-"#,
-    )
-    .unwrap();
+    let file = bulk_modulus_study(
+        dir.path(),
+        "record = [\"max_speed\"]",
+        "[-1.0, 1.0e6, 2.0e6]",
+    );
     let out = dir.path().join("out");
     let missing = study::redraw(&file, &out, &()).err().expect("no csv yet");
     assert!(
