@@ -76,6 +76,12 @@ pub enum Error {
         message: String,
     },
 
+    /// A panic outside a run's step (reading, setting up, writing, drawing): a bug, not bad
+    /// input; what was written before it stays as it was. `message` says where (`at step N
+    /// (t = …), between steps: …` or `outside a run: …`) and holds the panic's own message.
+    #[error("internal error {message}; please report this")]
+    Internal { message: String },
+
     /// A run stopped by SIGINT or SIGTERM, with its last snapshot and summary written.
     #[error("stopped by {signal} at step {step} (t = {time} s): the last snapshot is {}; `--restart` from it continues the run bit for bit", snapshot.display())]
     Interrupted {
@@ -140,6 +146,7 @@ impl Error {
             Error::Io { .. }
             | Error::Diverged { .. }
             | Error::Panicked { .. }
+            | Error::Internal { .. }
             | Error::SolveFailed { .. }
             | Error::Plot { .. }
             | Error::Hdf5 { .. }
@@ -147,4 +154,56 @@ impl Error {
             _ => 2,
         }
     }
+}
+
+/// Where the last panic happened (`file:line:column`), kept by the hook [`quiet_panics`]
+/// installs.
+static LAST_PANIC: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
+/// Replaces the default panic hook, which prints `thread '…' panicked at …` to stderr, with one
+/// that keeps the panic's location for the named error ([`Error::Panicked`],
+/// [`Error::Internal`]) the command line prints instead. With `RUST_BACKTRACE` set, the
+/// default hook prints as well (for a bug report).
+pub fn quiet_panics() {
+    let default = std::panic::take_hook();
+    let verbose = std::env::var_os("RUST_BACKTRACE").is_some_and(|v| v != "0");
+    std::panic::set_hook(Box::new(move |info| {
+        if let Some(l) = info.location() {
+            let mut last = LAST_PANIC.lock().unwrap_or_else(|e| e.into_inner());
+            *last = Some(format!("{}:{}:{}", l.file(), l.line(), l.column()));
+        }
+        if verbose {
+            default(info);
+        }
+    }));
+}
+
+/// The message of a caught panic's payload, with where it happened when [`quiet_panics`] is
+/// in place.
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    let text = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into());
+    let at = LAST_PANIC.lock().unwrap_or_else(|e| e.into_inner()).take();
+    match at {
+        Some(at) => format!("{text} (at {at})"),
+        None => text,
+    }
+}
+
+/// The fault `FIBERSPH_INJECT_PANIC=PLACE:STEP` asks for, for the reliability tests: the panic
+/// message when `place` (a pass of the step, or `snapshot` for the snapshot writer) is reached
+/// at `step`, else None (always None when the variable is unset or malformed; read once).
+pub(crate) fn injected_fault(place: &str, step: u64) -> Option<String> {
+    static FAULT: std::sync::OnceLock<Option<(String, u64)>> = std::sync::OnceLock::new();
+    let (p, s) = FAULT
+        .get_or_init(|| {
+            let v = std::env::var("FIBERSPH_INJECT_PANIC").ok()?;
+            let (p, s) = v.rsplit_once(':')?;
+            Some((p.to_string(), s.trim().parse().ok()?))
+        })
+        .as_ref()?;
+    (p == place && *s == step).then(|| format!("injected fault (FIBERSPH_INJECT_PANIC={p}:{s})"))
 }

@@ -239,7 +239,19 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     let cli = Cli::parse();
-    match run(cli) {
+    // A panic anywhere (a bug) is a named error with exit status 1, like one in a run's step,
+    // and not the default hook's `thread 'main' panicked at …`.
+    fibersph::error::quiet_panics();
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(cli)))
+        .unwrap_or_else(|payload| {
+            Err(Error::Internal {
+                message: format!(
+                    "outside a run: {}",
+                    fibersph::error::panic_message(&*payload)
+                ),
+            })
+        });
+    match outcome {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");

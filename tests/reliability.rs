@@ -180,6 +180,8 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
         let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
             .args(args(&[]))
             .env("FIBERSPH_INJECT_PANIC", format!("{pass}:6"))
+            // With RUST_BACKTRACE set the default hook prints its text and a backtrace too.
+            .env_remove("RUST_BACKTRACE")
             .output()
             .unwrap();
         let e = stderr(&o);
@@ -189,6 +191,8 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
             "{pass}: {e}"
         );
         assert!(e.contains("injected fault"), "{e}");
+        // The named error alone, with where the panic happened; not the default hook's text.
+        assert!(!e.contains("panicked at") && e.contains("(at src/"), "{e}");
         // Snapshots 0 … 5 (one a step here), all readable, the last at step 5.
         let snaps = list_snapshots(&out);
         assert!(!snaps.is_empty());
@@ -206,34 +210,147 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
             .unwrap();
         assert!(o.status.success(), "{}", stderr(&o));
     }
+    // A panic outside the step (in the snapshot writer, on the run's own thread, at step 3):
+    // exit status 1 and a named error; the snapshots before it stay readable, no temporary
+    // file is left, and history.csv holds the rows so far.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args([
+            "run",
+            "squeeze-flow",
+            "--set",
+            "squeeze.h0_over_h=1.01",
+            "--set",
+            "time.mass_scaling=1000.0",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("FIBERSPH_INJECT_PANIC", "snapshot:3")
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("internal error at step 3")
+            && e.contains("between steps: injected fault")
+            && e.contains("(at src/")
+            && e.contains("please report this")
+            && !e.contains("panicked at"),
+        "{e}"
+    );
+    let snaps = list_snapshots(&out);
+    assert_eq!(snaps.len(), 3, "snapshots 0, 1, 2: {snaps:?}");
+    for (_, p) in &snaps {
+        Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let names: Vec<String> = std::fs::read_dir(out.join("snapshots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+    let rows: Vec<_> = csv::Reader::from_path(out.join("history.csv"))
+        .unwrap()
+        .records()
+        .collect();
+    assert!(
+        !rows.is_empty() && rows.iter().all(|x| x.is_ok()),
+        "the history so far, valid CSV"
+    );
 }
 
 /// SIGTERM and SIGINT stop a run before its next list rebuild: it writes a last snapshot, its
 /// history and a summary naming the signal, and exits with 128 + the signal; restarting from
 /// that snapshot ends in the uninterrupted run's final state bit for bit, with its whole
-/// history.csv (the signal comes at a moment the test does not choose).
+/// history.csv but for the solves' wall time (the signal comes at a moment the test does not
+/// choose). Here the explicit
+/// squeeze with its prescribed plunger; `signals_stop_the_implicit_step_and_force_control_bitwise`
+/// (long tier) the implicit step and a force-controlled plunger.
 #[test]
 fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
-    use crate::common::{stderr, summary, whole_run_mass_scaling};
+    use crate::common::whole_run_mass_scaling;
+    // Some 50 steps past a third of the snapshots (about 3 ms a step here; the next snapshot
+    // is 130 steps on).
+    let sets = [
+        "squeeze.h0_over_h=1.1".to_string(),
+        "output.snapshot_interval=0.01".into(),
+        whole_run_mass_scaling("squeeze-flow"),
+    ];
+    signal_stop_restarts_bitwise("squeeze-flow", &sets, 3, 150, 40);
+}
+
+/// As `a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise`, for the implicit step
+/// (its Krylov solve warm-started from the state, the step that grows from the explicit one)
+/// and for a plunger under force control (its speed and travel are state the lists are built
+/// from).
+#[test]
+#[ignore = "long tier"]
+fn signals_stop_the_implicit_step_and_force_control_bitwise() {
+    // The implicit squeeze: 17 steps of about 80 ms here, a snapshot every 0.1 s (about 4
+    // steps): the signal comes one or two steps past the second snapshot.
+    let sets = [
+        "squeeze.h0_over_h=1.1".to_string(),
+        "output.snapshot_interval=0.1".into(),
+        "time.integrator=\"implicit\"".into(),
+    ];
+    signal_stop_restarts_bitwise("squeeze-flow", &sets, 2, 100, 40);
+    // The explicit squeeze with its plunger holding 0.5 mN (the prescribed 1 mm/s needs about
+    // 1 mN here), so that it slows from its 1 mm/s top speed under control all along.
+    let dir = tempfile::tempdir().unwrap();
+    let b = fibersph::scene::builtin::find("squeeze-flow").unwrap();
+    let mut t: toml::Table = toml::from_str(b.text).unwrap();
+    t.remove("squeeze");
+    t.remove("reference");
+    let walls = t["walls"].as_array_mut().unwrap();
+    let plunger = walls
+        .iter_mut()
+        .map(|w| w.as_table_mut().unwrap())
+        .find(|w| w.get("name").and_then(|n| n.as_str()) == Some("plunger"))
+        .expect("squeeze-flow has a moving plate");
+    plunger.remove("velocity");
+    plunger.insert(
+        "force".into(),
+        toml::Value::Table(
+            toml::from_str("axis = [0.0, 0.0, -1.0]\ntarget = 5e-4\nmax_speed = 1e-3").unwrap(),
+        ),
+    );
+    t["time"]
+        .as_table_mut()
+        .unwrap()
+        .insert("end".into(), 0.3.into());
+    let path = dir.path().join("force.toml");
+    std::fs::write(&path, toml::to_string(&t).unwrap()).unwrap();
+    let sets = [
+        "output.snapshot_interval=0.01".to_string(),
+        crate::common::whole_run_mass_scaling("squeeze-flow"),
+    ];
+    signal_stop_restarts_bitwise(path.to_str().unwrap(), &sets, 3, 150, 40);
+}
+
+/// Runs `scene` with `sets` to its end, then again, stopped by SIGTERM and by SIGINT `delay`
+/// ms (plus `retry` ms a retry) after the run has written `1/fraction` of the uninterrupted
+/// run's snapshots, and checks the exit status, the message, the summary and that the restart
+/// from the stop snapshot ends bit for bit in the uninterrupted run's state and history. A
+/// signal that lands on a scheduled snapshot's step stops there, which restarts bitwise by the
+/// older path: tried again, up to five times.
+fn signal_stop_restarts_bitwise(
+    scene: &str,
+    sets: &[String],
+    fraction: usize,
+    delay: u64,
+    retry: u64,
+) {
+    use crate::common::{stderr, summary};
     use std::process::Command;
     let base = tempfile::tempdir().unwrap();
     let args = |out: &std::path::Path| -> Vec<String> {
-        let mut a: Vec<String> = [
-            "run",
-            "squeeze-flow",
-            "--set",
-            "squeeze.h0_over_h=1.1",
-            "--set",
-            "output.snapshot_interval=0.01",
-            "--set",
-            &whole_run_mass_scaling("squeeze-flow"),
-            "--quiet",
-            "--threads",
-            "2",
-            "--out",
-        ]
-        .map(String::from)
-        .to_vec();
+        let mut a: Vec<String> = vec!["run".into(), scene.into()];
+        for s in sets {
+            a.extend(["--set".to_string(), s.clone()]);
+        }
+        a.extend(["--quiet", "--no-report", "--threads", "2", "--out"].map(String::from));
         a.push(out.to_str().unwrap().into());
         a
     };
@@ -244,10 +361,11 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let total = list_snapshots(&full).len();
+    let end = Snapshot::read(&list_snapshots(&full).pop().unwrap().1)
+        .unwrap()
+        .time;
     for (signal, name) in [(libc::SIGTERM, "SIGTERM"), (libc::SIGINT, "SIGINT")] {
-        // A signal that lands on the step of a scheduled snapshot (about 1 in 130) stops there,
-        // which restarts bitwise by the older path: tried again, 40 ms later each time.
-        for attempt in 0..4 {
+        for attempt in 0..6 {
             let cut = base.path().join(format!("{name}-{attempt}"));
             let child = Command::new(env!("CARGO_BIN_EXE_fibersph"))
                 .args(args(&cut))
@@ -255,35 +373,33 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
                 .spawn()
                 .unwrap();
             let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
-            while list_snapshots(&cut).len() < total / 3 {
+            while list_snapshots(&cut).len() < (total / fraction).max(1) {
                 assert!(std::time::Instant::now() < deadline, "no progress");
                 std::thread::sleep(std::time::Duration::from_millis(20));
             }
-            // Some 50 steps past that snapshot (about 3 ms a step here; the next is 130 steps on):
-            // the stop is off the schedule, where the lists were built some steps before.
-            std::thread::sleep(std::time::Duration::from_millis(150 + 40 * attempt));
+            std::thread::sleep(std::time::Duration::from_millis(delay + retry * attempt));
             // SAFETY: kill(2) on the child's pid, which the test owns and has not reaped.
             assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
             let o = child.wait_with_output().unwrap();
             let e = stderr(&o);
-            assert_eq!(o.status.code(), Some(128 + signal), "{name}: {e}");
+            assert_eq!(o.status.code(), Some(128 + signal), "{scene} {name}: {e}");
             assert!(
                 e.contains(&format!("stopped by {name}")) && e.contains("bit for bit"),
-                "{name}: {e}"
+                "{scene} {name}: {e}"
             );
             let s = summary(&cut);
             assert_eq!(s["stopped_by"], name);
             let (_, last) = list_snapshots(&cut).pop().unwrap();
-            assert!(
-                list_snapshots(&cut).len() < total,
-                "{name}: stopped before the end"
-            );
             assert_eq!(s["last_snapshot"], last.to_str().unwrap());
             let stopped = Snapshot::read(&last).unwrap();
-            if stopped.build.is_none() && attempt < 3 {
+            assert!(stopped.time < end, "{scene} {name}: stopped before the end");
+            if stopped.build.is_none() && attempt < 5 {
                 continue;
             }
-            assert!(stopped.build.is_some(), "{name}: stopped off the schedule");
+            assert!(
+                stopped.build.is_some(),
+                "{scene} {name}: stopped off the schedule"
+            );
             let mut a = args(&cut);
             a.extend(["--restart".to_string(), last.to_str().unwrap().to_string()]);
             let o = Command::new(env!("CARGO_BIN_EXE_fibersph"))
@@ -293,17 +409,32 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
             assert!(o.status.success(), "{}", stderr(&o));
             let (ka, pa) = list_snapshots(&full).pop().unwrap();
             let (kb, pb) = list_snapshots(&cut).pop().unwrap();
-            assert_eq!(ka, kb, "{name}: the same snapshot schedule");
+            assert_eq!(ka, kb, "{scene} {name}: the same snapshot schedule");
             let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
-            crate::common::assert_same_state(&x, &y, name);
+            crate::common::assert_same_state(&x, &y, &format!("{scene} {name}"));
             assert_eq!(
-                std::fs::read_to_string(full.join("history.csv")).unwrap(),
-                std::fs::read_to_string(cut.join("history.csv")).unwrap(),
-                "{name}: history"
+                history_but_wall_time(&full),
+                history_but_wall_time(&cut),
+                "{scene} {name}: history"
             );
             break;
         }
     }
+}
+
+/// A run folder's history.csv as text, every column but the one that measures wall time
+/// (`solve_seconds`, the implicit solves' time).
+fn history_but_wall_time(dir: &std::path::Path) -> Vec<String> {
+    let mut r = csv::Reader::from_path(dir.join("history.csv")).unwrap();
+    let header = r.headers().unwrap().clone();
+    let keep: Vec<usize> = (0..header.len())
+        .filter(|&i| &header[i] != "solve_seconds")
+        .collect();
+    let line =
+        |rec: &csv::StringRecord| keep.iter().map(|&i| &rec[i]).collect::<Vec<_>>().join(",");
+    std::iter::once(line(&header))
+        .chain(r.records().map(|x| line(&x.unwrap())))
+        .collect()
 }
 
 /// A run under a file-size limit (`ulimit -f`, the same failed write as a full disk's, EFBIG
@@ -311,8 +442,8 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
 /// history so far, so they grow): it stops mid-run with exit status 1 and an error naming the
 /// snapshot it could not write; every snapshot written before is readable, no temporary file
 /// is left, and history.csv holds the rows so far as valid CSV. With a limit of 0 bytes
-/// (nothing can be written) the run stops at its first snapshot the same way; where the test
-/// does not run as root, a read-only output folder too.
+/// (nothing can be written) the run stops at its first snapshot the same way; where the folder
+/// is read-only (as root, for the unprivileged user it runs as) the same way.
 #[test]
 fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
     use crate::common::stderr;
@@ -403,20 +534,33 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
         e.contains("000000.h5") && e.contains("File too large"),
         "{e}"
     );
-    // A read-only folder (root writes into one regardless).
-    if unsafe { libc::geteuid() } != 0 {
+    // A read-only folder. Root writes into one regardless, so as root the run is started as
+    // the unprivileged user `nobody` (uid and gid 65534), for whom the folder is read-only.
+    {
         use std::os::unix::fs::PermissionsExt;
+        let root = unsafe { libc::geteuid() } == 0;
         let ro = base.path().join("ro");
         std::fs::create_dir_all(ro.join("snapshots")).unwrap();
         for d in [ro.join("snapshots"), ro.clone()] {
             std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o555)).unwrap();
         }
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
-            .args(args(&ro))
-            .output()
-            .unwrap();
+        // The way in for `nobody`: the temporary folder is the owner's alone.
+        std::fs::set_permissions(base.path(), std::fs::Permissions::from_mode(0o711)).unwrap();
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"));
+        c.args(args(&ro)).current_dir("/");
+        if root {
+            c.uid(65534).gid(65534);
+        }
+        let o = c.output().unwrap();
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{e}");
         assert!(e.contains("Permission denied"), "{e}");
+        assert!(
+            std::fs::read_dir(ro.join("snapshots"))
+                .unwrap()
+                .next()
+                .is_none(),
+            "nothing written"
+        );
     }
 }

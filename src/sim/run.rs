@@ -85,7 +85,23 @@ pub fn run_with(scene: &Scene, opts: &RunOptions, reporter: &dyn Reporter) -> Re
         .map_err(|e| Error::Usage(format!("{} worker threads: {e}", opts.threads)))?;
     pool.install(|| {
         let mut run = Run::start(scene, opts, reporter)?;
-        let stats = run.step_to_end()?;
+        // A panic between the steps (history, monitors, the snapshot writer; the step guards
+        // its own) keeps the history so far as well.
+        let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run.step_to_end()));
+        let stats = match stepped {
+            Ok(stats) => stats?,
+            Err(payload) => {
+                let _ = run.keep_record();
+                return Err(Error::Internal {
+                    message: format!(
+                        "at step {} (t = {} s), between steps: {}; the history so far is in history.csv and the snapshots written are kept",
+                        run.solver.state.step,
+                        run.solver.state.time,
+                        crate::error::panic_message(&*payload)
+                    ),
+                });
+            }
+        };
         run.finish(stats)
     })
 }
@@ -241,6 +257,9 @@ impl<'a> Run<'a> {
     /// after an attempt to write history.csv with the rows so far; the files written before
     /// stay as they were (each is written to a temporary name and renamed).
     fn snapshot(&mut self) -> Result<()> {
+        if let Some(fault) = crate::error::injected_fault("snapshot", self.solver.state.step) {
+            panic!("{fault}");
+        }
         if let Some(dir) = &self.opts.out {
             let written = write_snapshot(
                 dir,
@@ -362,11 +381,7 @@ impl<'a> Run<'a> {
             let info = match stepped {
                 Ok(info) => info,
                 Err(payload) => {
-                    let message = payload
-                        .downcast_ref::<&str>()
-                        .map(|s| s.to_string())
-                        .or_else(|| payload.downcast_ref::<String>().cloned())
-                        .unwrap_or_else(|| "a panic without a message".into());
+                    let message = crate::error::panic_message(&*payload);
                     // The panic is the error to report, even if the history cannot be written.
                     let _ = self.keep_record();
                     return Err(Error::Panicked {

@@ -88,19 +88,6 @@ pub struct Solver {
     pub pass: &'static str,
 }
 
-/// The fault `FIBERSPH_INJECT_PANIC=PASS:STEP` asks for (read once; None when unset or
-/// malformed).
-fn injected_panic() -> Option<&'static (String, u64)> {
-    static FAULT: std::sync::OnceLock<Option<(String, u64)>> = std::sync::OnceLock::new();
-    FAULT
-        .get_or_init(|| {
-            let v = std::env::var("FIBERSPH_INJECT_PANIC").ok()?;
-            let (pass, step) = v.rsplit_once(':')?;
-            Some((pass.to_string(), step.trim().parse().ok()?))
-        })
-        .as_ref()
-}
-
 /// The Coulomb walls' active set in the implicit step stops when no particle changes and no
 /// friction load moves by more than this fraction of the largest…
 const FRICTION_TOLERANCE: f64 = 0.01;
@@ -221,15 +208,13 @@ impl Solver {
     /// tests: a panic in a worker thread of that pass at that step (1-based).
     fn enter(&mut self, name: &'static str) {
         self.pass = name;
-        if let Some((pass, step)) = injected_panic() {
-            if pass == name && *step == self.state.step + 1 {
-                let n = self.state.particles.len().max(2);
-                (0..n).into_par_iter().for_each(|i| {
-                    if i == n / 2 {
-                        panic!("injected fault (FIBERSPH_INJECT_PANIC={pass}:{step})");
-                    }
-                });
-            }
+        if let Some(fault) = crate::error::injected_fault(name, self.state.step + 1) {
+            let n = self.state.particles.len().max(2);
+            (0..n).into_par_iter().for_each(|i| {
+                if i == n / 2 {
+                    panic!("{fault}");
+                }
+            });
         }
     }
 
