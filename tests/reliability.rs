@@ -443,7 +443,8 @@ fn history_but_wall_time(dir: &std::path::Path) -> Vec<String> {
 /// snapshot it could not write; every snapshot written before is readable, no temporary file
 /// is left, and history.csv holds the rows so far as valid CSV. With a limit of 0 bytes
 /// (nothing can be written) the run stops at its first snapshot the same way; where the folder
-/// is read-only (as root, for the unprivileged user it runs as) the same way.
+/// is read-only (as root, for the unprivileged user it runs as) the same way; and on a full
+/// disk (a tmpfs mounted for the test, where it may mount one), mid-run, the same way.
 #[test]
 fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
     use crate::common::stderr;
@@ -563,4 +564,57 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
             "nothing written"
         );
     }
+    // A full disk: the output folder on a tmpfs that holds about half the run's snapshots
+    // (where the test may mount one: as root with the right to mount, as on the test machines;
+    // elsewhere it says so and goes on).
+    let disk = base.path().join("disk");
+    std::fs::create_dir_all(&disk).unwrap();
+    let half: u64 = sizes[..sizes.len() / 2].iter().sum();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={half}"), "tmpfs"])
+        .arg(&disk)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !mounted {
+        eprintln!("the full-disk case needs a tmpfs mount (root): not run here");
+        return;
+    }
+    struct Unmount<'a>(&'a std::path::Path);
+    impl Drop for Unmount<'_> {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount").arg(self.0).status();
+        }
+    }
+    let _unmount = Unmount(&disk);
+    let out = disk.join("run");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args(&out))
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains(".h5") && e.contains("No space left on device"),
+        "{e}"
+    );
+    let kept = list_snapshots(&out);
+    assert!(
+        !kept.is_empty() && kept.len() < sizes.len(),
+        "mid-run: {} of {}",
+        kept.len(),
+        sizes.len()
+    );
+    for (_, p) in &kept {
+        Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let names: Vec<String> = std::fs::read_dir(out.join("snapshots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
+    // The failed snapshot's temporary file is removed, which leaves room for the history.
+    let mut r = csv::Reader::from_path(out.join("history.csv")).unwrap();
+    let width = r.headers().unwrap().len();
+    let rows: Vec<_> = r.records().map(|x| x.unwrap()).collect();
+    assert!(!rows.is_empty() && rows.iter().all(|x| x.len() == width));
 }
