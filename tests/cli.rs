@@ -460,6 +460,8 @@ fn report_draws_the_history_and_the_disk_bottom_views() {
         "--set",
         "material.model=\"newtonian\"",
         "--set",
+        "material.viscosity=10.0",
+        "--set",
         "time.end=0.2",
         // The pictures need a fill to 17%, not its accuracy: the disk study's S = 60 point
         // takes a quarter of the steps of the scene's S = 15.

@@ -1187,7 +1187,7 @@ fn implicit_isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {
     RUN.get_or_init(|| {
         run_scene(
             "center-gated-disk",
-            &implicit_disk_sets(&["material.model=\"newtonian\""]),
+            &implicit_disk_sets(&["material.model=\"newtonian\"", "material.viscosity=10.0"]),
         )
     })
 }

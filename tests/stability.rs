@@ -226,6 +226,7 @@ fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
     let run = |shifting: Option<&str>| {
         let mut sets = vec![
             "material.model=\"newtonian\"".to_string(),
+            "material.viscosity=10.0".to_string(),
             "time.end=0.4".to_string(),
         ];
         sets.extend(shifting.map(|a| format!("sph.shifting={a}")));

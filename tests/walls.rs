@@ -1072,6 +1072,7 @@ fn isotropic_disk() -> &'static RunOutcome {
             "center-gated-disk",
             &[
                 "material.model=\"newtonian\"".to_string(),
+                "material.viscosity=10.0".to_string(),
                 "output.snapshot_interval=0".to_string(),
             ],
         )
@@ -1133,6 +1134,7 @@ fn center_gated_disk_volume_shift_keeps_the_particle_volumes_tiling_the_fill() {
         "center-gated-disk",
         &[
             "material.model=\"newtonian\"".to_string(),
+            "material.viscosity=10.0".to_string(),
             "output.snapshot_interval=0".to_string(),
             "sph.volume_shifting=30".to_string(),
         ],
@@ -1182,6 +1184,7 @@ fn center_gated_disk_volumes_following_the_shift_keep_them_tiling_and_the_front_
         "center-gated-disk",
         &[
             "material.model=\"newtonian\"".to_string(),
+            "material.viscosity=10.0".to_string(),
             "output.snapshot_interval=0".to_string(),
             "sph.shift_volume=\"follow\"".to_string(),
         ],
