@@ -156,21 +156,36 @@ impl Error {
     }
 }
 
-/// Where the last panic happened (`file:line:column`), kept by the hook [`quiet_panics`]
-/// installs.
-static LAST_PANIC: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+/// The panics the hook [`quiet_panics`] saw and no caught payload has claimed yet: each one's
+/// message and where it happened (`file:line:column`); the last few only.
+static PANICS: std::sync::Mutex<Vec<(String, String)>> = std::sync::Mutex::new(Vec::new());
+
+/// The text of a panic's payload (a `&str` or a `String`, as `panic!` makes).
+fn payload_text(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into())
+}
 
 /// Replaces the default panic hook, which prints `thread '…' panicked at …` to stderr, with one
-/// that keeps the panic's location for the named error ([`Error::Panicked`],
-/// [`Error::Internal`]) the command line prints instead. With `RUST_BACKTRACE` set, the
-/// default hook prints as well (for a bug report).
+/// that keeps each panic's message and location for the named error ([`Error::Panicked`],
+/// [`Error::Internal`]) the command line prints instead. With `RUST_BACKTRACE` set (and not
+/// `0`), the default hook prints as well (for a bug report).
 pub fn quiet_panics() {
     let default = std::panic::take_hook();
     let verbose = std::env::var_os("RUST_BACKTRACE").is_some_and(|v| v != "0");
     std::panic::set_hook(Box::new(move |info| {
         if let Some(l) = info.location() {
-            let mut last = LAST_PANIC.lock().unwrap_or_else(|e| e.into_inner());
-            *last = Some(format!("{}:{}:{}", l.file(), l.line(), l.column()));
+            let mut seen = PANICS.lock().unwrap_or_else(|e| e.into_inner());
+            if seen.len() >= 16 {
+                seen.remove(0);
+            }
+            seen.push((
+                payload_text(info.payload()),
+                format!("{}:{}:{}", l.file(), l.line(), l.column()),
+            ));
         }
         if verbose {
             default(info);
@@ -178,15 +193,16 @@ pub fn quiet_panics() {
     }));
 }
 
-/// The message of a caught panic's payload, with where it happened when [`quiet_panics`] is
-/// in place.
+/// The message of a caught panic's payload, with where it happened when [`quiet_panics`] saw
+/// a panic with that message (of several worker threads' panics, the one rayon carried).
 pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
-    let text = payload
-        .downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| payload.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "a panic without a message".into());
-    let at = LAST_PANIC.lock().unwrap_or_else(|e| e.into_inner()).take();
+    let text = payload_text(payload);
+    let mut seen = PANICS.lock().unwrap_or_else(|e| e.into_inner());
+    let at = seen
+        .iter()
+        .rposition(|(m, _)| *m == text)
+        .map(|i| seen[i].1.clone());
+    seen.clear();
     match at {
         Some(at) => format!("{text} (at {at})"),
         None => text,
@@ -194,8 +210,9 @@ pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
 }
 
 /// The fault `FIBERSPH_INJECT_PANIC=PLACE:STEP` asks for, for the reliability tests: the panic
-/// message when `place` (a pass of the step, or `snapshot` for the snapshot writer) is reached
-/// at `step`, else None (always None when the variable is unset or malformed; read once).
+/// message when `place` (a pass of the step; `snapshot`, half-way through writing the
+/// snapshot of that step; `finish`, at the end of a run that ended at that step) is reached at
+/// `step`, else None (always None when the variable is unset or malformed; read once).
 pub(crate) fn injected_fault(place: &str, step: u64) -> Option<String> {
     static FAULT: std::sync::OnceLock<Option<(String, u64)>> = std::sync::OnceLock::new();
     let (p, s) = FAULT

@@ -210,55 +210,88 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
             .unwrap();
         assert!(o.status.success(), "{}", stderr(&o));
     }
-    // A panic outside the step (in the snapshot writer, on the run's own thread, at step 3):
-    // exit status 1 and a named error; the snapshots before it stay readable, no temporary
-    // file is left, and history.csv holds the rows so far.
+    // Panics outside the step, on the run's own thread: half-way through writing the snapshot
+    // of step 3, and at the end of the run (after its last step, in its metrics). Exit status
+    // 1 and a named error; the snapshots before stay readable, the half-written one's
+    // temporary file is removed, and history.csv holds the rows so far (all of them at the
+    // end; no summary.json is written then).
+    let run = |out: &std::path::Path, fault: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+            .args([
+                "run",
+                "squeeze-flow",
+                "--set",
+                "squeeze.h0_over_h=1.01",
+                "--set",
+                "time.mass_scaling=1000.0",
+                "--quiet",
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .env("FIBERSPH_INJECT_PANIC", fault)
+            .env_remove("RUST_BACKTRACE")
+            .output()
+            .unwrap()
+    };
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
-        .args([
-            "run",
-            "squeeze-flow",
-            "--set",
-            "squeeze.h0_over_h=1.01",
-            "--set",
-            "time.mass_scaling=1000.0",
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .env("FIBERSPH_INJECT_PANIC", "snapshot:3")
-        .env_remove("RUST_BACKTRACE")
-        .output()
-        .unwrap();
-    let e = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "{e}");
-    assert!(
-        e.contains("internal error at step 3")
-            && e.contains("between steps: injected fault")
-            && e.contains("(at src/")
-            && e.contains("please report this")
-            && !e.contains("panicked at"),
-        "{e}"
-    );
-    let snaps = list_snapshots(&out);
-    assert_eq!(snaps.len(), 3, "snapshots 0, 1, 2: {snaps:?}");
-    for (_, p) in &snaps {
-        Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
+    let whole = dir.path().join("whole");
+    assert!(run(&whole, "none:0").status.success());
+    let steps = crate::common::summary(&whole)["steps"].as_u64().unwrap();
+    let history = |out: &std::path::Path| -> Vec<csv::StringRecord> {
+        csv::Reader::from_path(out.join("history.csv"))
+            .unwrap()
+            .records()
+            .map(|x| x.unwrap())
+            .collect()
+    };
+    let all_rows = history(&whole).len();
+    for (fault, says, snapshots) in [
+        (
+            "snapshot:3".to_string(),
+            "internal error at step 3 (t = ".to_string(),
+            3,
+        ),
+        (
+            format!("finish:{steps}"),
+            format!("internal error at the end of the run (step {steps}, t = "),
+            list_snapshots(&whole).len(),
+        ),
+    ] {
+        let out = dir.path().join(fault.replace(':', "-"));
+        let o = run(&out, &fault);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{fault}: {e}");
+        assert!(
+            e.contains(&says)
+                && e.contains("injected fault")
+                && e.contains("(at src/")
+                && e.contains("please report this")
+                && !e.contains("panicked at"),
+            "{fault}: {e}"
+        );
+        let snaps = list_snapshots(&out);
+        assert_eq!(snaps.len(), snapshots, "{fault}: {snaps:?}");
+        for (_, p) in &snaps {
+            Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let names: Vec<String> = std::fs::read_dir(out.join("snapshots"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(
+            names.iter().all(|n| !n.contains(".tmp")),
+            "{fault}: {names:?}"
+        );
+        let rows = history(&out);
+        if fault.starts_with("finish") {
+            assert_eq!(rows.len(), all_rows, "{fault}: the whole history");
+            assert!(!out.join("summary.json").exists());
+        } else {
+            // Rows at steps 0 to 3, the step whose snapshot failed included (a row a step in a
+            // run this short).
+            assert_eq!(rows.len(), 4, "{fault}: the rows so far");
+        }
     }
-    let names: Vec<String> = std::fs::read_dir(out.join("snapshots"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
-    let rows: Vec<_> = csv::Reader::from_path(out.join("history.csv"))
-        .unwrap()
-        .records()
-        .collect();
-    assert!(
-        !rows.is_empty() && rows.iter().all(|x| x.is_ok()),
-        "the history so far, valid CSV"
-    );
 }
 
 /// SIGTERM and SIGINT stop a run before its next list rebuild: it writes a last snapshot, its
@@ -288,11 +321,12 @@ fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
 #[test]
 #[ignore = "long tier"]
 fn signals_stop_the_implicit_step_and_force_control_bitwise() {
-    // The implicit squeeze: 17 steps of about 80 ms here, a snapshot every 0.1 s (about 4
-    // steps): the signal comes one or two steps past the second snapshot.
+    // The implicit squeeze to h0/h = 1.5: 34 steps of about 0.1 s here, a snapshot every
+    // 0.25 s (about 4 steps): the signal comes one to three steps past the third snapshot, some
+    // 19 steps before the end.
     let sets = [
-        "squeeze.h0_over_h=1.1".to_string(),
-        "output.snapshot_interval=0.1".into(),
+        "squeeze.h0_over_h=1.5".to_string(),
+        "output.snapshot_interval=0.25".into(),
         "time.integrator=\"implicit\"".into(),
     ];
     signal_stop_restarts_bitwise("squeeze-flow", &sets, 2, 100, 40);
@@ -326,7 +360,22 @@ fn signals_stop_the_implicit_step_and_force_control_bitwise() {
         "output.snapshot_interval=0.01".to_string(),
         crate::common::whole_run_mass_scaling("squeeze-flow"),
     ];
-    signal_stop_restarts_bitwise(path.to_str().unwrap(), &sets, 3, 150, 40);
+    let history = signal_stop_restarts_bitwise(path.to_str().unwrap(), &sets, 3, 150, 40);
+    // Under control: the plunger's reaction holds the target at the end (measured 0.01% off).
+    let mut r = csv::Reader::from_reader(history.as_bytes());
+    let column = r
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == "plunger_fz")
+        .unwrap();
+    let last: f64 = r.records().last().unwrap().unwrap()[column]
+        .parse()
+        .unwrap();
+    assert!(
+        (last - 5e-4).abs() < 0.02 * 5e-4,
+        "the plunger's force {last} N"
+    );
 }
 
 /// Runs `scene` with `sets` to its end, then again, stopped by SIGTERM and by SIGINT `delay`
@@ -334,14 +383,15 @@ fn signals_stop_the_implicit_step_and_force_control_bitwise() {
 /// run's snapshots, and checks the exit status, the message, the summary and that the restart
 /// from the stop snapshot ends bit for bit in the uninterrupted run's state and history. A
 /// signal that lands on a scheduled snapshot's step stops there, which restarts bitwise by the
-/// older path: tried again, up to five times.
+/// older path: tried again `retry` ms later, up to five times (and a run that ended before the
+/// signal came, again with half the delay). Returns the uninterrupted run's history.csv.
 fn signal_stop_restarts_bitwise(
     scene: &str,
     sets: &[String],
     fraction: usize,
     delay: u64,
     retry: u64,
-) {
+) -> String {
     use crate::common::{stderr, summary};
     use std::process::Command;
     let base = tempfile::tempdir().unwrap();
@@ -365,6 +415,7 @@ fn signal_stop_restarts_bitwise(
         .unwrap()
         .time;
     for (signal, name) in [(libc::SIGTERM, "SIGTERM"), (libc::SIGINT, "SIGINT")] {
+        let mut wait = delay;
         for attempt in 0..6 {
             let cut = base.path().join(format!("{name}-{attempt}"));
             let child = Command::new(env!("CARGO_BIN_EXE_fibersph"))
@@ -377,11 +428,16 @@ fn signal_stop_restarts_bitwise(
                 assert!(std::time::Instant::now() < deadline, "no progress");
                 std::thread::sleep(std::time::Duration::from_millis(20));
             }
-            std::thread::sleep(std::time::Duration::from_millis(delay + retry * attempt));
+            std::thread::sleep(std::time::Duration::from_millis(wait));
             // SAFETY: kill(2) on the child's pid, which the test owns and has not reaped.
             assert_eq!(unsafe { libc::kill(child.id() as i32, signal) }, 0);
             let o = child.wait_with_output().unwrap();
             let e = stderr(&o);
+            // On a machine fast enough to end the run first: again, sooner.
+            if o.status.success() && attempt < 5 {
+                wait /= 2;
+                continue;
+            }
             assert_eq!(o.status.code(), Some(128 + signal), "{scene} {name}: {e}");
             assert!(
                 e.contains(&format!("stopped by {name}")) && e.contains("bit for bit"),
@@ -394,6 +450,7 @@ fn signal_stop_restarts_bitwise(
             let stopped = Snapshot::read(&last).unwrap();
             assert!(stopped.time < end, "{scene} {name}: stopped before the end");
             if stopped.build.is_none() && attempt < 5 {
+                wait += retry;
                 continue;
             }
             assert!(
@@ -420,6 +477,7 @@ fn signal_stop_restarts_bitwise(
             break;
         }
     }
+    std::fs::read_to_string(full.join("history.csv")).unwrap()
 }
 
 /// A run folder's history.csv as text, every column but the one that measures wall time
@@ -552,17 +610,20 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
         if root {
             c.uid(65534).gid(65534);
         }
-        let o = c.output().unwrap();
-        let e = stderr(&o);
-        assert_eq!(o.status.code(), Some(1), "{e}");
-        assert!(e.contains("Permission denied"), "{e}");
-        assert!(
-            std::fs::read_dir(ro.join("snapshots"))
-                .unwrap()
-                .next()
-                .is_none(),
-            "nothing written"
-        );
+        // Where root may not change its user (a container without the right), not run.
+        match c.output() {
+            Err(e) if root => {
+                eprintln!("the read-only case runs as `nobody`, which failed here: {e}")
+            }
+            o => {
+                let o = o.unwrap();
+                let e = stderr(&o);
+                assert_eq!(o.status.code(), Some(1), "{e}");
+                assert!(e.contains("Permission denied"), "{e}");
+                let mut left = std::fs::read_dir(ro.join("snapshots")).unwrap();
+                assert!(left.next().is_none(), "nothing written");
+            }
+        }
     }
     // A full disk: the output folder on a tmpfs that holds about half the run's snapshots
     // (where the test may mount one: as root with the right to mount, as on the test machines;

@@ -21,6 +21,14 @@ pub fn write_atomic(
     fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<()> {
     let tmp = temp_path(path);
+    // The temporary file goes if the write fails or panics; a renamed file is not touched.
+    struct Discard<'a>(&'a Path);
+    impl Drop for Discard<'_> {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(self.0);
+        }
+    }
+    let discard = Discard(&tmp);
     let result = (|| {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)?;
@@ -32,8 +40,8 @@ pub fn write_atomic(
         file.sync_all()?;
         std::fs::rename(&tmp, path)
     })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    if result.is_ok() {
+        std::mem::forget(discard);
     }
     result.map_err(|e| Error::io(path, e))
 }

@@ -322,7 +322,16 @@ impl Snapshot {
     /// Writes the snapshot atomically (temporary name, then rename).
     pub fn write(&self, path: &Path) -> Result<()> {
         let bytes = self.to_bytes()?;
-        write_atomic(path, |w| w.write_all(&bytes))
+        write_atomic(path, |w| {
+            let (head, tail) = bytes.split_at(bytes.len() / 2);
+            w.write_all(head)?;
+            // The reliability tests' fault in the middle of a snapshot's write.
+            if let Some(fault) = crate::error::injected_fault("snapshot", self.step) {
+                w.flush()?;
+                panic!("{fault}");
+            }
+            w.write_all(tail)
+        })
     }
 
     /// Reads a snapshot; a truncated, foreign or inconsistent file is a named error.

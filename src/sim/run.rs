@@ -84,25 +84,37 @@ pub fn run_with(scene: &Scene, opts: &RunOptions, reporter: &dyn Reporter) -> Re
         .build()
         .map_err(|e| Error::Usage(format!("{} worker threads: {e}", opts.threads)))?;
     pool.install(|| {
-        let mut run = Run::start(scene, opts, reporter)?;
+        use std::panic::{catch_unwind, AssertUnwindSafe};
+        let internal = |what: String, payload: &(dyn std::any::Any + Send)| Error::Internal {
+            message: format!("{what}: {}", crate::error::panic_message(payload)),
+        };
+        let mut run = match catch_unwind(AssertUnwindSafe(|| Run::start(scene, opts, reporter))) {
+            Ok(run) => run?,
+            Err(payload) => return Err(internal("setting up the run".into(), &*payload)),
+        };
         // A panic between the steps (history, monitors, the snapshot writer; the step guards
         // its own) keeps the history so far as well.
-        let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run.step_to_end()));
-        let stats = match stepped {
+        let stats = match catch_unwind(AssertUnwindSafe(|| run.step_to_end())) {
             Ok(stats) => stats?,
             Err(payload) => {
+                let (step, time) = (run.solver.state.step, run.solver.state.time);
+                // The message first: a panic in writing the history must not take its place.
+                let message = format!(
+                    "at step {step} (t = {time} s), between steps: {}; the history so far is in history.csv and the snapshots written are kept",
+                    crate::error::panic_message(&*payload)
+                );
                 let _ = run.keep_record();
-                return Err(Error::Internal {
-                    message: format!(
-                        "at step {} (t = {} s), between steps: {}; the history so far is in history.csv and the snapshots written are kept",
-                        run.solver.state.step,
-                        run.solver.state.time,
-                        crate::error::panic_message(&*payload)
-                    ),
-                });
+                return Err(Error::Internal { message });
             }
         };
-        run.finish(stats)
+        // At the end (metrics, guards, summary): history.csv is written first.
+        let (step, time) = (run.solver.state.step, run.solver.state.time);
+        catch_unwind(AssertUnwindSafe(move || run.finish(stats))).unwrap_or_else(|payload| {
+            Err(internal(
+                format!("at the end of the run (step {step}, t = {time} s), after history.csv was written"),
+                &*payload,
+            ))
+        })
     })
 }
 
@@ -257,9 +269,6 @@ impl<'a> Run<'a> {
     /// after an attempt to write history.csv with the rows so far; the files written before
     /// stay as they were (each is written to a temporary name and renamed).
     fn snapshot(&mut self) -> Result<()> {
-        if let Some(fault) = crate::error::injected_fault("snapshot", self.solver.state.step) {
-            panic!("{fault}");
-        }
         if let Some(dir) = &self.opts.out {
             let written = write_snapshot(
                 dir,
@@ -502,6 +511,13 @@ impl<'a> Run<'a> {
     /// The end of a run that reached its end time: metrics, the end-of-run guards,
     /// history.csv and summary.json.
     fn finish(self, stats: Stats) -> Result<RunOutcome> {
+        // The history first: what follows reads it, and it stays if anything after fails.
+        if let Some(dir) = &self.opts.out {
+            self.save_history(dir)?;
+        }
+        if let Some(fault) = crate::error::injected_fault("finish", self.solver.state.step) {
+            panic!("{fault}");
+        }
         let (scene, setup, solver, history) =
             (self.scene, &self.setup, &self.solver, &self.history);
         let series = series(history, self.columns.len(), self.momentum_scale);
@@ -576,7 +592,6 @@ impl<'a> Run<'a> {
             summary["friction_passes"] = json!(stats.friction_passes);
         }
         if let Some(dir) = &self.opts.out {
-            self.save_history(dir)?;
             let text = serde_json::to_string_pretty(&summary).expect("a JSON value serialises");
             write_atomic(&dir.join("summary.json"), |w| w.write_all(text.as_bytes()))?;
         }
