@@ -145,7 +145,10 @@ fn last_snapshot(dir: &std::path::Path) -> (u64, std::path::PathBuf) {
         .expect("at least one snapshot")
 }
 
+/// (Long tier since the signal stops' bitwise test joined the fast tier: the two are the
+/// fast tier's slowest, 54 s and 40 s here.)
 #[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn a_run_killed_at_an_arbitrary_moment_restarts_to_the_same_final_state_bitwise() {
     use fibersph::output::snapshot::Snapshot;
     let base = tempfile::tempdir().unwrap();
