@@ -201,12 +201,7 @@ pub fn run(
 ) -> Result<StudyOutcome> {
     let say = |line: String| reporter.report(Event::Line(&line));
     let (file, axes) = parse(path)?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let scene_ref = if crate::scene::builtin::find(&file.scene).is_some() {
-        file.scene.clone()
-    } else {
-        base.join(&file.scene).to_string_lossy().into_owned()
-    };
+    let scene_ref = scene_ref(path, &file.scene);
     // Validate every point's scene before running any.
     let mut combos: Vec<Vec<usize>> = vec![Vec::new()];
     for a in &axes {
@@ -348,16 +343,22 @@ fn say_outcome(outcome: &StudyOutcome, say: &dyn Fn(String)) {
     }
 }
 
+/// The scene a study at `path` names: a built-in scene's name as it is, a file relative to the
+/// study's folder.
+fn scene_ref(path: &Path, scene: &str) -> String {
+    if crate::scene::builtin::find(scene).is_some() {
+        scene.to_string()
+    } else {
+        let base = path.parent().unwrap_or(Path::new("."));
+        base.join(scene).to_string_lossy().into_owned()
+    }
+}
+
 /// Reads and validates the study at `path` without running it: its own fields, and every
 /// point's scene with its overrides. Returns the number of points.
 pub fn validate(path: &Path) -> Result<usize> {
     let (file, axes) = parse(path)?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let scene_ref = if crate::scene::builtin::find(&file.scene).is_some() {
-        file.scene.clone()
-    } else {
-        base.join(&file.scene).to_string_lossy().into_owned()
-    };
+    let scene_ref = scene_ref(path, &file.scene);
     let mut combos: Vec<Vec<String>> = vec![file.set.clone()];
     for a in &axes {
         combos = combos

@@ -237,14 +237,7 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
     let whole = dir.path().join("whole");
     assert!(run(&whole, "none:0").status.success());
     let steps = crate::common::summary(&whole)["steps"].as_u64().unwrap();
-    let history = |out: &std::path::Path| -> Vec<csv::StringRecord> {
-        csv::Reader::from_path(out.join("history.csv"))
-            .unwrap()
-            .records()
-            .map(|x| x.unwrap())
-            .collect()
-    };
-    let all_rows = history(&whole).len();
+    let (_, all_rows) = assert_kept_whole(&whole);
     for (fault, says, snapshots) in [
         (
             "snapshot:3".to_string(),
@@ -269,27 +262,15 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
                 && !e.contains("panicked at"),
             "{fault}: {e}"
         );
-        let snaps = list_snapshots(&out);
-        assert_eq!(snaps.len(), snapshots, "{fault}: {snaps:?}");
-        for (_, p) in &snaps {
-            Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
-        }
-        let names: Vec<String> = std::fs::read_dir(out.join("snapshots"))
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        assert!(
-            names.iter().all(|n| !n.contains(".tmp")),
-            "{fault}: {names:?}"
-        );
-        let rows = history(&out);
+        let (kept, rows) = assert_kept_whole(&out);
+        assert_eq!(kept, snapshots, "{fault}: the snapshots before");
         if fault.starts_with("finish") {
-            assert_eq!(rows.len(), all_rows, "{fault}: the whole history");
+            assert_eq!(rows, all_rows, "{fault}: the whole history");
             assert!(!out.join("summary.json").exists());
         } else {
             // Rows at steps 0 to 3, the step whose snapshot failed included (a row a step in a
             // run this short).
-            assert_eq!(rows.len(), 4, "{fault}: the rows so far");
+            assert_eq!(rows, 4, "{fault}: the rows so far");
         }
     }
 }
@@ -566,24 +547,8 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(e.contains(".h5") && e.contains("File too large"), "{e}");
-    let kept = list_snapshots(&cut);
-    assert_eq!(
-        kept.len(),
-        fits,
-        "the snapshots that fit the limit: {sizes:?}"
-    );
-    for (_, p) in &kept {
-        Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
-    }
-    let names: Vec<String> = std::fs::read_dir(cut.join("snapshots"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
-    let mut r = csv::Reader::from_path(cut.join("history.csv")).unwrap();
-    let width = r.headers().unwrap().len();
-    let rows: Vec<_> = r.records().map(|x| x.unwrap()).collect();
-    assert!(!rows.is_empty() && rows.iter().all(|x| x.len() == width));
+    let (kept, _) = assert_kept_whole(&cut);
+    assert_eq!(kept, fits, "the snapshots that fit the limit: {sizes:?}");
     // Nothing can be written.
     let none = base.path().join("none");
     let o = limited(&none, 0);
@@ -658,14 +623,21 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
         e.contains(".h5") && e.contains("No space left on device"),
         "{e}"
     );
-    let kept = list_snapshots(&out);
+    // The failed snapshot's temporary file is removed, which leaves room for the history.
+    let (kept, _) = assert_kept_whole(&out);
     assert!(
-        !kept.is_empty() && kept.len() < sizes.len(),
-        "mid-run: {} of {}",
-        kept.len(),
+        kept > 0 && kept < sizes.len(),
+        "mid-run: {kept} of {}",
         sizes.len()
     );
-    for (_, p) in &kept {
+}
+
+/// Asserts that what a stopped run left in `out` is whole: every snapshot reads, no file is
+/// left under a temporary name, and history.csv is valid CSV with at least one row, every row
+/// as wide as its header. Returns the numbers of snapshots and of history rows.
+fn assert_kept_whole(out: &std::path::Path) -> (usize, usize) {
+    let snaps = list_snapshots(out);
+    for (_, p) in &snaps {
         Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
     }
     let names: Vec<String> = std::fs::read_dir(out.join("snapshots"))
@@ -673,9 +645,9 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert!(names.iter().all(|n| !n.contains(".tmp")), "{names:?}");
-    // The failed snapshot's temporary file is removed, which leaves room for the history.
     let mut r = csv::Reader::from_path(out.join("history.csv")).unwrap();
     let width = r.headers().unwrap().len();
     let rows: Vec<_> = r.records().map(|x| x.unwrap()).collect();
     assert!(!rows.is_empty() && rows.iter().all(|x| x.len() == width));
+    (snaps.len(), rows.len())
 }
