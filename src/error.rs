@@ -77,8 +77,9 @@ pub enum Error {
     },
 
     /// A panic outside a run's step (reading, setting up, writing, drawing): a bug, not bad
-    /// input; what was written before it stays as it was. `message` says where (`at step N
-    /// (t = …), between steps: …` or `outside a run: …`) and holds the panic's own message.
+    /// input; what was written before it stays as it was. `message` says where (`setting up
+    /// the run: …`, `at step N (t = …), between steps: …`, `at the end of the run (step N,
+    /// t = …): …` or `outside a run: …`) and holds the panic's own message.
     #[error("internal error {message}; please report this")]
     Internal { message: String },
 

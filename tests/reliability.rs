@@ -211,7 +211,8 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
         assert!(o.status.success(), "{}", stderr(&o));
     }
     // Panics outside the step, on the run's own thread: half-way through writing the snapshot
-    // of step 3, and at the end of the run (after its last step, in its metrics). Exit status
+    // of step 3, and at the end of the run (after its last step, once history.csv is written,
+    // before the metrics). Exit status
     // 1 and a named error; the snapshots before stay readable, the half-written one's
     // temporary file is removed, and history.csv holds the rows so far (all of them at the
     // end; no summary.json is written then).
@@ -312,7 +313,8 @@ fn signals_stop_the_implicit_step_and_force_control_bitwise() {
     ];
     signal_stop_restarts_bitwise("squeeze-flow", &sets, 2, 100, 40);
     // The explicit squeeze with its plunger holding 0.5 mN (the prescribed 1 mm/s needs about
-    // 1 mN here), so that it slows from its 1 mm/s top speed under control all along.
+    // 1 mN here), so that it runs below its 1 mm/s top speed, under control (by hand: within
+    // 0.2% of the target from t = 0.04 s on).
     let dir = tempfile::tempdir().unwrap();
     let b = fibersph::scene::builtin::find("squeeze-flow").unwrap();
     let mut t: toml::Table = toml::from_str(b.text).unwrap();
@@ -419,7 +421,11 @@ fn signal_stop_restarts_bitwise(
                 wait /= 2;
                 continue;
             }
-            assert_eq!(o.status.code(), Some(128 + signal), "{scene} {name}: {e}");
+            assert_eq!(
+                o.status.code(),
+                Some(128 + signal),
+                "{scene} {name} (a success: the run ended before every signal): {e}"
+            );
             assert!(
                 e.contains(&format!("stopped by {name}")) && e.contains("bit for bit"),
                 "{scene} {name}: {e}"
@@ -595,7 +601,11 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
     // elsewhere it says so and goes on).
     let disk = base.path().join("disk");
     std::fs::create_dir_all(&disk).unwrap();
-    let half: u64 = sizes[..sizes.len() / 2].iter().sum();
+    // Room for the snapshots' first half, and for history.csv (the whole run's) and the XDMF
+    // index beside them: the run's failed write frees what it took, the history then fits.
+    let history_room = std::fs::metadata(full.join("history.csv")).unwrap().len()
+        + std::fs::metadata(full.join("fibersph.xdmf")).unwrap().len();
+    let half: u64 = sizes[..sizes.len() / 2].iter().sum::<u64>() + history_room;
     let mounted = std::process::Command::new("mount")
         .args(["-t", "tmpfs", "-o", &format!("size={half}"), "tmpfs"])
         .arg(&disk)
@@ -620,7 +630,7 @@ fn output_that_cannot_be_written_stops_the_run_and_keeps_what_was_written() {
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{e}");
     assert!(
-        e.contains(".h5") && e.contains("No space left on device"),
+        (e.contains(".h5") || e.contains("fibersph.xdmf")) && e.contains("No space left on device"),
         "{e}"
     );
     // The failed snapshot's temporary file is removed, which leaves room for the history.

@@ -98,7 +98,7 @@ pub fn run_with(scene: &Scene, opts: &RunOptions, reporter: &dyn Reporter) -> Re
             Ok(stats) => stats?,
             Err(payload) => {
                 let (step, time) = (run.solver.state.step, run.solver.state.time);
-                // The message first: a panic in writing the history must not take its place.
+                // The message first: it claims the hook's record of this panic.
                 let message = format!(
                     "at step {step} (t = {time} s), between steps: {}; the history so far is in history.csv and the snapshots written are kept",
                     crate::error::panic_message(&*payload)
@@ -111,7 +111,7 @@ pub fn run_with(scene: &Scene, opts: &RunOptions, reporter: &dyn Reporter) -> Re
         let (step, time) = (run.solver.state.step, run.solver.state.time);
         catch_unwind(AssertUnwindSafe(move || run.finish(stats))).unwrap_or_else(|payload| {
             Err(internal(
-                format!("at the end of the run (step {step}, t = {time} s), after history.csv was written"),
+                format!("at the end of the run (step {step}, t = {time} s)"),
                 &*payload,
             ))
         })
