@@ -193,20 +193,7 @@ fn a_run_killed_at_an_arbitrary_moment_restarts_to_the_same_final_state_bitwise(
     for (_, p) in &before {
         Snapshot::read(p).unwrap_or_else(|e| panic!("{e}"));
     }
-    let (_, last) = last_snapshot(&cut);
-    let mut a = args(&cut);
-    a.extend(["--restart".to_string(), last.to_str().unwrap().to_string()]);
-    let o = Command::new(env!("CARGO_BIN_EXE_fibersph"))
-        .args(&a)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
-
-    let (ka, pa) = last_snapshot(&full);
-    let (kb, pb) = last_snapshot(&cut);
-    assert_eq!(ka, kb);
-    let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
-    crate::common::assert_same_state(&x, &y, "SIGKILL");
+    crate::common::assert_restart_ends_as(&args(&cut), &cut, &full, "SIGKILL");
     // The restarted run's history continues the interrupted one's.
     assert_eq!(
         std::fs::read_to_string(full.join("history.csv")).unwrap(),

@@ -155,11 +155,10 @@ fn a_corrupted_snapshot_is_refused_by_restart_export_and_report_naming_the_datas
 #[test]
 fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot() {
     use crate::common::stderr;
-    for pass in ["forces", "material"] {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("run");
-        let args = |extra: &[&str]| -> Vec<String> {
-            let mut a: Vec<String> = [
+    // A short squeeze on two threads into `out`, with the fault `fault` (and `extra` arguments).
+    let run = |out: &std::path::Path, fault: &str, extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+            .args([
                 "run",
                 "squeeze-flow",
                 "--set",
@@ -171,19 +170,18 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
                 "--quiet",
                 "--out",
                 out.to_str().unwrap(),
-            ]
-            .map(String::from)
-            .to_vec();
-            a.extend(extra.iter().map(|s| s.to_string()));
-            a
-        };
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
-            .args(args(&[]))
-            .env("FIBERSPH_INJECT_PANIC", format!("{pass}:6"))
+            ])
+            .args(extra)
+            .env("FIBERSPH_INJECT_PANIC", fault)
             // With RUST_BACKTRACE set the default hook prints its text and a backtrace too.
             .env_remove("RUST_BACKTRACE")
             .output()
-            .unwrap();
+            .unwrap()
+    };
+    for pass in ["forces", "material"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let o = run(&out, &format!("{pass}:6"), &[]);
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{pass}: {e}");
         assert!(
@@ -204,10 +202,7 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
         let mut r = csv::Reader::from_path(out.join("history.csv")).unwrap();
         let rows: Vec<_> = r.records().map(|x| x.unwrap()).collect();
         assert!(!rows.is_empty());
-        let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
-            .args(args(&["--restart", last.to_str().unwrap()]))
-            .output()
-            .unwrap();
+        let o = run(&out, "none:0", &["--restart", last.to_str().unwrap()]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     // Panics outside the step, on the run's own thread: half-way through writing the snapshot
@@ -216,27 +211,9 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
     // 1 and a named error; the snapshots before stay readable, the half-written one's
     // temporary file is removed, and history.csv holds the rows so far (all of them at the
     // end; no summary.json is written then).
-    let run = |out: &std::path::Path, fault: &str| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
-            .args([
-                "run",
-                "squeeze-flow",
-                "--set",
-                "squeeze.h0_over_h=1.01",
-                "--set",
-                "time.mass_scaling=1000.0",
-                "--quiet",
-                "--out",
-                out.to_str().unwrap(),
-            ])
-            .env("FIBERSPH_INJECT_PANIC", fault)
-            .env_remove("RUST_BACKTRACE")
-            .output()
-            .unwrap()
-    };
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("whole");
-    assert!(run(&whole, "none:0").status.success());
+    assert!(run(&whole, "none:0", &[]).status.success());
     let steps = crate::common::summary(&whole)["steps"].as_u64().unwrap();
     let (_, all_rows) = assert_kept_whole(&whole);
     for (fault, says, snapshots) in [
@@ -252,7 +229,7 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
         ),
     ] {
         let out = dir.path().join(fault.replace(':', "-"));
-        let o = run(&out, &fault);
+        let o = run(&out, &fault, &[]);
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{fault}: {e}");
         assert!(
@@ -444,18 +421,12 @@ fn signal_stop_restarts_bitwise(
                 stopped.build.is_some(),
                 "{scene} {name}: stopped off the schedule"
             );
-            let mut a = args(&cut);
-            a.extend(["--restart".to_string(), last.to_str().unwrap().to_string()]);
-            let o = Command::new(env!("CARGO_BIN_EXE_fibersph"))
-                .args(&a)
-                .output()
-                .unwrap();
-            assert!(o.status.success(), "{}", stderr(&o));
-            let (ka, pa) = list_snapshots(&full).pop().unwrap();
-            let (kb, pb) = list_snapshots(&cut).pop().unwrap();
-            assert_eq!(ka, kb, "{scene} {name}: the same snapshot schedule");
-            let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
-            crate::common::assert_same_state(&x, &y, &format!("{scene} {name}"));
+            crate::common::assert_restart_ends_as(
+                &args(&cut),
+                &cut,
+                &full,
+                &format!("{scene} {name}"),
+            );
             assert_eq!(
                 history_but_wall_time(&full),
                 history_but_wall_time(&cut),

@@ -162,6 +162,32 @@ pub fn summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
+/// Restarts the run `args` (a `fibersph run … --out CUT` command line) from `cut`'s last
+/// snapshot to its end, and asserts that it ends on the same snapshot index as the
+/// uninterrupted run in `full`, in the same state to the bit (`what` names the case).
+pub fn assert_restart_ends_as(
+    args: &[String],
+    cut: &std::path::Path,
+    full: &std::path::Path,
+    what: &str,
+) {
+    use fibersph::output::snapshot::{list_snapshots, Snapshot};
+    let (_, last) = list_snapshots(cut)
+        .pop()
+        .expect("a snapshot to restart from");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_fibersph"))
+        .args(args)
+        .args(["--restart", last.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{what}: {}", stderr(&o));
+    let (ka, pa) = list_snapshots(full).pop().unwrap();
+    let (kb, pb) = list_snapshots(cut).pop().unwrap();
+    assert_eq!(ka, kb, "{what}: the same snapshot schedule");
+    let (x, y) = (Snapshot::read(&pa).unwrap(), Snapshot::read(&pb).unwrap());
+    assert_same_state(&x, &y, what);
+}
+
 /// Asserts that two snapshots hold the same state to the bit: step, time, ids, positions,
 /// velocities, densities, fibers, stresses and stick fractions (`what` names the case).
 pub fn assert_same_state(
