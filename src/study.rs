@@ -202,7 +202,8 @@ pub fn run(
     let say = |line: String| reporter.report(Event::Line(&line));
     let (file, axes) = parse(path)?;
     let scene_ref = scene_ref(path, &file.scene);
-    // Validate every point's scene before running any.
+    // Each point's scene is loaded when the point runs: one that does not load is recorded
+    // as failed, with its reason, and the study goes on (`validate` checks them all first).
     let mut combos: Vec<Vec<usize>> = vec![Vec::new()];
     for a in &axes {
         combos = combos

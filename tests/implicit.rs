@@ -207,9 +207,27 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
         }
     }
     assert!(worst < 1e-12 * scale, "diagonal blocks off by {worst:e}");
-    // With hourglass control the operator stays symmetric, and positive definite.
-    let mu_half: Vec<f64> = p.lambda_min.iter().map(|l| 0.25 * 0.1 * l).collect();
-    let op = ViscousOperator::new(&pairs, &c, &mu_half, 1.0 / dt);
+    // With hourglass control the operator stays symmetric, and positive definite: its pair
+    // viscosities lagged from the box's random velocities, so that the sensor reads a share of
+    // λ_max on some pairs.
+    let mu_hg = pairs.hourglass_weights(0.1, &p.v, &p.l, &p.lambda_min, &p.lambda_max);
+    let top = |l: &[f64], f: fn(f64, f64) -> f64, x0| 0.05 * l.iter().copied().fold(x0, f);
+    let (lo, lo_top, hi) = (
+        top(&p.lambda_min, f64::min, f64::INFINITY),
+        top(&p.lambda_min, f64::max, 0.0),
+        top(&p.lambda_max, f64::max, 0.0),
+    );
+    // Between the resolved modes' c_hg (λ_min,i + λ_min,j)/4 and the odd–even mode's λ_max.
+    assert!(mu_hg
+        .iter()
+        .all(|&m| m >= lo * (1.0 - 1e-12) && m <= hi * (1.0 + 1e-12)));
+    let stiff = mu_hg.iter().filter(|&&m| m > lo_top).count();
+    eprintln!(
+        "{stiff} of {} pairs above the resolved modes' viscosity",
+        mu_hg.len()
+    );
+    assert!(stiff > 0, "the sensor reads no unresolved pair");
+    let op = ViscousOperator::new(&pairs, &c, &mu_hg, 1.0 / dt);
     let a = dense(&op, n);
     let asym = asymmetry(&a).0;
     assert!(
@@ -696,6 +714,8 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
             "geometry.max=[0.006,0.006,0.006]".into(),
             "particles.jitter=0".into(),
             "sph.kernel=\"wendland-c2\"".into(),
+            "material.eta11=1.0e3".into(),
+            "material.eta22=50.0".into(),
             "material.bulk_modulus=1.0e5".into(),
         ],
     )
@@ -737,8 +757,10 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
         off.abs() < 1e-9 * inertia,
         "viscous energy of the checkerboard {off:e}"
     );
-    let mu_half: Vec<f64> = p.lambda_min.iter().map(|l| 0.25 * 0.1 * l).collect();
-    let (on, _) = quad(&ViscousOperator::new(&pairs, &c, &mu_half, 1.0 / dt));
+    // The pair viscosities lagged from the checkerboard itself: its residual is all
+    // unresolved (L = 0), so the sensor reads the stiffest mode, c_hg (λ_max,i + λ_max,j)/4.
+    let mu_hg = pairs.hourglass_weights(0.1, &v, &l, &p.lambda_min, &p.lambda_max);
+    let (on, _) = quad(&ViscousOperator::new(&pairs, &c, &mu_hg, 1.0 / dt));
     // The lattice sum over every pair within the support.
     let h = solver.config.h;
     let mut expected = 0.0;
@@ -748,7 +770,8 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
             let d = r.length();
             if i != j && d < 2.0 * h {
                 let vol = p.m[i] / p.rho[i] * (p.m[j] / p.rho[j]);
-                let w = -2.0 * (mu_half[i] + mu_half[j]) * vol * WendlandC2::f(d, h);
+                let mu = 0.25 * 0.1 * (p.lambda_max[i] + p.lambda_max[j]);
+                let w = -2.0 * mu * vol * WendlandC2::f(d, h);
                 expected += 0.5 * w * (v[j] - v[i]).length_squared();
             }
         }
@@ -1164,6 +1187,40 @@ fn implicit_stl_plate_mold_keeps_the_charge_inside_the_sharp_step() {
     assert_eq!(metric(&o, "fragments"), 1.0);
     assert!(closest > 1.0 / 3.0, "closest pair {closest} dx");
     assert!(ve < 0.05, "volume error {ve}");
+}
+
+/// The anisotropic disk's start at η11/η12 = 100 (η11 = 1000 Pa·s, the bulk modulus ten times
+/// the scene's with it) with the implicit step, to t = 0.05 s: where the stick reservoir wall
+/// meets the slip plunger the corner's odd–even modes are excited, and with hourglass control at
+/// the resolved modes' λ_min alone (before its sensor was lagged into the step,
+/// `Pairs::hourglass_weights`) the first layer there ran up the wall at 5–14 cm/s against the
+/// plunger's 1 cm/s, and 96 particles had crossed the walls by t = 0.05 s (the scene's bulk
+/// modulus; 4 with ten times it). The reference is continuity: the plunger's flow Q = U π r_g²
+/// leaves the reservoir through the gate at the mean speed Q/(2π r_g b) = U r_g/(2b), 1 cm/s,
+/// and Hele-Shaw's parabolic profile peaks at 1.5 times it. The explicit step's run of the same
+/// start (S = 15) reaches 2.2 cm/s, 1.5 times that peak (the flow turning at the gate's
+/// corner); the bound, three times the peak, leaves that corner room and separates the
+/// spurious flow. Measured 3.0 cm/s (at the scene's bulk modulus 2.3 cm/s) and no leaks.
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn implicit_disk_at_eta11_over_eta12_100_keeps_its_plunger_corner_and_its_particles() {
+    let o = run_scene(
+        "center-gated-disk",
+        &implicit_disk_sets(&[
+            "material.eta11=1000.0",
+            "material.bulk_modulus=3.0e5",
+            "time.end=0.05",
+        ]),
+    );
+    let (u, r_g, b) = (0.01, 0.004, 0.002); // m/s, m, m: the scene's plunger, gate and gap
+    let peak = 1.5 * u * r_g / (2.0 * b);
+    let fastest = o.history.iter().map(|r| r.max_speed).fold(0.0, f64::max);
+    eprintln!(
+        "implicit disk at eta11/eta12 = 100: {} steps, fastest particle {fastest:.4} m/s (Hele-Shaw's gate peak {peak:.4}), leaks {}",
+        o.summary["steps"], o.summary["leaks"]
+    );
+    assert_eq!(o.summary["leaks"], 0);
+    assert!(fastest < 3.0 * peak, "fastest particle {fastest} m/s");
 }
 
 /// The implicit step's settings for the disk tests: real inertia S = 1, the scene's other

@@ -1,6 +1,7 @@
 //! `fibersph study`: the sweep, its records, its chart, and the shipped studies' quick versions
-//! (the first two points of each, the disk study's first; the full studies and their timings
-//! are in the README), one test a study so that the long tier runs two at once.
+//! (the first two points of each, the disk study's first, none of the disk integrators study's:
+//! its points load; the full studies and their timings are in the README), one test a study so
+//! that the long tier runs two at once.
 
 use fibersph::study;
 use std::path::Path;
@@ -131,6 +132,26 @@ fn the_squeeze_study_runs_its_quick_version() {
             Some(squeeze("particles.dx=0.000666666666666667")),
         ],
     );
+}
+
+/// Every shipped study reads, and every point's scene loads with its overrides
+/// ([`study::validate`]; a point that does not load would be recorded as failed when it runs). The integrators study on the disk has no quick version: each
+/// of its points is a whole disk fill, and its first two, the anisotropic fill at η11/η12 = 10
+/// with each integrator, are the disk fills that `tests/walls.rs` and `tests/implicit.rs` run.
+#[test]
+fn every_shipped_study_s_points_load() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/studies");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let path = e.unwrap().path();
+        if path.extension().is_some_and(|x| x == "toml") {
+            let points =
+                study::validate(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(points >= 2, "{}: {points} points", path.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 5, "{n} studies in {}", dir.display());
 }
 
 /// The disk study's first point only (S = 60 at 4 across), without a direct run (a whole

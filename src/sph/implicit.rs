@@ -44,7 +44,7 @@ use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
 use crate::sph::pairs::{for_each_pair, outer, Fluid, NeighborSource};
 use crate::sph::particles::Particles;
-use crate::sph::passes::forces::hourglass_term;
+use crate::sph::passes::forces::{hourglass_term, hourglass_viscosity};
 use crate::walls::NO_PLANE;
 use faer::dyn_stack::{MemStack, StackReq};
 use faer::matrix_free::{LinOp, Precond};
@@ -412,6 +412,12 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         self.x.is_empty()
     }
 
+    /// The number of fluid pairs (ordered, within the support): the length of
+    /// [`Self::hourglass_weights`].
+    pub fn pair_count(&self) -> usize {
+        self.pairs.k.len()
+    }
+
     /// The stick walls' stress continuation ([`Continuation`]) with the gradient pass's
     /// `stick_mt` (M⁻ᵀ of each stick source's fluid neighbourhood, zero where not inverted).
     pub fn with_stick_continuation(mut self, stick_mt: &[DMat3]) -> Self {
@@ -625,19 +631,57 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         q
     }
 
+    /// Hourglass control's viscosity per pair, Pa·s, in the order of the pairs' rows (`mu` of
+    /// [`Self::hourglass`], [`Self::diagonal`] and [`ViscousOperator::new`]): the explicit
+    /// step's mode-scaled viscosity ([`crate::sph::passes::forces::hourglass_viscosity`],
+    /// coefficient `c_hg`, the particles' `lam_min` and `lam_max`, Pa) with its sensor read
+    /// from the step's start, the velocities `v` (m/s) and gradients `l` (1/s): a Picard
+    /// linearisation, the nonlinear coefficient lagged by one step so that the step's system
+    /// stays linear and symmetric (the sensor is symmetric in the pair). With `v` and `l` zero
+    /// every pair reads the resolved modes' c_hg (λ_min,i + λ_min,j)/4.
+    pub fn hourglass_weights(
+        &self,
+        c_hg: f64,
+        v: &[DVec3],
+        l: &[DMat3],
+        lam_min: &[f64],
+        lam_max: &[f64],
+    ) -> Vec<f64> {
+        let rows: Vec<Vec<f64>> = (0..self.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut row = Vec::new();
+                self.pairs.each(i, |j, r, _| {
+                    // The explicit term's residual and resolved difference.
+                    let resolved = (l[i] + l[j]) * (r * 0.5);
+                    let resid = (v[j] - v[i]) + resolved;
+                    row.push(hourglass_viscosity(
+                        c_hg,
+                        resid,
+                        resolved,
+                        (lam_min[i], lam_min[j]),
+                        (lam_max[i], lam_max[j]),
+                    ));
+                });
+                row
+            })
+            .collect();
+        rows.concat()
+    }
+
     /// Hourglass control in the implicit step's variational form: the energy
     /// E = ¼ Σ_i Σ_j w_ij |e_ij|² of the pairs' residuals e_ij = (v_j − v_i) + ½(L_i + L_j)
     /// (x_i − x_j) (the explicit term's, [`crate::sph::passes::forces::hourglass_term`], zero for
-    /// linear fields), w_ij = −2 μ_ij V_i V_j (dW/dr)/r with μ_ij = c_hg (λ_min,i + λ_min,j)/4 the
-    /// stiffness-scaled viscosity of the resolved modes (Pa·s, `mu_half` = c_hg λ_min/4 per
-    /// particle). Its force −∂E/∂v = d + f(T/V), with d_i = Σ_j w_ij e_ij (N, the explicit
-    /// term's pair sum) and T_i = ½ Σ_j w_ij e_ij ⊗ (x_i − x_j) (N·m) carried through L by the
-    /// adjoint, is linear in v (for given L) and its operator symmetric positive semi-definite:
-    /// it holds the odd–even mode that G cannot see. Fluid pairs only. Writes d into `d` and
-    /// T/V (Pa) into `t` for the velocities `v` and gradients `l`.
+    /// linear fields), w_ij = −2 μ_ij V_i V_j (dW/dr)/r with μ_ij the pair's viscosity (Pa·s,
+    /// `mu`, [`Self::hourglass_weights`]: the explicit step's mode-scaled one, its sensor lagged
+    /// to the step's start). Its force −∂E/∂v = d + f(T/V), with d_i = Σ_j w_ij e_ij (N, the
+    /// explicit term's pair sum) and T_i = ½ Σ_j w_ij e_ij ⊗ (x_i − x_j) (N·m) carried through L
+    /// by the adjoint, is linear in v (for given L) and its operator symmetric positive
+    /// semi-definite: it holds the odd–even mode that G cannot see. Fluid pairs only. Writes d
+    /// into `d` and T/V (Pa) into `t` for the velocities `v` and gradients `l`.
     pub fn hourglass(
         &self,
-        mu_half: &[f64],
+        mu: &[f64],
         v: &[DVec3],
         l: &[DMat3],
         d: &mut [DVec3],
@@ -648,17 +692,19 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .enumerate()
             .for_each(|(i, (d, t))| {
                 let (mut di, mut ti) = (DVec3::ZERO, DMat3::ZERO);
+                let mut e = self.pairs.start[i];
                 self.pairs.each(i, |j, r, f| {
-                    let e = v[j] - v[i] + (l[i] + l[j]) * r * 0.5;
+                    let res = v[j] - v[i] + (l[i] + l[j]) * r * 0.5;
                     // w_ij e_ij: the explicit pair term, per unit mass of i, times m_i.
                     let we = hourglass_term(
-                        e,
-                        mu_half[i] + mu_half[j],
+                        res,
+                        mu[e],
                         self.m[j],
                         self.fluid.rho(i),
                         self.fluid.rho(j),
                         f,
                     ) * self.m[i];
+                    e += 1;
                     di += we;
                     ti += outer(we * 0.5, r);
                 });
@@ -671,9 +717,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// `inertia` = S/Δt (1/s, S the mass scaling), so that the inertia term is m S/Δt. (A
     /// particle that sees a ghost of k sees k itself wherever the ghost is k's mirror in a
     /// plane; elsewhere the block leaves out the rare term of a ghost seen without its source.)
-    /// With hourglass control (`mu_half` not empty) the blocks gain its direct part Σ_j w_kj I
-    /// only (the preconditioner is then approximate).
-    pub fn diagonal(&self, c: &[Mandel], mu_half: &[f64], inertia: f64, out: &mut [DMat3]) {
+    /// With hourglass control (`mu` not empty: its pair viscosities, [`Self::hourglass_weights`])
+    /// the blocks gain its direct part Σ_j w_kj I only (the preconditioner is then approximate).
+    pub fn diagonal(&self, c: &[Mandel], mu: &[f64], inertia: f64, out: &mut [DMat3]) {
         out.par_iter_mut().enumerate().for_each(|(k, d)| {
             let mut sum = DMat3::ZERO;
             let mut hg = 0.0;
@@ -682,11 +728,13 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             let mut total = DVec3::ZERO;
             let mut own = [DMat3::ZERO; 3];
             // A neighbour i's: δv ⊗ V_k g_ik, plus A_g δv ⊗ V_g g_ig for the ghosts of k it sees.
+            let mut e = self.pairs.start[k];
             self.pairs.each(k, |i, r, w| {
                 total += self.b[k] * (r * w) * self.vol[i];
-                if !mu_half.is_empty() {
-                    hg -= 2.0 * (mu_half[i] + mu_half[k]) * self.vol[i] * self.vol[k] * w;
+                if !mu.is_empty() {
+                    hg -= 2.0 * mu[e] * self.vol[i] * self.vol[k] * w;
                 }
+                e += 1;
                 let gik = self.b[i] * (r * w) * -self.vol[k];
                 let mut cols = [
                     outer(DVec3::X, gik),
@@ -804,8 +852,9 @@ pub struct ViscousOperator<'a, K: Kernel> {
     pub c: &'a [Mandel],
     /// S/Δt, 1/s (S the mass scaling, Δt the step): the inertia term is m S/Δt.
     pub inertia: f64,
-    /// c_hg λ_min/4 per particle, Pa·s (empty: no hourglass control; [`Pairs::hourglass`]).
-    pub mu_half: &'a [f64],
+    /// Hourglass control's viscosity per pair, Pa·s (empty: no hourglass control;
+    /// [`Pairs::hourglass_weights`]).
+    pub mu: &'a [f64],
     /// Whether the stick continuation's force enters ([`Pairs::continuation_force`]; the
     /// operator is then not symmetric). On wherever the pairs carry it.
     pub continued: bool,
@@ -829,12 +878,12 @@ struct ApplyScratch {
 }
 
 impl<'a, K: Kernel> ViscousOperator<'a, K> {
-    pub fn new(pairs: &'a Pairs<'a, K>, c: &'a [Mandel], mu_half: &'a [f64], inertia: f64) -> Self {
+    pub fn new(pairs: &'a Pairs<'a, K>, c: &'a [Mandel], mu: &'a [f64], inertia: f64) -> Self {
         ViscousOperator {
             pairs,
             c,
             inertia,
-            mu_half,
+            mu,
             continued: pairs.has_continuation(),
             scratch: Mutex::new(Default::default()),
         }
@@ -859,12 +908,12 @@ impl<'a, K: Kernel> ViscousOperator<'a, K> {
             sc.corr.resize(n, DVec3::ZERO);
             self.pairs.continuation_force(&sc.s, &mut sc.corr);
         }
-        let hg = !self.mu_half.is_empty();
+        let hg = !self.mu.is_empty();
         if hg {
             sc.d.resize(n, DVec3::ZERO);
             sc.t.resize(n, DMat3::ZERO);
             self.pairs
-                .hourglass(self.mu_half, v, &sc.l, &mut sc.d, &mut sc.t);
+                .hourglass(self.mu, v, &sc.l, &mut sc.d, &mut sc.t);
             sc.s.par_iter_mut()
                 .zip(sc.t.par_iter())
                 .for_each(|(s, t)| *s += *t);

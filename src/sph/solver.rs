@@ -541,11 +541,11 @@ impl Solver {
                     .collect();
                 // The stick continuation's share of the fluid stress (hourglass T/V excluded).
                 pairs.continuation_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
-                let mu_half = self.implicit_hourglass();
-                if !mu_half.is_empty() {
+                let mu_hg = self.implicit_hourglass(&pairs);
+                if !mu_hg.is_empty() {
                     let mut d = vec![glam::DVec3::ZERO; n];
                     let mut hg_t = vec![glam::DMat3::ZERO; n];
-                    pairs.hourglass(&mu_half, v1, &l, &mut d, &mut hg_t);
+                    pairs.hourglass(&mu_hg, v1, &l, &mut d, &mut hg_t);
                     for (s, t) in s1.iter_mut().zip(&hg_t) {
                         *s += *t;
                     }
@@ -608,13 +608,14 @@ impl Solver {
             // fluid and is not continued).
             let mut cont0 = vec![glam::DVec3::ZERO; n];
             pairs.continuation_force(&hist, &mut cont0);
-            // Hourglass control at the smallest stiffness c_hg λ_min/4 per particle; its
-            // residuals of the walls' motion alone (v = 0, L = l0) go to the right-hand side.
-            let mu_half = self.implicit_hourglass();
+            // Hourglass control at the explicit step's mode-scaled viscosity, its sensor read
+            // at the step's start; its residuals of the walls' motion alone (v = 0, L = l0) go
+            // to the right-hand side.
+            let mu_hg = self.implicit_hourglass(&pairs);
             let mut d0 = vec![glam::DVec3::ZERO; n];
-            if !mu_half.is_empty() && !b.ghosts.is_empty() {
+            if !mu_hg.is_empty() && !b.ghosts.is_empty() {
                 let mut t0 = vec![glam::DMat3::ZERO; n];
-                pairs.hourglass(&mu_half, &vec![glam::DVec3::ZERO; n], &l0, &mut d0, &mut t0);
+                pairs.hourglass(&mu_hg, &vec![glam::DVec3::ZERO; n], &l0, &mut d0, &mut t0);
                 for (h, t) in hist.iter_mut().zip(&t0) {
                     *h += *t;
                 }
@@ -627,8 +628,8 @@ impl Solver {
             for (rhs, f) in sc.rhs.iter_mut().zip(&sc.friction_load) {
                 *rhs += *f;
             }
-            pairs.diagonal(&sc.c, &mu_half, inertia, &mut sc.diag);
-            let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, &mu_half, inertia);
+            pairs.diagonal(&sc.c, &mu_hg, inertia, &mut sc.diag);
+            let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, &mu_hg, inertia);
             let two_level = match settings.preconditioner {
                 crate::config::PreconditionerName::TwoLevel => super::coarse::TwoLevel::new(
                     &pairs,
@@ -655,17 +656,23 @@ impl Solver {
         result
     }
 
-    /// Hourglass control's stiffness per particle for the implicit step, c_hg λ_min/4 (Pa·s;
-    /// empty without hourglass control).
-    fn implicit_hourglass(&self) -> Vec<f64> {
+    /// Hourglass control's viscosity per pair of `pairs` for the implicit step, Pa·s (empty
+    /// without hourglass control): the explicit step's mode-scaled viscosity with its sensor
+    /// read from the step's start, the velocities and their gradients now
+    /// ([`super::implicit::Pairs::hourglass_weights`]).
+    fn implicit_hourglass<K: super::kernel::Kernel>(
+        &self,
+        pairs: &super::implicit::Pairs<'_, K>,
+    ) -> Vec<f64> {
         if self.config.hourglass > 0.0 {
-            let c = 0.25 * self.config.hourglass;
-            self.state
-                .particles
-                .lambda_min
-                .iter()
-                .map(|l| c * l)
-                .collect()
+            let p = &self.state.particles;
+            pairs.hourglass_weights(
+                self.config.hourglass,
+                &p.v,
+                &p.l,
+                &p.lambda_min,
+                &p.lambda_max,
+            )
         } else {
             Vec::new()
         }
@@ -673,12 +680,21 @@ impl Solver {
 
     /// The implicit step's memory beyond the explicit run's, bytes: its pair lists and their
     /// largest transient while built ([`super::implicit::Pairs::heap_bytes`], counted on the
-    /// particles now), and its per-particle buffers during a solve,
+    /// particles now), hourglass control's pair viscosities, and its per-particle buffers during a solve,
     /// [`IMPLICIT_BYTES_PER_PARTICLE`].
     pub fn implicit_memory_bytes(&self) -> u64 {
-        let (held, transient) = with_kernel!(self.config.kernel, K => {
-            self.implicit_pairs::<K>().heap_bytes()
+        let (held, transient, pairs) = with_kernel!(self.config.kernel, K => {
+            let p = self.implicit_pairs::<K>();
+            let (held, transient) = p.heap_bytes();
+            (held, transient, p.pair_count())
         });
+        // Hourglass control's pair viscosities (8 bytes a pair, and as much again in their
+        // rows while built), held through the solve.
+        let hourglass = if self.config.hourglass > 0.0 {
+            16 * pairs
+        } else {
+            0
+        };
         let n = self.state.particles.len();
         // Coulomb walls: the loads and the last solve's loads and stick fractions per particle
         // × wall, the loads' sums and the last solve's velocities per particle.
@@ -687,7 +703,7 @@ impl Solver {
         } else {
             0
         };
-        (held + transient + friction + IMPLICIT_BYTES_PER_PARTICLE * n) as u64
+        (held + transient + hourglass + friction + IMPLICIT_BYTES_PER_PARTICLE * n) as u64
     }
 
     /// The implicit operator's view of the particles now: the lists, the gradient pass's kernel
