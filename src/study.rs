@@ -203,7 +203,8 @@ pub fn run(
     let (file, axes) = parse(path)?;
     let scene_ref = scene_ref(path, &file.scene);
     // Each point's scene is loaded when the point runs: one that does not load is recorded
-    // as failed, with its reason, and the study goes on (`validate` checks them all first).
+    // as failed, with its reason, and the study goes on ([`validate`] checks them all without
+    // running any).
     let mut combos: Vec<Vec<usize>> = vec![Vec::new()];
     for a in &axes {
         combos = combos

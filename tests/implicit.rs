@@ -704,7 +704,9 @@ fn an_implicit_solve_over_its_budget_is_retried_with_smaller_steps_then_stops_th
 /// vector of the corrected gradient (every odd offset has its opposite), so the viscous
 /// operator does not see it: vᵀAv = Σ m|v|²/Δt. Hourglass control gives it the energy of its
 /// pair residuals e_ij = v_j − v_i (L = 0): vᵀAv − Σ m|v|²/Δt = 2E = ½ Σ_i Σ_j w_ij |v_j − v_i|²,
-/// a lattice sum with w_ij = −2 μ_ij V² (dW/dr)/r, μ_ij = c_hg (λ_min,i + λ_min,j)/4.
+/// a lattice sum with w_ij = −2 μ_ij V² (dW/dr)/r. Its residual is all unresolved, so the
+/// sensor lagged from it reads the stiffest mode, μ_ij = c_hg (λ_max,i + λ_max,j)/4 (the
+/// scene's fibers: λ_max > λ_min).
 #[test]
 fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pair_energy() {
     let dt = 1e-3;
@@ -714,8 +716,6 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
             "geometry.max=[0.006,0.006,0.006]".into(),
             "particles.jitter=0".into(),
             "sph.kernel=\"wendland-c2\"".into(),
-            "material.eta11=1.0e3".into(),
-            "material.eta22=50.0".into(),
             "material.bulk_modulus=1.0e5".into(),
         ],
     )
@@ -1189,18 +1189,21 @@ fn implicit_stl_plate_mold_keeps_the_charge_inside_the_sharp_step() {
     assert!(ve < 0.05, "volume error {ve}");
 }
 
-/// The anisotropic disk's start at η11/η12 = 100 (η11 = 1000 Pa·s, the bulk modulus ten times
-/// the scene's with it) with the implicit step, to t = 0.05 s: where the stick reservoir wall
-/// meets the slip plunger the corner's odd–even modes are excited, and with hourglass control at
-/// the resolved modes' λ_min alone (before its sensor was lagged into the step,
-/// `Pairs::hourglass_weights`) the first layer there ran up the wall at 5–14 cm/s against the
-/// plunger's 1 cm/s, and 96 particles had crossed the walls by t = 0.05 s (the scene's bulk
-/// modulus; 4 with ten times it). The reference is continuity: the plunger's flow Q = U π r_g²
-/// leaves the reservoir through the gate at the mean speed Q/(2π r_g b) = U r_g/(2b), 1 cm/s,
-/// and Hele-Shaw's parabolic profile peaks at 1.5 times it. The explicit step's run of the same
-/// start (S = 15) reaches 2.2 cm/s, 1.5 times that peak (the flow turning at the gate's
-/// corner); the bound, three times the peak, leaves that corner room and separates the
-/// spurious flow. Measured 3.0 cm/s (at the scene's bulk modulus 2.3 cm/s) and no leaks.
+/// The anisotropic disk's start at η11/η12 = 100 (η11 = 1000 Pa·s) with the implicit step, to
+/// t = 0.05 s, with the bulk modulus ten times the scene's as η11 is ten times the scene's (the
+/// rule of `scenes/studies/integrators-disk.toml`: at the scene's 3e4 Pa the corner's pressure
+/// compresses particles by up to 33%). Where the stick reservoir wall meets the slip plunger
+/// the corner's odd–even modes are excited, and with hourglass control at the resolved modes'
+/// λ_min alone (before its sensor was lagged into the step, `Pairs::hourglass_weights`) the
+/// first layer there ran up the wall at 5–14 cm/s against the plunger's 1 cm/s: at this bulk
+/// modulus 12 cm/s and 4 particles across the walls by t = 0.035 s, at the scene's 96 by 0.05 s.
+/// The reference is continuity: the plunger's flow Q = U π r_g² leaves the reservoir through
+/// the gate at the mean speed Q/(2π r_g b) = U r_g/(2b), 1 cm/s, and Hele-Shaw's parabolic
+/// profile peaks at 1.5 times it. The flow turning at the gate's corner runs faster than that
+/// peak (the explicit step's run at the scene's bulk modulus, S = 15, to 0.035 s: 2.2 cm/s,
+/// 1.5 times it); the bound, three times the peak, leaves that corner room and is 0.37 of
+/// the spurious corner flow's 12 cm/s. One run each: measured 3.0 cm/s (at the scene's bulk modulus
+/// 2.3 cm/s) and no leaks.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn implicit_disk_at_eta11_over_eta12_100_keeps_its_plunger_corner_and_its_particles() {
@@ -1286,7 +1289,8 @@ fn implicit_center_gated_disk_gate_pressure_follows_hele_shaw_and_stays_round() 
 
 /// Planar fibers within ±0.5° of x1 with the implicit step, to 17% fill: more eccentric than
 /// the isotropic fluid and than 1.2 (seed Figs. 7–8; the explicit test's bounds; measured
-/// 1.393 with the stick continuation, 1.355 before it, the isotropic fill 1.000).
+/// 1.379 with the hourglass sensor lagged into the step, 1.393 before it with the stick
+/// continuation, 1.355 before that, the isotropic fill 1.000).
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn implicit_center_gated_disk_fronts_follow_the_fiber_spread() {

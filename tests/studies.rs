@@ -135,9 +135,10 @@ fn the_squeeze_study_runs_its_quick_version() {
 }
 
 /// Every shipped study reads, and every point's scene loads with its overrides
-/// ([`study::validate`]; a point that does not load would be recorded as failed when it runs). The integrators study on the disk has no quick version: each
-/// of its points is a whole disk fill, and its first two, the anisotropic fill at η11/η12 = 10
-/// with each integrator, are the disk fills that `tests/walls.rs` and `tests/implicit.rs` run.
+/// ([`study::validate`]; a point that does not load would be recorded as failed when it runs).
+/// The integrators study on the disk has no quick version: each of its points is a whole
+/// anisotropic disk fill (12 minutes each here), whose start, to 17% fill, `tests/walls.rs` and
+/// `tests/implicit.rs` run with each integrator at η11/η12 = 10 (and the implicit one at 100).
 #[test]
 fn every_shipped_study_s_points_load() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/studies");

@@ -10,8 +10,9 @@
 //! is assembled exactly for the step's viscous and penalty part and its inertia,
 //! A_c = Pᵀ (S M/Δt) P + Σ_i V_i Γ_iᵀ C_i Γ_i with Γ_i the velocity gradient at i of the
 //! aggregates' translations ([`super::implicit::Pairs::aggregate_gradients`], the walls' ghost
-//! maps included); the hourglass energy is left out of A_c (it is a fraction c_hg λ_min/λ of
-//! the viscous part). A_c is symmetric positive definite (inertia plus a sum of positive
+//! maps included); the hourglass energy is left out of A_c (a fraction c_hg λ_min/λ of the
+//! viscous part for the resolved modes, up to c_hg λ_max/λ where its sensor sees an unresolved
+//! one). A_c is symmetric positive definite (inertia plus a sum of positive
 //! semi-definite terms), so M⁻¹ is, and CG keeps its guarantees; it is factored once a step by
 //! faer's sparse Cholesky.
 //!
@@ -26,7 +27,8 @@
 //! envelope), whose only stiffness is the inertia S m/Δt and the hourglass energy while block
 //! Jacobi scales them by the viscous diagonal; a coarse space of smooth translations does not
 //! represent them. On a jittered periodic box (512 particles, η11/η12 = 1e3, Δt = 1e-3 s)
-//! the preconditioned condition number drops from 1462 to 328 with hourglass control (951
+//! the preconditioned condition number drops from 1462 to 328 with hourglass control at the
+//! resolved modes' viscosity (measured before its sensor entered the implicit step; 951
 //! without), the translations and smooth modes removed, while the odd–even family stays at the
 //! bottom of the spectrum.
 

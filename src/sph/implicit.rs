@@ -634,7 +634,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// Hourglass control's viscosity per pair, Pa·s, in the order of the pairs' rows (`mu` of
     /// [`Self::hourglass`], [`Self::diagonal`] and [`ViscousOperator::new`]): the explicit
     /// step's mode-scaled viscosity ([`crate::sph::passes::forces::hourglass_viscosity`],
-    /// coefficient `c_hg`, the particles' `lam_min` and `lam_max`, Pa) with its sensor read
+    /// coefficient `c_hg`, the particles' `lam_min` and `lam_max`, Pa·s) with its sensor read
     /// from the step's start, the velocities `v` (m/s) and gradients `l` (1/s): a Picard
     /// linearisation, the nonlinear coefficient lagged by one step so that the step's system
     /// stays linear and symmetric (the sensor is symmetric in the pair). With `v` and `l` zero
