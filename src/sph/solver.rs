@@ -112,6 +112,10 @@ struct ImplicitScratch {
     diag: Vec<glam::DMat3>,
     /// The Coulomb walls' friction loads on the sliding particles (N; empty without).
     friction_load: Vec<glam::DVec3>,
+    /// Hourglass control's pair viscosities of this step (Pa·s; empty without hourglass
+    /// control, or before the step's first solve, which computes them for its re-solves and
+    /// its reactions: they are read from the step's start).
+    hourglass: Vec<f64>,
 }
 
 /// How to reproduce a run from a snapshot: the state and the counters a snapshot stores.
@@ -459,6 +463,7 @@ impl Solver {
             }
         }
         self.implicit.friction_load.clear();
+        self.implicit.hourglass.clear();
         self.implicit_stats = super::implicit::ImplicitStats {
             iterations: info.iterations,
             residual: info.rel_residual,
@@ -541,11 +546,12 @@ impl Solver {
                     .collect();
                 // The stick continuation's share of the fluid stress (hourglass T/V excluded).
                 pairs.continuation_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
-                let mu_hg = self.implicit_hourglass(&pairs);
+                // The pair viscosities the step's solves used.
+                let mu_hg = &sc.hourglass;
                 if !mu_hg.is_empty() {
                     let mut d = vec![glam::DVec3::ZERO; n];
                     let mut hg_t = vec![glam::DMat3::ZERO; n];
-                    pairs.hourglass(&mu_hg, v1, &l, &mut d, &mut hg_t);
+                    pairs.hourglass(mu_hg, v1, &l, &mut d, &mut hg_t);
                     for (s, t) in s1.iter_mut().zip(&hg_t) {
                         *s += *t;
                     }
@@ -611,11 +617,14 @@ impl Solver {
             // Hourglass control at the explicit step's mode-scaled viscosity, its sensor read
             // at the step's start; its residuals of the walls' motion alone (v = 0, L = l0) go
             // to the right-hand side.
-            let mu_hg = self.implicit_hourglass(&pairs);
+            if sc.hourglass.is_empty() {
+                sc.hourglass = self.implicit_hourglass(&pairs);
+            }
+            let mu_hg = &sc.hourglass;
             let mut d0 = vec![glam::DVec3::ZERO; n];
             if !mu_hg.is_empty() && !b.ghosts.is_empty() {
                 let mut t0 = vec![glam::DMat3::ZERO; n];
-                pairs.hourglass(&mu_hg, &vec![glam::DVec3::ZERO; n], &l0, &mut d0, &mut t0);
+                pairs.hourglass(mu_hg, &vec![glam::DVec3::ZERO; n], &l0, &mut d0, &mut t0);
                 for (h, t) in hist.iter_mut().zip(&t0) {
                     *h += *t;
                 }
@@ -628,8 +637,8 @@ impl Solver {
             for (rhs, f) in sc.rhs.iter_mut().zip(&sc.friction_load) {
                 *rhs += *f;
             }
-            pairs.diagonal(&sc.c, &mu_hg, inertia, &mut sc.diag);
-            let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, &mu_hg, inertia);
+            pairs.diagonal(&sc.c, mu_hg, inertia, &mut sc.diag);
+            let op = super::implicit::ViscousOperator::new(&pairs, &sc.c, mu_hg, inertia);
             let two_level = match settings.preconditioner {
                 crate::config::PreconditionerName::TwoLevel => super::coarse::TwoLevel::new(
                     &pairs,
