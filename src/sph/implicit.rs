@@ -44,7 +44,7 @@ use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
 use crate::sph::pairs::{for_each_pair, outer, Fluid, NeighborSource};
 use crate::sph::particles::Particles;
-use crate::sph::passes::forces::{hourglass_term, hourglass_viscosity};
+use crate::sph::passes::forces::{hourglass_residual, hourglass_term, hourglass_viscosity};
 use crate::walls::NO_PLANE;
 use faer::dyn_stack::{MemStack, StackReq};
 use faer::matrix_free::{LinOp, Precond};
@@ -652,9 +652,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .map(|i| {
                 let mut row = Vec::new();
                 self.pairs.each(i, |j, r, _| {
-                    // The explicit term's residual and resolved difference.
-                    let resolved = (l[i] + l[j]) * (r * 0.5);
-                    let resid = (v[j] - v[i]) + resolved;
+                    let (resid, resolved) = hourglass_residual(v[j] - v[i], l[i] + l[j], r);
                     row.push(hourglass_viscosity(
                         c_hg,
                         resid,
@@ -694,7 +692,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 let (mut di, mut ti) = (DVec3::ZERO, DMat3::ZERO);
                 let mut e = self.pairs.start[i];
                 self.pairs.each(i, |j, r, f| {
-                    let res = v[j] - v[i] + (l[i] + l[j]) * r * 0.5;
+                    let (res, _) = hourglass_residual(v[j] - v[i], l[i] + l[j], r);
                     // w_ij e_ij: the explicit pair term, per unit mass of i, times m_i.
                     let we = hourglass_term(
                         res,

@@ -54,6 +54,16 @@ pub fn hourglass_term(
     resid * (-2.0 * mu_hg * m_j / (rho_i * rho_j) * fr)
 }
 
+/// A pair's hourglass residual and the part of its velocity difference that the mean gradient
+/// explains, (e_ij, ½(L_i + L_j) r) with e_ij = (v_j − v_i) + ½(L_i + L_j) r, r = x_i − x_j
+/// (m), for the velocity difference `dv` = v_j − v_i (m/s) and `l_sum` = L_i + L_j (1/s): zero
+/// residual for a linear field. Shared by the explicit term and the implicit step's weights.
+#[inline(always)]
+pub fn hourglass_residual(dv: DVec3, l_sum: DMat3, r: DVec3) -> (DVec3, DVec3) {
+    let resolved = l_sum * (r * 0.5);
+    (dv + resolved, resolved)
+}
+
 /// The residual-to-resolved ratio q of a pair at which [`hourglass_viscosity`] starts to use the
 /// stiff part of the stiffness: the trapezoid residual q = (kr)²/12 of a sine wave of 8
 /// particles per wavelength across a pair at the support 2h = 2.6 dx (kr = 2.04). Resolved modes
@@ -121,8 +131,7 @@ fn stress_term<S: ForceSource>(src: &S, k: usize, me: &Own, r: DVec3, fr: f64) -
 /// The hourglass term of the pair (i, k) with the coefficient `c_hg`.
 #[inline(always)]
 fn hourglass<S: ForceSource>(src: &S, k: usize, me: &Own, r: DVec3, fr: f64, c_hg: f64) -> DVec3 {
-    let resolved = (me.l + src.l(k)) * (r * 0.5);
-    let resid = (src.v(k) - me.v) + resolved;
+    let (resid, resolved) = hourglass_residual(src.v(k) - me.v, me.l + src.l(k), r);
     let mu = hourglass_viscosity(
         c_hg,
         resid,
