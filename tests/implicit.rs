@@ -211,16 +211,31 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
     // viscosities lagged from the box's random velocities, so that the sensor reads a share of
     // λ_max on some pairs.
     let mu_hg = pairs.hourglass_weights(0.1, &p.v, &p.l, &p.lambda_min, &p.lambda_max);
+    // Between walls the ghost pairs follow the fluid pairs (the operator then holds the first
+    // layers against their mirror images as the explicit step does).
+    assert_eq!(mu_hg.len(), pairs.hourglass_pair_count());
+    assert_eq!(
+        mu_hg.len() > pairs.pair_count(),
+        !solver.walls().is_empty(),
+        "ghost pairs in the hourglass weights"
+    );
     let top = |l: &[f64], f: fn(f64, f64) -> f64, x0| 0.05 * l.iter().copied().fold(x0, f);
     let (lo, lo_top, hi) = (
         top(&p.lambda_min, f64::min, f64::INFINITY),
         top(&p.lambda_min, f64::max, 0.0),
         top(&p.lambda_max, f64::max, 0.0),
     );
-    // Between the resolved modes' c_hg (λ_min,i + λ_min,j)/4 and the odd–even mode's λ_max.
-    assert!(mu_hg
+    // Between the resolved modes' c_hg (λ_min,i + λ_min,j)/4 and the odd–even mode's λ_max;
+    // the ghost pairs carry the sensor's stiff part alone, from zero.
+    let (fluid, ghost) = mu_hg.split_at(pairs.pair_count());
+    assert!(fluid
         .iter()
         .all(|&m| m >= lo * (1.0 - 1e-12) && m <= hi * (1.0 + 1e-12)));
+    assert!(ghost.iter().all(|&m| m >= 0.0 && m <= hi * (1.0 + 1e-12)));
+    assert!(
+        ghost.is_empty() || ghost.iter().any(|&m| m > 0.0),
+        "no ghost pair's sensor reads an unresolved residual"
+    );
     let stiff = mu_hg.iter().filter(|&&m| m > lo_top).count();
     eprintln!(
         "{stiff} of {} pairs above the resolved modes' viscosity",
@@ -257,6 +272,46 @@ fn the_implicit_ghost_map_repeats_the_explicit_ghost_velocities_first_layer_incl
     for name in ["stefan-squeeze", "center-gated-disk"] {
         let (solver, _) = prepare(&scene::load(name, &[]).unwrap(), 1e-3);
         ghost_map_gap(name, solver, true);
+    }
+}
+
+/// Hourglass control's ghost pairs carry a ghost's gradient 𝓛_g(L_s) back to its source
+/// through the adjoint map: ⟨𝓛_g(A), X⟩ = ⟨A, 𝓛_gᵀ(X)⟩ (Frobenius) for random A and X at every
+/// ghost of the walled box (stick floor, slip lid), the one-eighth Stefan model (symmetry
+/// images) and the center-gated disk (the plunger's corner images, the fillet's creases), to
+/// the round-off of a few 3×3 products.
+#[test]
+fn the_ghosts_gradient_map_and_its_adjoint_agree() {
+    let (walled, _) = walled(1e-3);
+    let mut solvers = vec![("walled box", walled)];
+    for name in ["stefan-squeeze", "center-gated-disk"] {
+        solvers.push((name, prepare(&scene::load(name, &[]).unwrap(), 1e-3).0));
+    }
+    let dot = |a: DMat3, b: DMat3| {
+        let (a, b) = (a.to_cols_array(), b.to_cols_array());
+        a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>()
+    };
+    let mat = |seed: u64| DMat3::from_cols(rvec(seed), rvec(seed + 1), rvec(seed + 2));
+    for (name, solver) in solvers {
+        let g = &solver.boundary.ghosts;
+        let mut worst = 0.0f64;
+        let mut nontrivial = 0;
+        for k in 0..g.len() {
+            let (a, x) = (mat(3 * k as u64), mat(1_000_003 + 3 * k as u64));
+            let (lhs, rhs) = (
+                dot(g.gradient_map(k, a), x),
+                dot(a, g.gradient_map_adjoint(k, x)),
+            );
+            worst = worst.max((lhs - rhs).abs());
+            nontrivial += usize::from(!g.is_plain(k));
+        }
+        eprintln!(
+            "{name}: {} ghosts ({nontrivial} not plain mirrors), adjoint off by {worst:e}",
+            g.len()
+        );
+        assert!(!g.is_empty());
+        // Entries of order one, products of three orthogonal matrices: round-off.
+        assert!(worst < 1e-13, "{name}: adjoint off by {worst:e}");
     }
 }
 

@@ -44,7 +44,9 @@ use crate::sph::kernel::Kernel;
 use crate::sph::neighbors::NeighborList;
 use crate::sph::pairs::{for_each_pair, outer, Fluid, NeighborSource};
 use crate::sph::particles::Particles;
-use crate::sph::passes::forces::{hourglass_residual, hourglass_term, hourglass_viscosity};
+use crate::sph::passes::forces::{
+    ghost_hourglass_viscosity, hourglass_residual, hourglass_term, hourglass_viscosity,
+};
 use crate::walls::NO_PLANE;
 use faer::dyn_stack::{MemStack, StackReq};
 use faer::matrix_free::{LinOp, Precond};
@@ -217,6 +219,10 @@ struct WallPairs<'a> {
     pairs: PairCache,
     /// Each ghost's fluid pairs, the particles that see it (r = x_i − x_g).
     seen_pairs: PairCache,
+    /// Each ghost's entries in `pairs` (hourglass control's pair viscosities are per entry), and
+    /// the fluid particle (row) of every entry.
+    pair_index: Rows,
+    pair_row: Vec<u32>,
     /// The stick walls' stress continuation (None: no continued ghost, or not asked for).
     cont: Option<Continuation>,
 }
@@ -350,11 +356,19 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     }
                 }
             });
+            let pair_index = Rows::transpose(pairs.k.len(), ghosts.len(), |e| {
+                std::slice::from_ref(&pairs.k[e])
+            });
+            let pair_row = (0..n)
+                .flat_map(|i| std::iter::repeat_n(i as u32, pairs.start[i + 1] - pairs.start[i]))
+                .collect();
             WallPairs {
                 grad,
                 vol: gvol,
                 pairs,
                 seen_pairs,
+                pair_index,
+                pair_row,
                 own: Rows::transpose(ghosts.len(), n, |k| std::slice::from_ref(&ghosts.src[k])),
                 g: ghosts,
                 cont: None,
@@ -391,6 +405,8 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             held += w.pairs.heap_bytes()
                 + w.seen_pairs.heap_bytes()
                 + w.own.heap_bytes()
+                + w.pair_index.heap_bytes()
+                + 4 * w.pair_row.len()
                 + 8 * w.vol.len()
                 + 24 * w.grad.len();
             transient = transient
@@ -412,10 +428,15 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         self.x.is_empty()
     }
 
-    /// The number of fluid pairs (ordered, within the support): the length of
-    /// [`Self::hourglass_weights`].
+    /// The number of fluid pairs (ordered, within the support).
     pub fn pair_count(&self) -> usize {
         self.pairs.k.len()
+    }
+
+    /// The number of hourglass control's pairs, the length of [`Self::hourglass_weights`]: the
+    /// fluid pairs, then each particle's ghost pairs.
+    pub fn hourglass_pair_count(&self) -> usize {
+        self.pairs.k.len() + self.walls.as_ref().map_or(0, |w| w.pairs.k.len())
     }
 
     /// The stick walls' stress continuation ([`Continuation`]) with the gradient pass's
@@ -637,8 +658,12 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// coefficient `c_hg`, the particles' `lam_min` and `lam_max`, Pa·s) with its sensor read
     /// from the step's start, the velocities `v` (m/s) and gradients `l` (1/s): a Picard
     /// linearisation, the nonlinear coefficient lagged by one step so that the step's system
-    /// stays linear and symmetric (the sensor is symmetric in the pair). With `v` and `l` zero
-    /// every pair reads the resolved modes' c_hg (λ_min,i + λ_min,j)/4.
+    /// stays linear and symmetric (the sensor is symmetric in the pair). The fluid pairs come
+    /// first, then each particle's ghost pairs (a ghost at its map's velocity A_g v_src + c_g and
+    /// its mirrored gradient, [`Ghosts::gradient_map`], with its source's stiffness range) at
+    /// the sensor's stiff part alone ([`ghost_hourglass_viscosity`]: zero for an isotropic
+    /// fluid). With `v` and `l` zero every fluid pair reads the resolved modes'
+    /// c_hg (λ_min,i + λ_min,j)/4.
     pub fn hourglass_weights(
         &self,
         c_hg: f64,
@@ -664,7 +689,38 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 row
             })
             .collect();
-        rows.concat()
+        let mut mu = rows.concat();
+        if let Some(w) = &self.walls {
+            let g = w.g;
+            let ghost: Vec<(DVec3, DMat3)> = (0..g.len())
+                .into_par_iter()
+                .map(|k| {
+                    let s = g.src[k] as usize;
+                    (g.va[k] * v[s] + g.vc[k], g.gradient_map(k, l[s]))
+                })
+                .collect();
+            let rows: Vec<Vec<f64>> = (0..self.len())
+                .into_par_iter()
+                .map(|i| {
+                    let mut row = Vec::new();
+                    w.pairs.each(i, |k, r, _| {
+                        let s = g.src[k] as usize;
+                        let (vg, lg) = ghost[k];
+                        let (resid, resolved) = hourglass_residual(vg - v[i], l[i] + lg, r);
+                        row.push(ghost_hourglass_viscosity(
+                            c_hg,
+                            resid,
+                            resolved,
+                            (lam_min[i], lam_min[s]),
+                            (lam_max[i], lam_max[s]),
+                        ));
+                    });
+                    row
+                })
+                .collect();
+            mu.extend(rows.into_iter().flatten());
+        }
+        mu
     }
 
     /// Hourglass control in the implicit step's variational form: the energy
@@ -675,16 +731,26 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// to the step's start). Its force −∂E/∂v = d + f(T/V), with d_i = Σ_j w_ij e_ij (N, the
     /// explicit term's pair sum) and T_i = ½ Σ_j w_ij e_ij ⊗ (x_i − x_j) (N·m) carried through L
     /// by the adjoint, is linear in v (for given L) and its operator symmetric positive
-    /// semi-definite: it holds the odd–even mode that G cannot see. Fluid pairs only. Writes d
-    /// into `d` and T/V (Pa) into `t` for the velocities `v` and gradients `l`.
+    /// semi-definite: it holds the odd–even mode that G cannot see.
+    ///
+    /// The wall ghosts' pairs enter as in the explicit step, each (i, g) once: E gains
+    /// ½ Σ_i Σ_g w_ig |e_ig|², the ghost at v_g = A_g v_s (+ c_g) and L_g = 𝓛_g(L_s) of its
+    /// source s ([`Ghosts::gradient_map`]), so that the first layers at a wall are held against
+    /// their mirror images too. A pair's force w_ig e_ig acts on i; its source takes
+    /// −A_gᵀ w_ig e_ig, and ½ w_ig e_ig ⊗ r goes into T_i and, through 𝓛_gᵀ, into T_s; the wall
+    /// takes the rest ([`Self::hourglass_wall_reactions`]). `affine`: the ghosts' velocities
+    /// include their walls' motion c_g (the full residual; off for the operator's linear part).
+    /// Writes d into `d` and T/V (Pa) into `t` for the velocities `v` and gradients `l`.
     pub fn hourglass(
         &self,
         mu: &[f64],
         v: &[DVec3],
         l: &[DMat3],
+        affine: bool,
         d: &mut [DVec3],
         t: &mut [DMat3],
     ) {
+        let ghost = self.ghost_states(v, l, affine);
         d.par_iter_mut()
             .zip(t.par_iter_mut())
             .enumerate()
@@ -706,8 +772,123 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     di += we;
                     ti += outer(we * 0.5, r);
                 });
+                if let Some(w) = &self.walls {
+                    // i's own pairs with the ghosts it sees.
+                    let mut e = self.pairs.k.len() + w.pairs.start[i];
+                    w.pairs.each(i, |g, r, f| {
+                        let we = self.ghost_pair_term(w, &ghost, mu[e], v, l, i, g, r, f);
+                        e += 1;
+                        di += we;
+                        ti += outer(we * 0.5, r);
+                    });
+                    // Its ghosts' pairs, through their maps.
+                    for &g in w.own.of(i) {
+                        let (sum, x) = self.ghost_hourglass_sums(w, &ghost, mu, v, l, g as usize);
+                        di -= w.g.va[g as usize].transpose() * sum;
+                        ti += w.g.gradient_map_adjoint(g as usize, x);
+                    }
+                }
                 *d = di;
                 *t = ti * (1.0 / self.vol[i]);
+            });
+    }
+
+    /// Every ghost's velocity A_g v_s (+ c_g when `affine`) and gradient 𝓛_g(L_s) for the
+    /// velocities `v` and gradients `l` (empty without walls).
+    fn ghost_states(&self, v: &[DVec3], l: &[DMat3], affine: bool) -> Vec<(DVec3, DMat3)> {
+        let Some(w) = &self.walls else {
+            return Vec::new();
+        };
+        let g = w.g;
+        (0..g.len())
+            .into_par_iter()
+            .map(|k| {
+                let s = g.src[k] as usize;
+                let mut vg = g.va[k] * v[s];
+                if affine {
+                    vg += g.vc[k];
+                }
+                (vg, g.gradient_map(k, l[s]))
+            })
+            .collect()
+    }
+
+    /// The ghost pair (i, g)'s w_ig e_ig (N), its viscosity `mu` (Pa·s), r = x_i − x_g (m) and
+    /// `f` = (dW/dr)/r: the explicit step's ghost pair term, times m_i.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn ghost_pair_term(
+        &self,
+        w: &WallPairs<'_>,
+        ghost: &[(DVec3, DMat3)],
+        mu: f64,
+        v: &[DVec3],
+        l: &[DMat3],
+        i: usize,
+        g: usize,
+        r: DVec3,
+        f: f64,
+    ) -> DVec3 {
+        let s = w.g.src[g] as usize;
+        let (vg, lg) = ghost[g];
+        let (res, _) = hourglass_residual(vg - v[i], l[i] + lg, r);
+        let mass = self.m[s] * w.g.jac[g];
+        hourglass_term(res, mu, mass, self.fluid.rho(i), self.fluid.rho(s), f) * self.m[i]
+    }
+
+    /// Ghost `g`'s pair sums over the fluid particles that see it: Σ_i w_ig e_ig (N) and
+    /// Σ_i ½ w_ig e_ig ⊗ r (N·m).
+    #[allow(clippy::too_many_arguments)]
+    fn ghost_hourglass_sums(
+        &self,
+        w: &WallPairs<'_>,
+        ghost: &[(DVec3, DMat3)],
+        mu: &[f64],
+        v: &[DVec3],
+        l: &[DMat3],
+        g: usize,
+    ) -> (DVec3, DMat3) {
+        let nf = self.pairs.k.len();
+        let (mut sum, mut x) = (DVec3::ZERO, DMat3::ZERO);
+        for &e in w.pair_index.of(g) {
+            let e = e as usize;
+            let (r, f) = (w.pairs.r[e], w.pairs.f[e]);
+            let i = w.pair_row[e] as usize;
+            let we = self.ghost_pair_term(w, ghost, mu[nf + e], v, l, i, g, r, f);
+            sum += we;
+            x += outer(we * 0.5, r);
+        }
+        (sum, x)
+    }
+
+    /// Adds the walls' reaction to hourglass control's ghost pairs (N) into `out` (particle-major,
+    /// `walls` per particle, in the row of each ghost's source, as [`Self::wall_reactions`]):
+    /// the fluid takes (I − A_gᵀ) Σ_i w_ig e_ig of ghost g's pairs directly, and its wall the
+    /// opposite. (Their share through L, ½ w e ⊗ r, is in the T/V that
+    /// [`Self::wall_reactions`] reads.) The full residuals (c_g included) of `v` and `l`.
+    pub fn hourglass_wall_reactions(
+        &self,
+        mu: &[f64],
+        v: &[DVec3],
+        l: &[DMat3],
+        walls: usize,
+        out: &mut [DVec3],
+    ) {
+        let Some(w) = &self.walls else {
+            return;
+        };
+        if mu.is_empty() {
+            return;
+        }
+        let ghost = self.ghost_states(v, l, true);
+        out.par_chunks_mut(walls.max(1))
+            .enumerate()
+            .for_each(|(k, row)| {
+                for &g in w.own.of(k) {
+                    let g = g as usize;
+                    let (sum, _) = self.ghost_hourglass_sums(w, &ghost, mu, v, l, g);
+                    row[w.g.wall[g] as usize] -= sum - w.g.va[g].transpose() * sum;
+                }
             });
     }
 
@@ -716,7 +897,8 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// particle that sees a ghost of k sees k itself wherever the ghost is k's mirror in a
     /// plane; elsewhere the block leaves out the rare term of a ghost seen without its source.)
     /// With hourglass control (`mu` not empty: its pair viscosities, [`Self::hourglass_weights`])
-    /// the blocks gain its direct part Σ_j w_kj I only (the preconditioner is then approximate).
+    /// the blocks gain its direct part only, Σ_j w_kj I and the ghost pairs' (the preconditioner
+    /// is then approximate).
     pub fn diagonal(&self, c: &[Mandel], mu: &[f64], inertia: f64, out: &mut [DMat3]) {
         out.par_iter_mut().enumerate().for_each(|(k, d)| {
             let mut sum = DMat3::ZERO;
@@ -763,6 +945,35 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             }
             for (a, col) in own.iter_mut().enumerate() {
                 *col -= outer(DVec3::AXES[a], total);
+            }
+            if let (false, Some(wp)) = (mu.is_empty(), &self.walls) {
+                // Hourglass control's ghost pairs, their direct part w_ig BᵀB with
+                // B = ∂e_ig/∂v_k: for k's own pairs A_g [k is g's source] − I, for the pairs of
+                // k's ghosts with the other particles that see them A_g.
+                let nf = self.pairs.k.len();
+                let weight = |e: usize, i: usize, g: usize, f: f64| {
+                    -2.0 * mu[nf + e] * self.vol[i] * wp.vol[g] * f
+                };
+                let mut e = wp.pairs.start[k];
+                wp.pairs.each(k, |g, _, f| {
+                    let b = if wp.g.src[g] as usize == k {
+                        wp.g.va[g] - DMat3::IDENTITY
+                    } else {
+                        -DMat3::IDENTITY
+                    };
+                    sum += b.transpose() * b * weight(e, k, g, f);
+                    e += 1;
+                });
+                for &g in wp.own.of(k) {
+                    let (g, a) = (g as usize, wp.g.va[g as usize]);
+                    for &e in wp.pair_index.of(g) {
+                        let e = e as usize;
+                        let i = wp.pair_row[e] as usize;
+                        if i != k {
+                            sum += a.transpose() * a * weight(e, i, g, wp.pairs.f[e]);
+                        }
+                    }
+                }
             }
             *d = DMat3::from_diagonal(DVec3::splat(self.m[k] * inertia + hg))
                 + sum
@@ -911,7 +1122,7 @@ impl<'a, K: Kernel> ViscousOperator<'a, K> {
             sc.d.resize(n, DVec3::ZERO);
             sc.t.resize(n, DMat3::ZERO);
             self.pairs
-                .hourglass(self.mu, v, &sc.l, &mut sc.d, &mut sc.t);
+                .hourglass(self.mu, v, &sc.l, false, &mut sc.d, &mut sc.t);
             sc.s.par_iter_mut()
                 .zip(sc.t.par_iter())
                 .for_each(|(s, t)| *s += *t);

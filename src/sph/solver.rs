@@ -551,10 +551,18 @@ impl Solver {
                 if !mu_hg.is_empty() {
                     let mut d = vec![glam::DVec3::ZERO; n];
                     let mut hg_t = vec![glam::DMat3::ZERO; n];
-                    pairs.hourglass(mu_hg, v1, &l, &mut d, &mut hg_t);
+                    pairs.hourglass(mu_hg, v1, &l, true, &mut d, &mut hg_t);
                     for (s, t) in s1.iter_mut().zip(&hg_t) {
                         *s += *t;
                     }
+                    // Its ghost pairs' direct share.
+                    pairs.hourglass_wall_reactions(
+                        mu_hg,
+                        v1,
+                        &l,
+                        self.boundary.walls.len(),
+                        &mut wall_force,
+                    );
                 }
                 pairs.wall_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
             }
@@ -624,7 +632,14 @@ impl Solver {
             let mut d0 = vec![glam::DVec3::ZERO; n];
             if !mu_hg.is_empty() && !b.ghosts.is_empty() {
                 let mut t0 = vec![glam::DMat3::ZERO; n];
-                pairs.hourglass(mu_hg, &vec![glam::DVec3::ZERO; n], &l0, &mut d0, &mut t0);
+                pairs.hourglass(
+                    mu_hg,
+                    &vec![glam::DVec3::ZERO; n],
+                    &l0,
+                    true,
+                    &mut d0,
+                    &mut t0,
+                );
                 for (h, t) in hist.iter_mut().zip(&t0) {
                     *h += *t;
                 }
@@ -695,7 +710,7 @@ impl Solver {
         let (held, transient, pairs) = with_kernel!(self.config.kernel, K => {
             let p = self.implicit_pairs::<K>();
             let (held, transient) = p.heap_bytes();
-            (held, transient, p.pair_count())
+            (held, transient, p.hourglass_pair_count())
         });
         // Hourglass control's pair viscosities (8 bytes a pair, and as much again in their
         // rows while built), held through the solve.

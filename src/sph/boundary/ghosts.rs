@@ -467,13 +467,56 @@ impl Ghosts {
                 };
                 *s = stress_over_rho2(tau, pg, p.rho[i]);
                 *bg = rs * rk * b[i] * rk * rt;
-                let la = (p.l[i] * rk) * (-beta) + (rk * p.l[i] * rk) * (1.0 - beta);
-                *lg = if double {
-                    (la * rs) * (-beta2) + (rs * la * rt) * (1.0 - beta2)
-                } else {
-                    rs * la * rt
-                };
+                *lg = mirror_gradient(p.l[i], rk, beta, rs, double, beta2);
             });
+    }
+
+    /// Ghost `k`'s velocity gradient (1/s) for its source's gradient `l` (1/s): the mirrored
+    /// field's, as the explicit step's ghosts carry it ([`Self::update_stress`]); linear in
+    /// `l`, for the implicit step's hourglass pairs.
+    pub fn gradient_map(&self, k: usize, l: DMat3) -> DMat3 {
+        let (rk, double) = self.gradient_map_parts(k);
+        mirror_gradient(l, rk, self.beta[k], self.reflect[k], double, self.beta2[k])
+    }
+
+    /// The adjoint of [`Self::gradient_map`] under the Frobenius product (⟨map(l), x⟩ =
+    /// ⟨l, adjoint(x)⟩): where a ghost pair's term through the ghost's gradient goes back to
+    /// its source's.
+    pub fn gradient_map_adjoint(&self, k: usize, x: DMat3) -> DMat3 {
+        let (rk, double) = self.gradient_map_parts(k);
+        let (beta, beta2, rs) = (self.beta[k], self.beta2[k], self.reflect[k]);
+        let rt = rs.transpose();
+        // L ↦ P L Q has the adjoint X ↦ Pᵀ X Qᵀ; R_k is symmetric.
+        let xa = if double {
+            (x * rt) * (-beta2) + (rt * x * rs) * (1.0 - beta2)
+        } else {
+            rt * x * rs
+        };
+        (xa * rk) * (-beta) + (rk * xa * rk) * (1.0 - beta)
+    }
+
+    /// The wall's reflection R = I − 2nn of ghost `k` and whether a second wall extension (a
+    /// concave crease's second face, a two-wall corner) follows it.
+    fn gradient_map_parts(&self, k: usize) -> (DMat3, bool) {
+        let n = self.n[k];
+        (
+            DMat3::IDENTITY - outer(n, n) * 2.0,
+            self.via[k][1] != NO_PLANE || self.other[k] != NO_WALL,
+        )
+    }
+}
+
+/// The mirrored field's velocity gradient (1/s) of a source's gradient `l` (1/s) across a wall
+/// of reflection `rk` with stick fraction `beta`: stick −L R, slip R L R, Coulomb blending them;
+/// then the further reflection `rs`, as a symmetry image (R_s · R_sᵀ) or, when `double`, as a
+/// second wall extension of stick fraction `beta2`.
+fn mirror_gradient(l: DMat3, rk: DMat3, beta: f64, rs: DMat3, double: bool, beta2: f64) -> DMat3 {
+    let la = (l * rk) * (-beta) + (rk * l * rk) * (1.0 - beta);
+    let rt = rs.transpose();
+    if double {
+        (la * rs) * (-beta2) + (rs * la * rt) * (1.0 - beta2)
+    } else {
+        rs * la * rt
     }
 }
 

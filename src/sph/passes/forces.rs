@@ -97,16 +97,48 @@ pub fn hourglass_viscosity(
     lam_max: (f64, f64),
 ) -> f64 {
     let lo = lam_min.0 + lam_min.1;
+    0.25 * c_hg * (lo + unresolved_stiffness(resid, resolved, lam_min, lam_max))
+}
+
+/// The sensor's share of the stiff part in [`hourglass_viscosity`], (Δ_i + Δ_j) φ (Pa·s): zero
+/// for an isotropic pair and for a resolved one up to (q/ε)⁴ of its λ_min part.
+#[inline(always)]
+fn unresolved_stiffness(
+    resid: DVec3,
+    resolved: DVec3,
+    lam_min: (f64, f64),
+    lam_max: (f64, f64),
+) -> f64 {
+    let lo = lam_min.0 + lam_min.1;
     let stiff = lam_max.0 + lam_max.1 - lo;
-    let mut mu = lo;
     if stiff > 0.0 && lo > 0.0 {
         let q4 = resid.length_squared().powi(2);
         if q4 > 0.0 {
             let e4 = HOURGLASS_SENSOR.powi(4) * (lam_max.0 + lam_max.1) / lo;
-            mu += stiff * q4 / (q4 + e4 * resolved.length_squared().powi(2));
+            return stiff * q4 / (q4 + e4 * resolved.length_squared().powi(2));
         }
     }
-    0.25 * c_hg * mu
+    0.0
+}
+
+/// The hourglass viscosity of the implicit step's ghost pairs, Pa·s: the sensor's stiff part
+/// of [`hourglass_viscosity`] alone, (c_hg/4)(Δ_i + Δ_j)φ. A ghost pair's residual measures the
+/// wall extension's error as well as an odd–even mode: the mirror's gradient (stick −L R) is
+/// not the first layer's quadratic extension's, so a resolved shear layer at a stick wall has a
+/// residual of its curvature, 4b d² for v = v_w + a y + b y² at the first layer's distance d.
+/// The λ_min part on it damps the wall layer's curvature: the implicit coarse Poiseuille
+/// channel's first layer went from 1.8% to 5.8% of the centre-line speed off the series with
+/// it. The sensor's part acts where the residual exceeds ε R^¼ times the resolved difference:
+/// the unresolved motion of a wall layer (the plunger's corner of the anisotropic disk).
+#[inline(always)]
+pub fn ghost_hourglass_viscosity(
+    c_hg: f64,
+    resid: DVec3,
+    resolved: DVec3,
+    lam_min: (f64, f64),
+    lam_max: (f64, f64),
+) -> f64 {
+    0.25 * c_hg * unresolved_stiffness(resid, resolved, lam_min, lam_max)
 }
 
 /// What the pair terms need of particle i.
