@@ -359,9 +359,13 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             let pair_index = Rows::transpose(pairs.k.len(), ghosts.len(), |e| {
                 std::slice::from_ref(&pairs.k[e])
             });
-            let pair_row = (0..n)
-                .flat_map(|i| std::iter::repeat_n(i as u32, pairs.start[i + 1] - pairs.start[i]))
-                .collect();
+            let mut pair_row = Vec::with_capacity(pairs.k.len());
+            for i in 0..n {
+                pair_row.extend(std::iter::repeat_n(
+                    i as u32,
+                    pairs.start[i + 1] - pairs.start[i],
+                ));
+            }
             WallPairs {
                 grad,
                 vol: gvol,
@@ -689,7 +693,10 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 row
             })
             .collect();
-        let mut mu = rows.concat();
+        let mut mu = Vec::with_capacity(self.hourglass_pair_count());
+        for row in rows {
+            mu.extend_from_slice(&row);
+        }
         if let Some(w) = &self.walls {
             let g = w.g;
             let ghost: Vec<(DVec3, DMat3)> = (0..g.len())
@@ -718,7 +725,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                     row
                 })
                 .collect();
-            mu.extend(rows.into_iter().flatten());
+            for row in rows {
+                mu.extend_from_slice(&row);
+            }
         }
         mu
     }
@@ -733,12 +742,15 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// by the adjoint, is linear in v (for given L) and its operator symmetric positive
     /// semi-definite: it holds the odd–even mode that G cannot see.
     ///
-    /// The wall ghosts' pairs enter as in the explicit step, each (i, g) once: E gains
-    /// ½ Σ_i Σ_g w_ig |e_ig|², the ghost at v_g = A_g v_s (+ c_g) and L_g = 𝓛_g(L_s) of its
-    /// source s ([`Ghosts::gradient_map`]), so that the first layers at a wall are held against
-    /// their mirror images too. A pair's force w_ig e_ig acts on i; its source takes
-    /// −A_gᵀ w_ig e_ig, and ½ w_ig e_ig ⊗ r goes into T_i and, through 𝓛_gᵀ, into T_s; the wall
-    /// takes the rest ([`Self::hourglass_wall_reactions`]). `affine`: the ghosts' velocities
+    /// The wall ghosts' pairs enter with the explicit step's pair residual, each (i, g) once:
+    /// E gains ½ Σ_i Σ_g w_ig |e_ig|², the ghost at v_g = A_g v_s (+ c_g) and L_g = 𝓛_g(L_s) of
+    /// its source s ([`Ghosts::gradient_map`]), so that the first layers at a wall are held
+    /// against their mirror images too. A pair's force w_ig e_ig acts on i, as the explicit
+    /// term does; being the energy's gradient, its source also takes −A_gᵀ w_ig e_ig (which the
+    /// explicit step leaves to the wall: at a stick particle's own mirror, A_g = −I, the fluid
+    /// takes twice the explicit pair force), and ½ w_ig e_ig ⊗ r goes into T_i and, through
+    /// 𝓛_gᵀ, into T_s; the wall takes the rest ([`Self::hourglass_wall_reactions`]: normal to a
+    /// slip wall, where I − A_gᵀ = 2nn). `affine`: the ghosts' velocities
     /// include their walls' motion c_g (the full residual; off for the operator's linear part).
     /// Writes d into `d` and T/V (Pa) into `t` for the velocities `v` and gradients `l`.
     pub fn hourglass(

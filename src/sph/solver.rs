@@ -712,10 +712,11 @@ impl Solver {
             let (held, transient) = p.heap_bytes();
             (held, transient, p.hourglass_pair_count())
         });
-        // Hourglass control's pair viscosities (8 bytes a pair, and as much again in their
-        // rows while built), held through the solve.
+        // Hourglass control's pair viscosities (8 bytes a fluid or ghost pair, and as much
+        // again in their rows while built), held through the solve, and an application's
+        // ghost velocities and gradients (96 bytes a ghost).
         let hourglass = if self.config.hourglass > 0.0 {
-            16 * pairs
+            16 * pairs + 96 * self.boundary.ghosts.len()
         } else {
             0
         };

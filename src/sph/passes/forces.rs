@@ -125,7 +125,8 @@ fn unresolved_stiffness(
 /// of [`hourglass_viscosity`] alone, (c_hg/4)(Δ_i + Δ_j)φ. A ghost pair's residual measures the
 /// wall extension's error as well as an odd–even mode: the mirror's gradient (stick −L R) is
 /// not the first layer's quadratic extension's, so a resolved shear layer at a stick wall has a
-/// residual of its curvature, 4b d² for v = v_w + a y + b y² at the first layer's distance d.
+/// residual of its curvature: for v = v_w + a y + b y² and the first layer at distance d,
+/// 4b d² with the quadratic term in the ghost's velocity (2b d² with the plain mirror).
 /// The λ_min part on it damps the wall layer's curvature: the implicit coarse Poiseuille
 /// channel's first layer went from 1.8% to 5.8% of the centre-line speed off the series with
 /// it. The sensor's part acts where the residual exceeds ε R^¼ times the resolved difference:
