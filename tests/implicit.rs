@@ -310,6 +310,10 @@ fn the_ghosts_gradient_map_and_its_adjoint_agree() {
             g.len()
         );
         assert!(!g.is_empty());
+        assert!(
+            name == "walled box" || nontrivial > 0,
+            "{name}: no image or crease ghost"
+        );
         // Entries of order one, products of three orthogonal matrices: round-off.
         assert!(worst < 1e-13, "{name}: adjoint off by {worst:e}");
     }
