@@ -205,6 +205,26 @@ impl PairCache {
     }
 }
 
+/// Appends `weight(i, k, r)` for every pair of `cache`, row by row, to `out` (the rows computed
+/// in parallel, concatenated in order: deterministic).
+fn weight_rows(
+    cache: &PairCache,
+    out: &mut Vec<f64>,
+    weight: impl Fn(usize, usize, DVec3) -> f64 + Sync,
+) {
+    let rows: Vec<Vec<f64>> = (0..cache.start.len().saturating_sub(1))
+        .into_par_iter()
+        .map(|i| {
+            let mut row = Vec::with_capacity(cache.start[i + 1] - cache.start[i]);
+            cache.each(i, |k, r, _| row.push(weight(i, k, r)));
+            row
+        })
+        .collect();
+    for row in rows {
+        out.extend_from_slice(&row);
+    }
+}
+
 /// The wall ghosts as the operator sees them: their velocities affine maps of their sources'
 /// (v_g = A_g v_src + c_g, [`Ghosts::va`], [`Ghosts::vc`]), their volumes, and the two index
 /// maps the adjoint needs: which fluid particles see each ghost, and each particle's ghosts.
@@ -676,58 +696,31 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         lam_min: &[f64],
         lam_max: &[f64],
     ) -> Vec<f64> {
-        let rows: Vec<Vec<f64>> = (0..self.len())
-            .into_par_iter()
-            .map(|i| {
-                let mut row = Vec::new();
-                self.pairs.each(i, |j, r, _| {
-                    let (resid, resolved) = hourglass_residual(v[j] - v[i], l[i] + l[j], r);
-                    row.push(hourglass_viscosity(
-                        c_hg,
-                        resid,
-                        resolved,
-                        (lam_min[i], lam_min[j]),
-                        (lam_max[i], lam_max[j]),
-                    ));
-                });
-                row
-            })
-            .collect();
         let mut mu = Vec::with_capacity(self.hourglass_pair_count());
-        for row in rows {
-            mu.extend_from_slice(&row);
-        }
+        weight_rows(&self.pairs, &mut mu, |i, j, r| {
+            let (resid, resolved) = hourglass_residual(v[j] - v[i], l[i] + l[j], r);
+            hourglass_viscosity(
+                c_hg,
+                resid,
+                resolved,
+                (lam_min[i], lam_min[j]),
+                (lam_max[i], lam_max[j]),
+            )
+        });
         if let Some(w) = &self.walls {
-            let g = w.g;
-            let ghost: Vec<(DVec3, DMat3)> = (0..g.len())
-                .into_par_iter()
-                .map(|k| {
-                    let s = g.src[k] as usize;
-                    (g.va[k] * v[s] + g.vc[k], g.gradient_map(k, l[s]))
-                })
-                .collect();
-            let rows: Vec<Vec<f64>> = (0..self.len())
-                .into_par_iter()
-                .map(|i| {
-                    let mut row = Vec::new();
-                    w.pairs.each(i, |k, r, _| {
-                        let s = g.src[k] as usize;
-                        let (vg, lg) = ghost[k];
-                        let (resid, resolved) = hourglass_residual(vg - v[i], l[i] + lg, r);
-                        row.push(ghost_hourglass_viscosity(
-                            c_hg,
-                            resid,
-                            resolved,
-                            (lam_min[i], lam_min[s]),
-                            (lam_max[i], lam_max[s]),
-                        ));
-                    });
-                    row
-                })
-                .collect();
-            for row in rows {
-                mu.extend_from_slice(&row);
-            }
+            let ghost = self.ghost_states(v, l, true);
+            weight_rows(&w.pairs, &mut mu, |i, k, r| {
+                let s = w.g.src[k] as usize;
+                let (vg, lg) = ghost[k];
+                let (resid, resolved) = hourglass_residual(vg - v[i], l[i] + lg, r);
+                ghost_hourglass_viscosity(
+                    c_hg,
+                    resid,
+                    resolved,
+                    (lam_min[i], lam_min[s]),
+                    (lam_max[i], lam_max[s]),
+                )
+            });
         }
         mu
     }
