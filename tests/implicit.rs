@@ -8,6 +8,9 @@ use fibersph::material::Sym3;
 use fibersph::scene;
 use fibersph::sph::implicit::{add_bulk, solve, BlockJacobi, Mandel, Pairs, ViscousOperator};
 use fibersph::sph::kernel::{Kernel, WendlandC2};
+use fibersph::sph::passes::forces::{
+    ghost_hourglass_viscosity, hourglass_residual, hourglass_viscosity,
+};
 use glam::{DMat3, DQuat, DVec3};
 
 /// A deterministic pseudo-random number in [−1, 1) from an integer (splitmix64).
@@ -316,6 +319,106 @@ fn the_ghosts_gradient_map_and_its_adjoint_agree() {
         );
         // Entries of order one, products of three orthogonal matrices: round-off.
         assert!(worst < 1e-13, "{name}: adjoint off by {worst:e}");
+    }
+}
+
+/// Hourglass control's part of the operator is the Hessian of its pair energy: for a random
+/// velocity field v with its discrete gradient L = G v, vᵀ(A_hg − A)v = 2E with
+/// 2E = ½ Σ_i Σ_j w_ij |e_ij|² + Σ_i Σ_g w_ig |e_ig|², e = (v_j − v_i) + ½(L_i + L_j)(x_i − x_j),
+/// w = −2 μ V_i V_j (dW/dr)/r, summed here over every pair within the support found by brute
+/// force: the fluid pairs, and each fluid particle's pairs with the wall ghosts, the ghost at
+/// A_g v_s with the mirrored gradient 𝓛_g(L_s) and its source's mass times the map's Jacobian.
+/// Each pair's viscosity μ is the sensor's, evaluated here from the pair's own lagged state
+/// (the gradient pass's velocities and gradients), so a viscosity read from another pair's
+/// entry fails too. In the walled box (stick floor, slip lid) and the one-eighth Stefan model
+/// (the stick plate's symmetry images).
+#[test]
+fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
+    let (walled, _) = walled(1e-3);
+    // The Stefan model made anisotropic as the walled box is (the ghost pairs carry only the
+    // sensor's stiff part, zero for an isotropic fluid).
+    let sets: Vec<String> = WALLED[4..].iter().map(|s| s.to_string()).collect();
+    let stefan = prepare(&scene::load("stefan-squeeze", &sets).unwrap(), 1e-3).0;
+    let c_hg = 0.3;
+    for (name, solver) in [("walled box", walled), ("stefan-squeeze", stefan)] {
+        let (p, g) = (&solver.state.particles, &solver.boundary.ghosts);
+        let n = p.len();
+        let h = solver.config.h;
+        let pairs = pairs_of(&solver);
+        let c: Vec<Mandel> = (0..n)
+            .map(|i| solver.material.viscosity.mandel_stiffness(p.fibers(i)))
+            .collect();
+        let mu_hg = pairs.hourglass_weights(c_hg, &p.v, &p.l, &p.lambda_min, &p.lambda_max);
+        let v: Vec<DVec3> = (0..n).map(|i| rvec(50_000 + i as u64) * 0.01).collect();
+        let mut l = vec![DMat3::ZERO; n];
+        pairs.gradient(&v, &mut l);
+        let quad = |mu: &[f64]| {
+            let mut av = vec![DVec3::ZERO; n];
+            ViscousOperator::new(&pairs, &c, mu, 1.0).apply_vec(&v, &mut av);
+            v.iter().zip(&av).map(|(a, b)| a.dot(*b)).sum::<f64>()
+        };
+        let on = quad(&mu_hg) - quad(&[]);
+        let vol = |i: usize| p.m[i] / p.rho[i];
+        let lam = |i: usize, j: usize| {
+            (
+                (p.lambda_min[i], p.lambda_min[j]),
+                (p.lambda_max[i], p.lambda_max[j]),
+            )
+        };
+        let (mut fluid, mut ghost, mut terms, mut sensed) = (0.0, 0.0, 0usize, 0usize);
+        for i in 0..n {
+            for j in 0..n {
+                let r = solver.domain.separation(p.x[i], p.x[j]);
+                let d = r.length();
+                if i == j || d >= 2.0 * h {
+                    continue;
+                }
+                let (res, resolved) = hourglass_residual(p.v[j] - p.v[i], p.l[i] + p.l[j], r);
+                let (lmin, lmax) = lam(i, j);
+                let mu = hourglass_viscosity(c_hg, res, resolved, lmin, lmax);
+                let w = -2.0 * mu * vol(i) * vol(j) * WendlandC2::f(d, h);
+                let e = (v[j] - v[i]) + (l[i] + l[j]) * (r * 0.5);
+                fluid += 0.5 * w * e.length_squared();
+                terms += 1;
+            }
+            for k in 0..g.len() {
+                let r = solver.domain.separation(p.x[i], g.x[k]);
+                let d = r.length();
+                if d >= 2.0 * h {
+                    continue;
+                }
+                let s = g.src[k] as usize;
+                let (v0, l0) = (g.va[k] * p.v[s] + g.vc[k], g.gradient_map(k, p.l[s]));
+                let (res, resolved) = hourglass_residual(v0 - p.v[i], p.l[i] + l0, r);
+                let (lmin, lmax) = lam(i, s);
+                let mu = ghost_hourglass_viscosity(c_hg, res, resolved, lmin, lmax);
+                sensed += usize::from(mu > 0.0);
+                let vol_g = p.m[s] * g.jac[k] / p.rho[s];
+                let w = -2.0 * mu * vol(i) * vol_g * WendlandC2::f(d, h);
+                let (vg, lg) = (g.va[k] * v[s], g.gradient_map(k, l[s]));
+                let e = (vg - v[i]) + (l[i] + lg) * (r * 0.5);
+                ghost += w * e.length_squared();
+                terms += 1;
+            }
+        }
+        let err = (on / (fluid + ghost) - 1.0).abs();
+        eprintln!(
+            "{name}: vᵀ A_hg v {on:.9e} against 2E {:.9e}, off by {err:.1e} (fluid {fluid:.3e}, ghost pairs {ghost:.3e}; {terms} pairs, {sensed} ghost pairs sensed)",
+            fluid + ghost
+        );
+        assert_eq!(terms, pairs.hourglass_pair_count(), "{name}: pairs");
+        // The ghost pairs must carry a share worth testing.
+        assert!(
+            sensed > 0 && ghost > 1e-3 * fluid,
+            "{name}: ghost pairs {ghost:e}"
+        );
+        // Every term is non-negative (no cancellation): the sums' round-off is below
+        // (pairs × ε) of the total (measured 2.3e-15 and 1.0e-14).
+        let bound = terms as f64 * f64::EPSILON;
+        assert!(
+            err < bound,
+            "{name}: vᵀ A_hg v off 2E by {err:e} (bound {bound:e})"
+        );
     }
 }
 

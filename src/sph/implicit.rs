@@ -755,7 +755,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         d: &mut [DVec3],
         t: &mut [DMat3],
     ) {
-        let ghost = self.ghost_states(v, l, affine);
+        let terms = self.ghost_pair_terms(mu, v, l, affine);
         d.par_iter_mut()
             .zip(t.par_iter_mut())
             .enumerate()
@@ -779,16 +779,16 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 });
                 if let Some(w) = &self.walls {
                     // i's own pairs with the ghosts it sees.
-                    let mut e = self.pairs.k.len() + w.pairs.start[i];
-                    w.pairs.each(i, |g, r, f| {
-                        let we = self.ghost_pair_term(w, &ghost, mu[e], v, l, i, g, r, f);
+                    let mut e = w.pairs.start[i];
+                    w.pairs.each(i, |_, r, _| {
+                        let we = terms[e];
                         e += 1;
                         di += we;
                         ti += outer(we * 0.5, r);
                     });
                     // Its ghosts' pairs, through their maps.
                     for &g in w.own.of(i) {
-                        let (sum, x) = self.ghost_hourglass_sums(w, &ghost, mu, v, l, g as usize);
+                        let (sum, x) = ghost_hourglass_sums(w, &terms, g as usize);
                         di -= w.g.va[g as usize].transpose() * sum;
                         ti += w.g.gradient_map_adjoint(g as usize, x);
                     }
@@ -841,29 +841,23 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         hourglass_term(res, mu, mass, self.fluid.rho(i), self.fluid.rho(s), f) * self.m[i]
     }
 
-    /// Ghost `g`'s pair sums over the fluid particles that see it: Σ_i w_ig e_ig (N) and
-    /// Σ_i ½ w_ig e_ig ⊗ r (N·m).
-    #[allow(clippy::too_many_arguments)]
-    fn ghost_hourglass_sums(
-        &self,
-        w: &WallPairs<'_>,
-        ghost: &[(DVec3, DMat3)],
-        mu: &[f64],
-        v: &[DVec3],
-        l: &[DMat3],
-        g: usize,
-    ) -> (DVec3, DMat3) {
+    /// Every ghost pair's w_ig e_ig (N, [`Self::ghost_pair_term`]) in the order of the
+    /// particles' ghost pairs, each computed once for its fluid particle's row and its source's
+    /// (empty without walls); `affine` as in [`Self::hourglass`].
+    fn ghost_pair_terms(&self, mu: &[f64], v: &[DVec3], l: &[DMat3], affine: bool) -> Vec<DVec3> {
+        let Some(w) = &self.walls else {
+            return Vec::new();
+        };
+        let ghost = self.ghost_states(v, l, affine);
         let nf = self.pairs.k.len();
-        let (mut sum, mut x) = (DVec3::ZERO, DMat3::ZERO);
-        for &e in w.pair_index.of(g) {
-            let e = e as usize;
-            let (r, f) = (w.pairs.r[e], w.pairs.f[e]);
-            let i = w.pair_row[e] as usize;
-            let we = self.ghost_pair_term(w, ghost, mu[nf + e], v, l, i, g, r, f);
-            sum += we;
-            x += outer(we * 0.5, r);
-        }
-        (sum, x)
+        (0..w.pairs.k.len())
+            .into_par_iter()
+            .map(|e| {
+                let (i, g) = (w.pair_row[e] as usize, w.pairs.k[e] as usize);
+                let (r, f) = (w.pairs.r[e], w.pairs.f[e]);
+                self.ghost_pair_term(w, &ghost, mu[nf + e], v, l, i, g, r, f)
+            })
+            .collect()
     }
 
     /// Adds the walls' reaction to hourglass control's ghost pairs (N) into `out` (particle-major,
@@ -885,13 +879,13 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         if mu.is_empty() {
             return;
         }
-        let ghost = self.ghost_states(v, l, true);
+        let terms = self.ghost_pair_terms(mu, v, l, true);
         out.par_chunks_mut(walls.max(1))
             .enumerate()
             .for_each(|(k, row)| {
                 for &g in w.own.of(k) {
                     let g = g as usize;
-                    let (sum, _) = self.ghost_hourglass_sums(w, &ghost, mu, v, l, g);
+                    let (sum, _) = ghost_hourglass_sums(w, &terms, g);
                     row[w.g.wall[g] as usize] -= sum - w.g.va[g].transpose() * sum;
                 }
             });
@@ -1056,6 +1050,18 @@ fn add_ghost_cols(cols: &mut [DMat3; 3], a: DMat3, g: DVec3) {
     for (col, e) in cols.iter_mut().zip([a.x_axis, a.y_axis, a.z_axis]) {
         *col += outer(e, g);
     }
+}
+
+/// Ghost `g`'s pair sums over the fluid particles that see it, of the ghost pairs' terms
+/// `terms` ([`Pairs::ghost_pair_terms`]): Σ_i w_ig e_ig (N) and Σ_i ½ w_ig e_ig ⊗ r (N·m).
+fn ghost_hourglass_sums(w: &WallPairs<'_>, terms: &[DVec3], g: usize) -> (DVec3, DMat3) {
+    let (mut sum, mut x) = (DVec3::ZERO, DMat3::ZERO);
+    for &e in w.pair_index.of(g) {
+        let we = terms[e as usize];
+        sum += we;
+        x += outer(we * 0.5, w.pairs.r[e as usize]);
+    }
+    (sum, x)
 }
 
 /// The implicit step's operator A = M/Δt + Gᵀ V C G on the 3N velocity components (particle

@@ -707,16 +707,17 @@ impl Solver {
     /// particles now), hourglass control's pair viscosities, and its per-particle buffers during a solve,
     /// [`IMPLICIT_BYTES_PER_PARTICLE`].
     pub fn implicit_memory_bytes(&self) -> u64 {
-        let (held, transient, pairs) = with_kernel!(self.config.kernel, K => {
+        let (held, transient, pairs, fluid_pairs) = with_kernel!(self.config.kernel, K => {
             let p = self.implicit_pairs::<K>();
             let (held, transient) = p.heap_bytes();
-            (held, transient, p.hourglass_pair_count())
+            (held, transient, p.hourglass_pair_count(), p.pair_count())
         });
         // Hourglass control's pair viscosities (8 bytes a fluid or ghost pair, and as much
         // again in their rows while built), held through the solve, and an application's
-        // ghost velocities and gradients (96 bytes a ghost).
+        // ghost velocities and gradients (96 bytes a ghost) and ghost pair terms (24 bytes a
+        // ghost pair).
         let hourglass = if self.config.hourglass > 0.0 {
-            16 * pairs + 96 * self.boundary.ghosts.len()
+            16 * pairs + 96 * self.boundary.ghosts.len() + 24 * (pairs - fluid_pairs)
         } else {
             0
         };
