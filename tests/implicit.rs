@@ -330,8 +330,11 @@ fn the_ghosts_gradient_map_and_its_adjoint_agree() {
 /// A_g v_s with the mirrored gradient 𝓛_g(L_s) and its source's mass times the map's Jacobian.
 /// Each pair's viscosity μ is the sensor's, evaluated here from the pair's own lagged state
 /// (the gradient pass's velocities and gradients), so a viscosity read from another pair's
-/// entry fails too. In the walled box (stick floor, slip lid) and the one-eighth Stefan model
-/// (the stick plate's symmetry images).
+/// entry fails too. The preconditioner's blocks gain the Hessian's diagonal blocks of the
+/// energy's direct part (the residuals without their L terms: Σ w I over the fluid pairs, w BᵀB
+/// over the ghost pairs with B = A_g [k is the source] − I [k is the particle]), summed here the
+/// same brute-force way. In the walled box (stick floor, slip lid) and the one-eighth Stefan
+/// model (the stick plate's symmetry images).
 #[test]
 fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
     let (walled, _) = walled(1e-3);
@@ -366,6 +369,10 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
             )
         };
         let (mut fluid, mut ghost, mut terms, mut sensed) = (0.0, 0.0, 0usize, 0usize);
+        // The preconditioner's hourglass blocks: the Hessian's diagonal blocks of the energy's
+        // direct part (the residuals without their L terms), ∂²E/∂v_k² = Σ w BᵀB with
+        // B = ∂e/∂v_k.
+        let mut blocks = vec![DMat3::ZERO; n];
         for i in 0..n {
             for j in 0..n {
                 let r = solver.domain.separation(p.x[i], p.x[j]);
@@ -379,6 +386,7 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
                 let w = -2.0 * mu * vol(i) * vol(j) * WendlandC2::f(d, h);
                 let e = (v[j] - v[i]) + (l[i] + l[j]) * (r * 0.5);
                 fluid += 0.5 * w * e.length_squared();
+                blocks[i] += DMat3::IDENTITY * w;
                 terms += 1;
             }
             for k in 0..g.len() {
@@ -398,6 +406,13 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
                 let (vg, lg) = (g.va[k] * v[s], g.gradient_map(k, l[s]));
                 let e = (vg - v[i]) + (l[i] + lg) * (r * 0.5);
                 ghost += w * e.length_squared();
+                let a = g.va[k];
+                if s == i {
+                    blocks[i] += (a - DMat3::IDENTITY).transpose() * (a - DMat3::IDENTITY) * w;
+                } else {
+                    blocks[i] += DMat3::IDENTITY * w;
+                    blocks[s] += a.transpose() * a * w;
+                }
                 terms += 1;
             }
         }
@@ -418,6 +433,26 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
         assert!(
             err < bound,
             "{name}: vᵀ A_hg v off 2E by {err:e} (bound {bound:e})"
+        );
+        let (mut with, mut without) = (vec![DMat3::ZERO; n], vec![DMat3::ZERO; n]);
+        pairs.diagonal(&c, &mu_hg, 1.0, &mut with);
+        pairs.diagonal(&c, &[], 1.0, &mut without);
+        let entries = |m: DMat3| m.to_cols_array();
+        let scale = blocks
+            .iter()
+            .flat_map(|b| entries(*b))
+            .fold(0.0f64, |a, x| a.max(x.abs()));
+        let worst = (0..n)
+            .flat_map(|k| {
+                let (code, bf) = (entries(with[k] - without[k]), entries(blocks[k]));
+                (0..9).map(move |e| (code[e] - bf[e]).abs())
+            })
+            .fold(0.0f64, f64::max);
+        eprintln!("{name}: hourglass diagonal blocks off by {worst:.1e} of {scale:.3e} kg/s");
+        // Sums of a few hundred non-negative terms per block, each a short product: round-off.
+        assert!(
+            worst < 1e-12 * scale,
+            "{name}: the preconditioner's hourglass blocks off by {worst:e} of {scale:e}"
         );
     }
 }
