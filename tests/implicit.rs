@@ -322,15 +322,16 @@ fn the_ghosts_gradient_map_and_its_adjoint_agree() {
     }
 }
 
-/// Hourglass control's part of the operator is the Hessian of its pair energy: for a random
-/// velocity field v with its discrete gradient L = G v, vᵀ(A_hg − A)v = 2E with
+/// Hourglass control's part of the operator is the Hessian of its pair energy: for random
+/// velocity fields v with their discrete gradients L = G v, vᵀ(A_hg − A)v = 2E with
 /// 2E = ½ Σ_i Σ_j w_ij |e_ij|² + Σ_i Σ_g w_ig |e_ig|², e = (v_j − v_i) + ½(L_i + L_j)(x_i − x_j),
 /// w = −2 μ V_i V_j (dW/dr)/r, summed here over every pair within the support found by brute
 /// force: the fluid pairs, and each fluid particle's pairs with the wall ghosts, the ghost at
 /// A_g v_s with the mirrored gradient 𝓛_g(L_s) and its source's mass times the map's Jacobian.
 /// Each pair's viscosity μ is the sensor's, evaluated here from the pair's own lagged state
 /// (the gradient pass's velocities and gradients), so a viscosity read from another pair's
-/// entry fails too. The preconditioner's blocks gain the Hessian's diagonal blocks of the
+/// entry fails too; and for two such fields u and v, uᵀ(A_hg − A)v and vᵀ(A_hg − A)u are
+/// the energy's bilinear form (so its antisymmetric part is zero). The preconditioner's blocks gain the Hessian's diagonal blocks of the
 /// energy's direct part (the residuals without their L terms: Σ w I over the fluid pairs, w BᵀB
 /// over the ghost pairs with B = A_g [k is the source] − I [k is the particle]), summed here the
 /// same brute-force way. In the walled box (stick floor, slip lid) and the one-eighth Stefan
@@ -352,15 +353,21 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
             .map(|i| solver.material.viscosity.mandel_stiffness(p.fibers(i)))
             .collect();
         let mu_hg = pairs.hourglass_weights(c_hg, &p.v, &p.l, &p.lambda_min, &p.lambda_max);
-        let v: Vec<DVec3> = (0..n).map(|i| rvec(50_000 + i as u64) * 0.01).collect();
-        let mut l = vec![DMat3::ZERO; n];
-        pairs.gradient(&v, &mut l);
-        let quad = |mu: &[f64]| {
-            let mut av = vec![DVec3::ZERO; n];
-            ViscousOperator::new(&pairs, &c, mu, 1.0).apply_vec(&v, &mut av);
-            v.iter().zip(&av).map(|(a, b)| a.dot(*b)).sum::<f64>()
+        // Two random fields and their gradients: the form at (v, v) is 2E; at (u, v) and
+        // (v, u) its bilinear form, which sees the operator's antisymmetric part too.
+        let field = |seed: u64| -> (Vec<DVec3>, Vec<DMat3>) {
+            let v: Vec<DVec3> = (0..n).map(|i| rvec(seed + i as u64) * 0.01).collect();
+            let mut l = vec![DMat3::ZERO; n];
+            pairs.gradient(&v, &mut l);
+            (v, l)
         };
-        let on = quad(&mu_hg) - quad(&[]);
+        let fields = [field(50_000), field(90_000)];
+        // aᵀ A b with and without hourglass control.
+        let form = |a: &[DVec3], b: &[DVec3], mu: &[f64]| {
+            let mut ab = vec![DVec3::ZERO; n];
+            ViscousOperator::new(&pairs, &c, mu, 1.0).apply_vec(b, &mut ab);
+            a.iter().zip(&ab).map(|(x, y)| x.dot(*y)).sum::<f64>()
+        };
         let vol = |i: usize| p.m[i] / p.rho[i];
         let lam = |i: usize, j: usize| {
             (
@@ -368,7 +375,11 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
                 (p.lambda_max[i], p.lambda_max[j]),
             )
         };
-        let (mut fluid, mut ghost, mut terms, mut sensed) = (0.0, 0.0, 0usize, 0usize);
+        // The brute-force sums per pair of fields (a, b): 2B(a, b) = ½ Σ_ij w e(a)·e(b) +
+        // Σ_ig w e_g(a)·e_g(b), split into its fluid and ghost parts, and Σ |terms|.
+        let combos = [(0, 0), (0, 1), (1, 0)];
+        let mut sums = [[0.0f64; 3]; 3];
+        let (mut terms, mut sensed) = (0usize, 0usize);
         // The preconditioner's hourglass blocks: the Hessian's diagonal blocks of the energy's
         // direct part (the residuals without their L terms), ∂²E/∂v_k² = Σ w BᵀB with
         // B = ∂e/∂v_k.
@@ -384,8 +395,13 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
                 let (lmin, lmax) = lam(i, j);
                 let mu = hourglass_viscosity(c_hg, res, resolved, lmin, lmax);
                 let w = -2.0 * mu * vol(i) * vol(j) * WendlandC2::f(d, h);
-                let e = (v[j] - v[i]) + (l[i] + l[j]) * (r * 0.5);
-                fluid += 0.5 * w * e.length_squared();
+                let e =
+                    |(v, l): &(Vec<DVec3>, Vec<DMat3>)| (v[j] - v[i]) + (l[i] + l[j]) * (r * 0.5);
+                for (sum, &(a, b)) in sums.iter_mut().zip(&combos) {
+                    let t = 0.5 * w * e(&fields[a]).dot(e(&fields[b]));
+                    sum[0] += t;
+                    sum[2] += t.abs();
+                }
                 blocks[i] += DMat3::IDENTITY * w;
                 terms += 1;
             }
@@ -403,9 +419,14 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
                 sensed += usize::from(mu > 0.0);
                 let vol_g = p.m[s] * g.jac[k] / p.rho[s];
                 let w = -2.0 * mu * vol(i) * vol_g * WendlandC2::f(d, h);
-                let (vg, lg) = (g.va[k] * v[s], g.gradient_map(k, l[s]));
-                let e = (vg - v[i]) + (l[i] + lg) * (r * 0.5);
-                ghost += w * e.length_squared();
+                let e = |(v, l): &(Vec<DVec3>, Vec<DMat3>)| {
+                    (g.va[k] * v[s] - v[i]) + (l[i] + g.gradient_map(k, l[s])) * (r * 0.5)
+                };
+                for (sum, &(a, b)) in sums.iter_mut().zip(&combos) {
+                    let t = w * e(&fields[a]).dot(e(&fields[b]));
+                    sum[1] += t;
+                    sum[2] += t.abs();
+                }
                 let a = g.va[k];
                 if s == i {
                     blocks[i] += (a - DMat3::IDENTITY).transpose() * (a - DMat3::IDENTITY) * w;
@@ -416,40 +437,59 @@ fn hourglass_control_is_the_hessian_of_its_pair_energy_ghost_pairs_included() {
                 terms += 1;
             }
         }
-        let err = (on / (fluid + ghost) - 1.0).abs();
-        eprintln!(
-            "{name}: vᵀ A_hg v {on:.9e} against 2E {:.9e}, off by {err:.1e} (fluid {fluid:.3e}, ghost pairs {ghost:.3e}; {terms} pairs, {sensed} ghost pairs sensed)",
-            fluid + ghost
-        );
         assert_eq!(terms, pairs.hourglass_pair_count(), "{name}: pairs");
+        let [fluid, ghost, _] = sums[0];
         // The ghost pairs must carry a share worth testing.
         assert!(
             sensed > 0 && ghost > 1e-3 * fluid,
             "{name}: ghost pairs {ghost:e}"
         );
-        // Every term is non-negative (no cancellation): the sums' round-off is below
-        // (pairs × ε) of the total (measured 2.3e-15 and 1.0e-14).
-        let bound = terms as f64 * f64::EPSILON;
-        assert!(
-            err < bound,
-            "{name}: vᵀ A_hg v off 2E by {err:e} (bound {bound:e})"
-        );
+        for (sum, &(a, b)) in sums.iter().zip(&combos) {
+            let (fa, fb) = (&fields[a].0, &fields[b].0);
+            let (with, without) = (form(fa, fb, &mu_hg), form(fa, fb, &[]));
+            let reference = sum[0] + sum[1];
+            let off = (with - without - reference).abs();
+            // Round-off: each side is a sum of about `terms` products, and the code's side is
+            // the difference of two forms that carry the viscous GᵀVCG part as well; so the
+            // bound is (pairs × ε) of the largest of those sums' magnitudes.
+            let scale = with.abs() + without.abs() + sum[2];
+            let bound = terms as f64 * f64::EPSILON * scale;
+            eprintln!(
+                "{name} ({a}, {b}): {:.9e} against {reference:.9e} (fluid {:.3e}, ghost pairs {:.3e}), off by {:.1e} of it, bound {:.1e} ({terms} pairs, {sensed} ghost pairs sensed)",
+                with - without,
+                sum[0],
+                sum[1],
+                off / reference.abs(),
+                bound / reference.abs()
+            );
+            assert!(
+                off < bound,
+                "{name} ({a}, {b}): off by {off:e}, bound {bound:e}"
+            );
+        }
         let (mut with, mut without) = (vec![DMat3::ZERO; n], vec![DMat3::ZERO; n]);
         pairs.diagonal(&c, &mu_hg, 1.0, &mut with);
         pairs.diagonal(&c, &[], 1.0, &mut without);
         let entries = |m: DMat3| m.to_cols_array();
-        let scale = blocks
-            .iter()
-            .flat_map(|b| entries(*b))
-            .fold(0.0f64, |a, x| a.max(x.abs()));
+        let largest = |b: &[DMat3]| {
+            b.iter()
+                .flat_map(|b| entries(*b))
+                .fold(0.0f64, |a, x| a.max(x.abs()))
+        };
         let worst = (0..n)
             .flat_map(|k| {
                 let (code, bf) = (entries(with[k] - without[k]), entries(blocks[k]));
                 (0..9).map(move |e| (code[e] - bf[e]).abs())
             })
             .fold(0.0f64, f64::max);
-        eprintln!("{name}: hourglass diagonal blocks off by {worst:.1e} of {scale:.3e} kg/s");
-        // Sums of a few hundred non-negative terms per block, each a short product: round-off.
+        let scale = largest(&with);
+        eprintln!(
+            "{name}: hourglass diagonal blocks off by {worst:.1e} kg/s, the blocks up to {:.3e} with it, {scale:.3e} in all",
+            largest(&blocks)
+        );
+        // The code's side is the difference of two blocks that carry the inertia and the
+        // viscous parts too, each a sum of a few hundred short products: round-off of the
+        // largest entry (1e-12 of it is 1e4 ε).
         assert!(
             worst < 1e-12 * scale,
             "{name}: the preconditioner's hourglass blocks off by {worst:e} of {scale:e}"
