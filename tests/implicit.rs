@@ -331,8 +331,8 @@ fn the_ghosts_gradient_map_and_its_adjoint_agree() {
 /// Each pair's viscosity μ is the sensor's, evaluated here from the pair's own lagged state
 /// (the gradient pass's velocities and gradients), so a viscosity read from another pair's
 /// entry fails too; and for two such fields u and v, uᵀ(A_hg − A)v and vᵀ(A_hg − A)u are
-/// the energy's bilinear form (so its antisymmetric part is zero). The preconditioner's blocks gain the Hessian's diagonal blocks of the
-/// energy's direct part (the residuals without their L terms: Σ w I over the fluid pairs, w BᵀB
+/// the energy's bilinear form (so its antisymmetric part is zero). The preconditioner's blocks
+/// gain the Hessian's diagonal blocks of the energy's direct part (the residuals without their L terms: Σ w I over the fluid pairs, w BᵀB
 /// over the ghost pairs with B = A_g [k is the source] − I [k is the particle]), summed here the
 /// same brute-force way. In the walled box (stick floor, slip lid) and the one-eighth Stefan
 /// model (the stick plate's symmetry images).

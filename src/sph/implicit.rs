@@ -818,32 +818,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .collect()
     }
 
-    /// The ghost pair (i, g)'s w_ig e_ig (N), its viscosity `mu` (Pa·s), r = x_i − x_g (m) and
-    /// `f` = (dW/dr)/r: the explicit step's ghost pair term, times m_i.
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn ghost_pair_term(
-        &self,
-        w: &WallPairs<'_>,
-        ghost: &[(DVec3, DMat3)],
-        mu: f64,
-        v: &[DVec3],
-        l: &[DMat3],
-        i: usize,
-        g: usize,
-        r: DVec3,
-        f: f64,
-    ) -> DVec3 {
-        let s = w.g.src[g] as usize;
-        let (vg, lg) = ghost[g];
-        let (res, _) = hourglass_residual(vg - v[i], l[i] + lg, r);
-        let mass = self.m[s] * w.g.jac[g];
-        hourglass_term(res, mu, mass, self.fluid.rho(i), self.fluid.rho(s), f) * self.m[i]
-    }
-
-    /// Every ghost pair's w_ig e_ig (N, [`Self::ghost_pair_term`]) in the order of the
-    /// particles' ghost pairs, each computed once for its fluid particle's row and its source's
-    /// (empty without walls); `affine` as in [`Self::hourglass`].
+    /// Every ghost pair's w_ig e_ig (N: the explicit step's ghost pair term, times m_i) in the
+    /// order of the particles' ghost pairs, each computed once for its fluid particle's row and
+    /// its source's (empty without walls); `affine` as in [`Self::hourglass`].
     fn ghost_pair_terms(&self, mu: &[f64], v: &[DVec3], l: &[DMat3], affine: bool) -> Vec<DVec3> {
         let Some(w) = &self.walls else {
             return Vec::new();
@@ -854,8 +831,12 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .into_par_iter()
             .map(|e| {
                 let (i, g) = (w.pair_row[e] as usize, w.pairs.k[e] as usize);
-                let (r, f) = (w.pairs.r[e], w.pairs.f[e]);
-                self.ghost_pair_term(w, &ghost, mu[nf + e], v, l, i, g, r, f)
+                let s = w.g.src[g] as usize;
+                let (vg, lg) = ghost[g];
+                let (res, _) = hourglass_residual(vg - v[i], l[i] + lg, w.pairs.r[e]);
+                let mass = self.m[s] * w.g.jac[g];
+                let (rho_i, rho_s) = (self.fluid.rho(i), self.fluid.rho(s));
+                hourglass_term(res, mu[nf + e], mass, rho_i, rho_s, w.pairs.f[e]) * self.m[i]
             })
             .collect()
     }
