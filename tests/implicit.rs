@@ -1477,8 +1477,8 @@ fn implicit_disk_sets(extra: &[&str]) -> Vec<String> {
     .collect()
 }
 
-/// The whole isotropic implicit disk fill, run once for the tests that read it (the first to
-/// ask runs it; the others wait).
+/// The whole isotropic implicit disk fill (the extended tier's gate-pressure test reads it).
+#[allow(dead_code)] // read by the extended tier's test only
 fn implicit_isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {
     static RUN: std::sync::OnceLock<fibersph::sim::run::RunOutcome> = std::sync::OnceLock::new();
     RUN.get_or_init(|| {
@@ -1501,8 +1501,16 @@ fn implicit_isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {
 /// explicit run's lead +4.7%, ten runs +4.2% to +5.1%), and by +6.9% with the
 /// volume-consistency shift (`sph.volume_shifting = 30`: volume sum 0.919 → 0.996, gate
 /// pressure −20.6%; README, "Implicit step").
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+/// The extended tier: the whole implicit fill is one of the long tier's longest runs (859 s
+/// beside another test here); the long tier holds the implicit step on the disk with the
+/// planar fibers' start below and the corner at η11/η12 = 100 above, and the gate pressure
+/// against Hele-Shaw with the explicit step (`tests/walls.rs`).
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
 fn implicit_center_gated_disk_gate_pressure_follows_hele_shaw_and_stays_round() {
     let o = implicit_isotropic_disk();
     assert!(metric(o, "fill_fraction") > 0.63);
@@ -1525,7 +1533,8 @@ fn implicit_center_gated_disk_gate_pressure_follows_hele_shaw_and_stays_round() 
 }
 
 /// Planar fibers within ±0.5° of x1 with the implicit step, to 17% fill: more eccentric than
-/// the isotropic fluid and than 1.2 (seed Figs. 7–8; the explicit test's bounds; measured
+/// 1.2 (seed Figs. 7–8; the explicit test's bound, which the isotropic fill's round front,
+/// within 3% of 1, is below; measured
 /// 1.379 with the hourglass sensor lagged into the step, 1.393 before it with the stick
 /// continuation, 1.355 before that, the isotropic fill 1.000).
 #[test]
@@ -1533,8 +1542,7 @@ fn implicit_center_gated_disk_gate_pressure_follows_hele_shaw_and_stays_round() 
 fn implicit_center_gated_disk_fronts_follow_the_fiber_spread() {
     let a = run_scene("center-gated-disk", &implicit_disk_sets(&["time.end=0.19"]));
     let ea = metric(&a, "eccentricity_17");
-    let e17 = metric(implicit_isotropic_disk(), "eccentricity_17");
-    eprintln!("implicit disk, θ = 0.5°: eccentricity {ea:.4} at 17% fill, isotropic {e17:.4}");
-    assert!(ea > 1.2 && ea > e17, "θ = 0.5°: {ea}, isotropic {e17}");
+    eprintln!("implicit disk, θ = 0.5°: eccentricity {ea:.4} at 17% fill");
+    assert!(ea > 1.2, "θ = 0.5°: {ea}");
     assert_eq!(metric(&a, "leaks"), 0.0);
 }

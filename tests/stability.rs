@@ -3,7 +3,9 @@
 
 use fibersph::output::snapshot::{list_snapshots, Snapshot};
 
-use crate::common::{fibersph, run_scene, stderr, summary, whole_run_mass_scaling};
+use crate::common::{
+    fibersph, isotropic_disk, metric, run_scene, stderr, summary, whole_run_mass_scaling,
+};
 
 #[test]
 fn a_fixed_step_above_the_explicit_limit_diverges_and_stops_with_a_named_error() {
@@ -214,35 +216,40 @@ fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
-    // The isotropic disk fill to 40% (t = 0.4 s): the radially stretching flow behind the front
-    // pulls particles into pairs and clumps (tensile instability). Measured as the fraction of
-    // particles whose nearest neighbour is closer than dx/2 (0 on the initial lattice) and the
-    // closest pair. Measured: without shifting 16.8% and coincident pairs (2e-11 dx); with the
-    // scene's shifting (A = 10 at the speed rate) 1.0%, closest 0.41 dx. The same shifting
-    // without its free-surface rule (no shift where tr M <= 2.7) left 7.2% and coincident
-    // pairs. With shifting the fraction is a count of a few pairs behind the front, in groups of
-    // eight (the charge lattice's symmetry about the gate axis), and it comes and goes:
-    // sampled every 0.02 s from 0.2 to 0.44 s it is 0.4% to 1.2% (16 to 48 particles).
-    let run = |shifting: Option<&str>| {
-        let mut sets = vec![
+    // The isotropic disk fill: the radially stretching flow behind the front pulls particles
+    // into pairs and clumps (tensile instability). Measured as the fraction of particles whose
+    // nearest neighbour is closer than dx/2 (0 on the initial lattice) and the closest pair.
+    // Without shifting, to 40% fill (t = 0.4 s): 16.8% and coincident pairs (2e-11 dx). With
+    // the scene's shifting (A = 10 at the speed rate), to 0.4 s: 1.0%, closest 0.41 dx; the
+    // same shifting without its free-surface rule (no shift where tr M <= 2.7) left 7.2% and
+    // coincident pairs. With shifting the fraction is a count of a few pairs behind the front,
+    // in groups of eight (the charge lattice's symmetry about the gate axis), and it comes and
+    // goes: sampled every 0.02 s from 0.2 to 0.44 s it is 0.4% to 1.2% (16 to 48 particles).
+    // The shifted run read here is the whole fill to 73% (t = 0.72 s), which the isotropic
+    // disk tests share ([`isotropic_disk`]): the guard holds over a longer stretch than the
+    // failure needs to show.
+    let unshifted = run_scene(
+        "center-gated-disk",
+        &[
             "material.model=\"newtonian\"".to_string(),
             "material.viscosity=10.0".to_string(),
             "time.end=0.4".to_string(),
-        ];
-        sets.extend(shifting.map(|a| format!("sph.shifting={a}")));
-        let s = run_scene("center-gated-disk", &sets).summary;
-        let m = &s["metrics"];
+            "sph.shifting=0".to_string(),
+        ],
+    );
+    let pairs = |o: &fibersph::sim::run::RunOutcome| {
         (
-            m["close_pair_fraction"].as_f64().unwrap(),
-            m["min_pair_distance_over_dx"].as_f64().unwrap(),
+            metric(o, "close_pair_fraction"),
+            metric(o, "min_pair_distance_over_dx"),
         )
     };
-    let (without, shipped) = (run(Some("0")), run(None));
+    let (without, shipped) = (pairs(&unshifted), pairs(isotropic_disk()));
+    eprintln!("disk clumping (close fraction, closest pair / dx): without shifting to 0.4 s {without:?}, with the scene's to 0.72 s {shipped:?}");
     assert!(without.0 > 0.05, "clumping without shifting: {without:?}");
     assert!(without.1 < 0.1, "no pairs without shifting: {without:?}");
     // With it no pair closer than 0.1 dx (the `limits.close_pairs` criterion) and under a
-    // tenth of the unshifted close fraction: the largest sampled value above, 1.2%, is a
-    // fourteenth of it.
+    // tenth of the unshifted close fraction: the largest value sampled to 0.44 s, 1.2%, is a
+    // fourteenth of it; measured at the whole fill's end, 0.25% and 0.32 dx.
     assert!(shipped.1 > 0.1, "paired with shifting: {shipped:?}");
     assert!(
         shipped.0 < 0.1 * without.0,

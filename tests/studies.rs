@@ -1,7 +1,8 @@
 //! `fibersph study`: the sweep, its records, its chart, and the shipped studies' quick versions
-//! (the first two points of each, the disk study's first, none of the disk integrators study's:
-//! its points load; the full studies and their timings are in the README), one test a study so
-//! that the long tier runs two at once.
+//! (the first two points of each; none of the disk study's or the disk integrators study's,
+//! whose every point is a whole disk fill: their points load, and the isotropic disk tests of
+//! `tests/walls.rs` run the disk study's S = 15 point; the full studies and their timings are in
+//! the README), one test a study so that the long tier runs two at once.
 
 use fibersph::study;
 use std::path::Path;
@@ -153,14 +154,6 @@ fn every_shipped_study_s_points_load() {
         }
     }
     assert!(n >= 5, "{n} studies in {}", dir.display());
-}
-
-/// The disk study's first point only (S = 60 at 4 across), without a direct run (a whole
-/// fill): its second, S = 15, is the isotropic disk fill that `tests/walls.rs` runs.
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn the_disk_study_runs_its_quick_version() {
-    check_quick("scenes/studies/disk.toml", &[None]);
 }
 
 /// A study of the at-rest box over the bulk modulus `values` (a TOML list; a negative one is

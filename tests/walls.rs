@@ -9,7 +9,7 @@ use fibersph::scene;
 use fibersph::sim::run::{self, RunOptions, RunOutcome};
 
 use crate::common;
-use crate::common::{metric, run_scene, whole_run_mass_scaling};
+use crate::common::{isotropic_disk, metric, run_scene, whole_run_mass_scaling};
 use fibersph::walls::{self, ContactLaw, Motion, Wall};
 use glam::{DQuat, DVec3};
 
@@ -1029,54 +1029,62 @@ fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isot
     assert!(ecc[0] > 1.2, "{ecc:?}");
 }
 
-/// The disk with a sharp gate edge (`walls[0].gate_fillet = 0`): the fluid turns round a
-/// sharp convex rim of the mold from the reservoir into the cavity. It must fill past 63% with
-/// no particle inside the mold or crossing it, in one piece, within the volume-error limit,
-/// with the planar fibers' front as eccentric as the seed's Fig. 7 says (measured 1.39 at 63%,
-/// 1.33 with the fillet; before the crease correction 1.45, and 970,920 wall corrections
-/// against 732,027 now).
+/// The disk with a sharp gate edge (`walls[0].gate_fillet = 0`) and `extra` overrides, to the
+/// end (73%): the fluid turns round a sharp convex rim of the mold from the reservoir into the
+/// cavity. It must fill past 63% with no particle inside the mold or crossing it, in one
+/// piece, within the volume-error limit. Returns the run.
+fn disk_without_fillet(extra: &[&str]) -> RunOutcome {
+    let mut sets = vec![
+        "walls[0].gate_fillet=0".to_string(),
+        "output.snapshot_interval=0".to_string(),
+    ];
+    sets.extend(extra.iter().map(|s| s.to_string()));
+    let o = run_scene("center-gated-disk", &sets);
+    assert_eq!(o.summary["leaks"], 0, "{extra:?}");
+    assert!(metric(&o, "fill_fraction") > 0.63, "{extra:?}");
+    assert_eq!(metric(&o, "fragments"), 1.0, "{extra:?}");
+    let ve = o.summary["volume_error_max"].as_f64().unwrap();
+    // The scene sets no [limits]: limits.volume_error is its default, 5%.
+    assert!(ve < 0.05, "{extra:?}: volume error {ve}");
+    eprintln!(
+        "disk without fillet {extra:?}: eccentricity {} / {} at 17% / 63%, volume error {ve}, {} wall corrections",
+        metric(&o, "eccentricity_17"),
+        metric(&o, "eccentricity_63"),
+        o.summary["wall_corrections"]
+    );
+    o
+}
+
+/// The sharp gate edge with the isotropic fluid of [`isotropic_disk`] (η = 10 Pa·s), whose
+/// whole fill costs a quarter of the planar fibers' at the explicit step (286 s against 1,166 s
+/// beside another test here): the fill's
+/// soundness of [`disk_without_fillet`], and its front round within the isotropic fill's 3% at
+/// 63% (the rim is axisymmetric; the lattice is symmetric under x1 <-> x2). Measured 1.006,
+/// volume error 2.7%, no leaks, 228,360 wall corrections.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn center_gated_disk_without_its_gate_fillet_fills_past_63_percent() {
-    let o = run_scene(
-        "center-gated-disk",
-        &[
-            "walls[0].gate_fillet=0".to_string(),
-            "output.snapshot_interval=0".to_string(),
-        ],
-    );
-    assert_eq!(o.summary["leaks"], 0);
-    assert!(metric(&o, "fill_fraction") > 0.63);
-    assert_eq!(metric(&o, "fragments"), 1.0);
-    let ve = o.summary["volume_error_max"].as_f64().unwrap();
-    // The scene sets no [limits]: limits.volume_error is its default, 5%.
-    assert!(ve < 0.05, "volume error {ve}");
+    let o = disk_without_fillet(&["material.model=\"newtonian\"", "material.viscosity=10.0"]);
     let e63 = metric(&o, "eccentricity_63");
-    eprintln!(
-        "disk without fillet: eccentricity {e63}, volume error {ve}, {} wall corrections",
-        o.summary["wall_corrections"]
-    );
-    assert!(e63 > 1.2, "eccentricity at 63% fill: {e63}");
+    assert!((e63 - 1.0).abs() < 0.03, "eccentricity at 63% fill: {e63}");
 }
 
-/// The whole isotropic disk fill with the shipped numerics (no snapshots), run once for the
-/// four tests that read it: the isotropic fill's own test, the unshifted run of the volume
-/// shift's and of the following volumes' tests (`sph.volume_shifting` defaults to 0), and the
-/// isotropic front at 17% of the fronts' order, so the long tier pays for it once. The first
-/// test to ask runs it; the others wait for it (the other three start their own runs first). A panic in it leaves it unset, and the next test to
-/// ask runs it again.
-fn isotropic_disk() -> &'static RunOutcome {
-    static RUN: std::sync::OnceLock<RunOutcome> = std::sync::OnceLock::new();
-    RUN.get_or_init(|| {
-        run_scene(
-            "center-gated-disk",
-            &[
-                "material.model=\"newtonian\"".to_string(),
-                "material.viscosity=10.0".to_string(),
-                "output.snapshot_interval=0".to_string(),
-            ],
-        )
-    })
+/// The sharp gate edge with the scene's planar fibers (θ = 0.5°): sound, and the front as
+/// eccentric as the seed's Fig. 7 says (measured 1.39 at 63%, 1.33 with the fillet; before the
+/// crease correction 1.45, and 970,920 wall corrections against 732,027 now). The extended
+/// tier: the whole anisotropic fill at the explicit step is the long tier's longest run
+/// (1,166 s beside another test here; the isotropic fluid's above, 286 s), and the fronts' order
+/// above holds the planar fibers' eccentricity with the fillet.
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
+fn center_gated_disk_with_planar_fibers_and_no_gate_fillet_fills_eccentrically() {
+    let o = disk_without_fillet(&[]);
+    let e63 = metric(&o, "eccentricity_63");
+    assert!(e63 > 1.2, "eccentricity at 63% fill: {e63}");
 }
 
 /// The whole isotropic fill (73%) with the shipped numerics: round, its gate pressure within
@@ -1086,7 +1094,7 @@ fn isotropic_disk() -> &'static RunOutcome {
 /// of the sectors' mean front), the cloud's dilation (volume sum 0.865; README, "What a
 /// shifted particle carries"). Issue 15 asks for 2% at 6 and 8 across; the remedy that meets
 /// it at 4 across, the volume following the shift, is held to 2% in the following volumes'
-/// test below. Until 2026-12 this test held the front of the two axes' bands to 2%: that statistic reads +1.3%
+/// test below (extended tier). Until 2026-12 this test held the front of the two axes' bands to 2%: that statistic reads +1.3%
 /// to +5.3% over the same ten runs, and it passed by the draw.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
@@ -1127,8 +1135,14 @@ fn center_gated_disk_isotropic_fill_stays_round_and_its_gate_pressure_follows_he
 /// faster than the shift, at the rate A_v × |v|/h, takes it back), and the gate pressure stays
 /// within the ±10% of its row-to-row noise at this resolution (see the isotropic fill test
 /// above). The unshifted run is the isotropic fill's ([`isotropic_disk`]).
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+/// The extended tier: a remedy that is off by default (`sph.volume_shifting = 0`), held with a
+/// whole disk fill (394 s beside another test here).
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
 fn center_gated_disk_volume_shift_keeps_the_particle_volumes_tiling_the_fill() {
     let on = run_scene(
         "center-gated-disk",
@@ -1176,8 +1190,15 @@ fn center_gated_disk_volume_shift_keeps_the_particle_volumes_tiling_the_fill() {
 /// a step 1% shorter, the sectors' mean front; +4.7% without). Its gate pressure is not
 /// asserted: at 4 across it reads 24% low (README, "What a shifted particle carries": the
 /// faded wall layers are half the gap).
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+/// The extended tier: a remedy that is off by default (`sph.shift_volume = "keep"`), held with
+/// a whole disk fill; its volume update is held by the fast tier (`tests/sph.rs`, the affine
+/// shift's Jacobian).
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
 fn center_gated_disk_volumes_following_the_shift_keep_them_tiling_and_the_front_on_volume_conservation(
 ) {
     let follow = run_scene(
@@ -1231,14 +1252,15 @@ fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {
 /// with nothing mirrored. Here at R0 = 4 mm over the first 800 steps (to h0/h = 1.01: the
 /// acoustic start, the plates' stick ghosts at the planes, the axis where both planes meet).
 /// The mid-plane is a symmetry wall of both models, so this holds the x = 0 and y = 0 planes
-/// and their corners; the mid-plane's images are held by Stefan's law below.
+/// and their corners; the mid-plane's images are held by Stefan's law below (the implicit
+/// test in the long tier, the explicit one in the extended tier).
 /// What may differ is the summation order, about 1e-16 of each sum, grown by the dynamics; the
 /// bounds, 1e-9 of the spacing for the positions, 1e-6 of the largest speed for the
 /// velocities and 1e-6 for the press force relative to its share of Stefan's law at every
 /// history row, are far above that and far below what one missing or misplaced image moves
 /// (a particle's whole neighbour share, percents). Until 2026-12 this was a long-tier
 /// comparison of bins of the force to h0/h = 1.6 within 4% (measured within 3%); the
-/// one-eighth model's long run is held to Stefan's law by the next test.
+/// one-eighth model's long run is held to Stefan's law by the next tests.
 #[test]
 fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
     let sets: Vec<String> = [
@@ -1325,8 +1347,17 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
 /// K).
 /// The comparison starts at h0/h = 1.1: to h0/h ≈ 1.04 the impulsive start rings acoustically
 /// (single rows ±270%); the rows from 1.05 to 1.1 read +1.7…+3.8%.
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+/// The extended tier: the whole squeeze is one of the longest runs (over 1,230 s beside another
+/// test here, when it was stopped); the long tier holds Stefan's law with the implicit step to
+/// h0/h = 1.6 (below), which holds the mid-plane's images too; the explicit step's images at
+/// the planes x = 0 and y = 0 and its stick plates at the start are held by the one-eighth model
+/// against the half model (above), its stick walls by the channels (Couette, Poiseuille).
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
 fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
     let o = run_scene("stefan-squeeze", &[]);
     assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);

@@ -97,6 +97,27 @@ pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome 
     .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
+/// The whole isotropic disk fill with the shipped numerics (no snapshots), run once for the
+/// long tests that read it: the isotropic fill's own test, the unshifted run of the volume
+/// shift's and of the following volumes' tests (`sph.volume_shifting` defaults to 0), the
+/// isotropic front at 17% of the fronts' order (`tests/walls.rs`), and the shifted run of the
+/// disk's clumping test (`tests/stability.rs`), so the long tier pays for it once. The first
+/// test to ask runs it; the others wait for it (the others start their own runs first). A
+/// panic in it leaves it unset, and the next test to ask runs it again.
+pub fn isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {
+    static RUN: std::sync::OnceLock<fibersph::sim::run::RunOutcome> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| {
+        run_scene(
+            "center-gated-disk",
+            &[
+                "material.model=\"newtonian\"".to_string(),
+                "material.viscosity=10.0".to_string(),
+                "output.snapshot_interval=0".to_string(),
+            ],
+        )
+    })
+}
+
 /// A metric of a run's summary.json, by name.
 pub fn metric(o: &fibersph::sim::run::RunOutcome, key: &str) -> f64 {
     o.summary["metrics"][key]
