@@ -1457,17 +1457,28 @@ fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_walls() {
 
 /// The whole stroke with slip mold walls: the charge spreads as a plug away from the step's
 /// face (the flow divides at the face; 0% over the step measured), so only the run's soundness
-/// is checked.
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+/// is checked. The extended tier (468 s beside another test here), with the Coulomb stroke: the
+/// long tier runs the stick stroke, the same sharp step and creases with the contact law that
+/// carries charge over it, and the Coulomb law's limit on the wall shear in its channel.
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
 fn the_stl_plate_mold_presses_the_charge_along_its_sharp_edges_with_slip_walls() {
     plate_mold(&["walls[0].contact=\"slip\""]);
 }
 
 /// The whole stroke with Coulomb mold walls (friction 0.3): soundness, as with stick walls
-/// (7.0% over the step measured).
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+/// (7.0% over the step measured). The extended tier (567 s beside another test here), with the
+/// slip stroke above.
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
 fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_coulomb_walls() {
     plate_mold(&["walls[0].contact=\"coulomb\"", "walls[0].friction=0.3"]);
 }
