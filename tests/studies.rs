@@ -1,8 +1,10 @@
 //! `fibersph study`: the sweep, its records, its chart, and the shipped studies' quick versions
-//! (the first two points of each; none of the disk study's or the disk integrators study's,
-//! whose every point is a whole disk fill: their points load, and the isotropic disk tests of
-//! `tests/walls.rs` run the disk study's S = 15 point; the full studies and their timings are in
-//! the README), one test a study so that the long tier runs two at once.
+//! (the first two points of the shear-wave and squeeze studies; none of the disk study's or the
+//! disk integrators study's, whose every point is a whole disk fill, the isotropic disk tests of
+//! `tests/walls.rs` running the disk study's S = 15 point; none of the squeeze integrators
+//! study's, whose first point is the default explicit squeeze that `tests/walls.rs` runs and
+//! whose override machinery the other two hold; every study's points load; the full studies and
+//! their timings are in the README), one test a study so that the long tier runs two at once.
 
 use fibersph::study;
 use std::path::Path;
@@ -61,25 +63,6 @@ fn check_quick(file: &str, expected: &[Option<f64>]) {
     assert!(r.iter().all(|x| x.iter().any(|f| f == "ok")));
     let png = std::fs::read(dir.path().join("study.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
-}
-
-/// The integrators study's first two points: the squeeze at η11/η12 = 10, explicit and
-/// implicit. The explicit point's overrides are the scene's defaults (η11 = 100 Pa·s, the
-/// explicit step, a step budget it does not reach), so its direct run would be the default
-/// squeeze, which the walls tests run; the implicit point is checked against its direct run.
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn the_integrators_study_runs_its_quick_version() {
-    let implicit = direct(
-        "squeeze-flow",
-        &[
-            "time.max_steps=200000",
-            "material.eta11=100.0",
-            "time.integrator=\"implicit\"",
-        ],
-        "d1_over_d2_error",
-    );
-    check_quick("scenes/studies/integrators.toml", &[None, Some(implicit)]);
 }
 
 /// The shear-wave study's first two points (h = 1.3 and 1.6 dx).

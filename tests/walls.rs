@@ -1447,9 +1447,15 @@ fn plate_mold(extra: &[&str]) -> f64 {
 
 /// The whole stroke with stick mold walls: the floor resists the charge's spreading away from
 /// the step and part of it is carried over the step (8.5% measured; the slip walls' 0% below
-/// is the other bound).
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+/// is the other bound). The extended tier (over 720 s beside another test here, when it was
+/// stopped), with the slip and Coulomb strokes below: the long tier runs the same stick stroke
+/// with the implicit step (`tests/implicit.rs`, the soundness bounds of [`plate_mold`]).
+#[cfg_attr(feature = "extended-tests", test)]
+#[cfg_attr(
+    feature = "extended-tests",
+    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
+)]
+#[allow(dead_code)]
 fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_walls() {
     let over = plate_mold(&[]);
     assert!(over > 0.05, "stick: {over} of the particles over the step");
@@ -1457,9 +1463,9 @@ fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_walls() {
 
 /// The whole stroke with slip mold walls: the charge spreads as a plug away from the step's
 /// face (the flow divides at the face; 0% over the step measured), so only the run's soundness
-/// is checked. The extended tier (468 s beside another test here), with the Coulomb stroke: the
-/// long tier runs the stick stroke, the same sharp step and creases with the contact law that
-/// carries charge over it, and the Coulomb law's limit on the wall shear in its channel.
+/// is checked. The extended tier (468 s beside another test here), with the stick and Coulomb
+/// strokes: the long tier runs the stick stroke with the implicit step, and the Coulomb law's
+/// limit on the wall shear in its channel with both steps.
 #[cfg_attr(feature = "extended-tests", test)]
 #[cfg_attr(
     feature = "extended-tests",
@@ -1472,7 +1478,7 @@ fn the_stl_plate_mold_presses_the_charge_along_its_sharp_edges_with_slip_walls()
 
 /// The whole stroke with Coulomb mold walls (friction 0.3): soundness, as with stick walls
 /// (7.0% over the step measured). The extended tier (567 s beside another test here), with the
-/// slip stroke above.
+/// strokes above.
 #[cfg_attr(feature = "extended-tests", test)]
 #[cfg_attr(
     feature = "extended-tests",
