@@ -1505,12 +1505,8 @@ fn implicit_isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {
 /// beside another test here); the long tier holds the implicit step on the disk with the
 /// planar fibers' start below and the corner at η11/η12 = 100 above, and the gate pressure
 /// against Hele-Shaw with the explicit step (`tests/walls.rs`).
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn implicit_center_gated_disk_gate_pressure_follows_hele_shaw_and_stays_round() {
     let o = implicit_isotropic_disk();
     assert!(metric(o, "fill_fraction") > 0.63);

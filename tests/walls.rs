@@ -1057,9 +1057,8 @@ fn disk_without_fillet(extra: &[&str]) -> RunOutcome {
 
 /// The sharp gate edge with the isotropic fluid of [`isotropic_disk`] (η = 10 Pa·s), whose
 /// whole fill costs a quarter of the planar fibers' at the explicit step (286 s against 1,166 s
-/// beside another test here): the fill's
-/// soundness of [`disk_without_fillet`], and its front round within the isotropic fill's 3% at
-/// 63% (the rim is axisymmetric; the lattice is symmetric under x1 <-> x2). Measured 1.006,
+/// beside another test here): the fill's soundness of [`disk_without_fillet`], and its front
+/// round within the isotropic fill's 3% at 63% (the rim is axisymmetric; the lattice is symmetric under x1 <-> x2). Measured 1.006,
 /// volume error 2.7%, no leaks, 228,360 wall corrections.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
@@ -1075,12 +1074,8 @@ fn center_gated_disk_without_its_gate_fillet_fills_past_63_percent() {
 /// tier: the whole anisotropic fill at the explicit step is the long tier's longest run
 /// (1,166 s beside another test here; the isotropic fluid's above, 286 s), and the fronts' order
 /// above holds the planar fibers' eccentricity with the fillet.
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn center_gated_disk_with_planar_fibers_and_no_gate_fillet_fills_eccentrically() {
     let o = disk_without_fillet(&[]);
     let e63 = metric(&o, "eccentricity_63");
@@ -1137,12 +1132,8 @@ fn center_gated_disk_isotropic_fill_stays_round_and_its_gate_pressure_follows_he
 /// above). The unshifted run is the isotropic fill's ([`isotropic_disk`]).
 /// The extended tier: a remedy that is off by default (`sph.volume_shifting = 0`), held with a
 /// whole disk fill (394 s beside another test here).
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn center_gated_disk_volume_shift_keeps_the_particle_volumes_tiling_the_fill() {
     let on = run_scene(
         "center-gated-disk",
@@ -1193,12 +1184,8 @@ fn center_gated_disk_volume_shift_keeps_the_particle_volumes_tiling_the_fill() {
 /// The extended tier: a remedy that is off by default (`sph.shift_volume = "keep"`), held with
 /// a whole disk fill; its volume update is held by the fast tier (`tests/sph.rs`, the affine
 /// shift's Jacobian).
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn center_gated_disk_volumes_following_the_shift_keep_them_tiling_and_the_front_on_volume_conservation(
 ) {
     let follow = run_scene(
@@ -1352,12 +1339,8 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
 /// h0/h = 1.6 (below), which holds the mid-plane's images too; the explicit step's images at
 /// the planes x = 0 and y = 0 and its stick plates at the start are held by the one-eighth model
 /// against the half model (above), its stick walls by the channels (Couette, Poiseuille).
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
     let o = run_scene("stefan-squeeze", &[]);
     assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);
@@ -1450,12 +1433,8 @@ fn plate_mold(extra: &[&str]) -> f64 {
 /// is the other bound). The extended tier (over 720 s beside another test here, when it was
 /// stopped), with the slip and Coulomb strokes below: the long tier runs the same stick stroke
 /// with the implicit step (`tests/implicit.rs`, the soundness bounds of [`plate_mold`]).
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_walls() {
     let over = plate_mold(&[]);
     assert!(over > 0.05, "stick: {over} of the particles over the step");
@@ -1466,12 +1445,8 @@ fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_stick_walls() {
 /// is checked. The extended tier (468 s beside another test here), with the stick and Coulomb
 /// strokes: the long tier runs the stick stroke with the implicit step, and the Coulomb law's
 /// limit on the wall shear in its channel with both steps.
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn the_stl_plate_mold_presses_the_charge_along_its_sharp_edges_with_slip_walls() {
     plate_mold(&["walls[0].contact=\"slip\""]);
 }
@@ -1479,12 +1454,8 @@ fn the_stl_plate_mold_presses_the_charge_along_its_sharp_edges_with_slip_walls()
 /// The whole stroke with Coulomb mold walls (friction 0.3): soundness, as with stick walls
 /// (7.0% over the step measured). The extended tier (567 s beside another test here), with the
 /// strokes above.
-#[cfg_attr(feature = "extended-tests", test)]
-#[cfg_attr(
-    feature = "extended-tests",
-    ignore = "extended tier (not in CI): cargo test --release --features extended-tests -- --ignored"
-)]
-#[allow(dead_code)]
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
 fn the_stl_plate_mold_presses_the_charge_over_a_sharp_step_with_coulomb_walls() {
     plate_mold(&["walls[0].contact=\"coulomb\"", "walls[0].friction=0.3"]);
 }

@@ -102,8 +102,8 @@ pub fn run_scene(name: &str, sets: &[String]) -> fibersph::sim::run::RunOutcome 
 /// shift's and of the following volumes' tests (`sph.volume_shifting` defaults to 0), the
 /// isotropic front at 17% of the fronts' order (`tests/walls.rs`), and the shifted run of the
 /// disk's clumping test (`tests/stability.rs`), so the long tier pays for it once. The first
-/// test to ask runs it; the others wait for it (the others start their own runs first). A
-/// panic in it leaves it unset, and the next test to ask runs it again.
+/// test to ask runs it and the others wait (each runs its own runs first). A panic in it
+/// leaves it unset, and the next test to ask runs it again.
 pub fn isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {
     static RUN: std::sync::OnceLock<fibersph::sim::run::RunOutcome> = std::sync::OnceLock::new();
     RUN.get_or_init(|| {
