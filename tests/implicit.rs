@@ -1477,6 +1477,36 @@ fn implicit_disk_sets(extra: &[&str]) -> Vec<String> {
     .collect()
 }
 
+/// Stefan's law with the implicit step (real inertia S = 1, the scene's other numerics) to
+/// h0/h = 1.6, in the explicit test's bins and bound (`tests/walls.rs`): the whole mid-run range
+/// where the implicit force ran low before the stick walls carried the stress continuation
+/// (−4.9…−9.7% from 1.15 to 1.45 and −10.4% at 1.50; the continuation is what the first
+/// layer's drag needs, README, "Implicit step"). Measured to h0/h = 2 with it: −0.1% at 1.10,
+/// −3.2…−7.6% from 1.15 to 1.55 (worst at 1.50), −3.7…+3.3% from 1.60 to 1.95, 614 steps
+/// (1,042 s on this machine on a fast day; the run to 1.6 is 62% of it). The explicit run's
+/// bins: −2.0…+3.2% to 1.6.
+/// The extended tier: past 3,316 s beside another test here on a slow day when stopped, the
+/// long tier's longest run until then, and the same run to h0/h = 1.3 past 1,800 s (205
+/// BiCGSTAB iterations a step on the fast day, two operator applications each, where the
+/// explicit step makes one force pass). The long tier holds Stefan's law with the explicit step
+/// to h0/h = 1.3 (`tests/walls.rs`); the stick continuation, whose absence this run shows in one
+/// bin, has its guard in the fast tier, where the coarse Poiseuille profiles' first layer slips
+/// without it (46.7% and 10.8% against the test's 3% and 1%).
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
+fn the_implicit_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
+    let o = run_scene(
+        "stefan-squeeze",
+        &[
+            "time.integrator=\"implicit\"".into(),
+            "time.mass_scaling=1".into(),
+            "squeeze.h0_over_h=1.6".into(),
+        ],
+    );
+    assert!((metric(&o, "h0_over_h") - 1.6).abs() < 1e-9);
+    crate::walls::assert_stefan_bins(&o, "implicit", 9);
+}
+
 /// The whole isotropic implicit disk fill (the extended tier's gate-pressure test reads it).
 #[allow(dead_code)] // read by the extended tier's test only
 fn implicit_isotropic_disk() -> &'static fibersph::sim::run::RunOutcome {

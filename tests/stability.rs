@@ -1,5 +1,6 @@
 //! Where the explicit method fails, and what fibersph does about it: each test provokes the
-//! failure and checks the guard (the message, the exit status, the files left behind).
+//! failure and checks the guard (the message, the exit status, the files left behind); the
+//! disk's clumping and the cubic spline's pairing provoke theirs in the extended tier.
 
 use fibersph::output::snapshot::{list_snapshots, Snapshot};
 
@@ -213,21 +214,55 @@ fn a_plunger_too_fast_for_the_contact_leaks_and_says_so() {
     assert_eq!(summary(&run)["leaks"].as_u64().unwrap(), 0);
 }
 
+/// The isotropic disk fill: the radially stretching flow behind the front pulls particles into
+/// pairs and clumps (tensile instability), measured as the fraction of particles whose nearest
+/// neighbour is closer than dx/2 (0 on the initial lattice) and the closest pair. Without
+/// shifting, to 40% fill (t = 0.4 s): 16.8% and coincident pairs (2e-11 dx). With the scene's
+/// shifting (A = 10 at the speed rate), to 0.4 s: 1.0%, closest 0.41 dx; the same shifting
+/// without its free-surface rule (no shift where tr M <= 2.7) left 7.2% and coincident pairs.
+/// With shifting the fraction is a count of a few pairs behind the front, in groups of eight
+/// (the charge lattice's symmetry about the gate axis), and it comes and goes: sampled every
+/// 0.02 s from 0.2 to 0.44 s it is 0.4% to 1.2% (16 to 48 particles). The shifted run read
+/// here is the whole fill to 73% (t = 0.72 s), which the isotropic disk tests share
+/// ([`isotropic_disk`]): the guard holds over a longer stretch than the failure needs to show.
+/// Returns its (close fraction, closest pair / dx).
+fn shifted_disk_pairs() -> (f64, f64) {
+    let shipped = pairs(isotropic_disk());
+    // No pair closer than 0.1 dx (the `limits.close_pairs` criterion) and under a tenth of the
+    // unshifted run's measured 16.8% (the extended test below holds the tenth against that
+    // run itself): the largest value sampled to 0.44 s, 1.2%, is a fourteenth of it; measured
+    // at the whole fill's end, 0.25% and 0.32 dx.
+    assert!(shipped.1 > 0.1, "paired with shifting: {shipped:?}");
+    assert!(
+        shipped.0 < 0.1 * 0.168,
+        "clumped with shifting: {shipped:?}"
+    );
+    shipped
+}
+
+/// A run's close-pair fraction (a neighbour within dx/2) and closest pair / dx.
+fn pairs(o: &fibersph::sim::run::RunOutcome) -> (f64, f64) {
+    (
+        metric(o, "close_pair_fraction"),
+        metric(o, "min_pair_distance_over_dx"),
+    )
+}
+
+/// The shifted fill does not clump ([`shifted_disk_pairs`]); it reads the shared fill only.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
-    // The isotropic disk fill: the radially stretching flow behind the front pulls particles
-    // into pairs and clumps (tensile instability). Measured as the fraction of particles whose
-    // nearest neighbour is closer than dx/2 (0 on the initial lattice) and the closest pair.
-    // Without shifting, to 40% fill (t = 0.4 s): 16.8% and coincident pairs (2e-11 dx). With
-    // the scene's shifting (A = 10 at the speed rate), to 0.4 s: 1.0%, closest 0.41 dx; the
-    // same shifting without its free-surface rule (no shift where tr M <= 2.7) left 7.2% and
-    // coincident pairs. With shifting the fraction is a count of a few pairs behind the front,
-    // in groups of eight (the charge lattice's symmetry about the gate axis), and it comes and
-    // goes: sampled every 0.02 s from 0.2 to 0.44 s it is 0.4% to 1.2% (16 to 48 particles).
-    // The shifted run read here is the whole fill to 73% (t = 0.72 s), which the isotropic
-    // disk tests share ([`isotropic_disk`]): the guard holds over a longer stretch than the
-    // failure needs to show.
+    let shipped = shifted_disk_pairs();
+    eprintln!("disk clumping (close fraction, closest pair / dx) with the scene's shifting to 0.72 s: {shipped:?}");
+}
+
+/// The failure itself: without shifting the fill clumps, over 5% of the particles with a
+/// neighbour closer than dx/2 and a pair within 0.1 dx, and the shifted fill has under a tenth
+/// of its close fraction. The extended tier: the unshifted run to 0.4 s (about 190 s beside
+/// another test here) shows the failure the long tier's guard above is for.
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
+fn without_particle_shifting_the_disk_s_radial_stretching_clumps() {
     let unshifted = run_scene(
         "center-gated-disk",
         &[
@@ -237,20 +272,10 @@ fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
             "sph.shifting=0".to_string(),
         ],
     );
-    let pairs = |o: &fibersph::sim::run::RunOutcome| {
-        (
-            metric(o, "close_pair_fraction"),
-            metric(o, "min_pair_distance_over_dx"),
-        )
-    };
-    let (without, shipped) = (pairs(&unshifted), pairs(isotropic_disk()));
+    let (without, shipped) = (pairs(&unshifted), shifted_disk_pairs());
     eprintln!("disk clumping (close fraction, closest pair / dx): without shifting to 0.4 s {without:?}, with the scene's to 0.72 s {shipped:?}");
     assert!(without.0 > 0.05, "clumping without shifting: {without:?}");
     assert!(without.1 < 0.1, "no pairs without shifting: {without:?}");
-    // With it no pair closer than 0.1 dx (the `limits.close_pairs` criterion) and under a
-    // tenth of the unshifted close fraction: the largest value sampled to 0.44 s, 1.2%, is a
-    // fourteenth of it; measured at the whole fill's end, 0.25% and 0.32 dx.
-    assert!(shipped.1 > 0.1, "paired with shifting: {shipped:?}");
     assert!(
         shipped.0 < 0.1 * without.0,
         "with shifting {shipped:?}, without {without:?}"
@@ -270,9 +295,9 @@ fn particle_shifting_keeps_the_disk_s_radial_stretching_from_clumping() {
 /// and S = 10, where this was measured: on the Newtonian variant's derived K = 3.75e3 and S = 55
 /// (576 steps) the cubic spline still pairs (closest 0.023 dx) but 13% of the particles have
 /// a close neighbour, under the warning's 15%.
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apart() {
+/// `kernel` (a `sph.kernel` override) pairs with the default control, and the run warns;
+/// hourglass control 1.0 keeps it apart.
+fn pairing_at_h_2dx(kernel: &str) {
     let base = [
         "material.model=\"newtonian\"",
         "material.viscosity=10",
@@ -292,35 +317,48 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
     };
     // A pair closer than dx/10 is a collapse: the initial lattice's closest pair is dx, and
     // the squeeze's affine compression to h0/h = 1.5 brings it to 2/3 dx.
-    for kernel in ["sph.kernel=\"cubic-spline\"", "sph.kernel=\"wendland-c2\""] {
-        // With the default control, through the CLI: the run warns.
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("run");
-        let mut args = vec![
-            "run",
-            "squeeze-flow",
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        for s in base.iter().chain([&kernel]) {
-            args.extend(["--set", s]);
-        }
-        let o = fibersph(&args);
-        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-        assert!(stderr(&o).contains("have paired"), "{}", stderr(&o));
-        let m = &summary(&out)["metrics"];
-        let paired = m["min_pair_distance_over_dx"].as_f64().unwrap();
-        let close = m["close_pair_fraction"].as_f64().unwrap();
-        assert!(paired < 0.1, "{kernel}: closest pair {paired} dx");
-        assert!(close > 0.15, "{kernel}: close pairs {close}");
-        let (apart, close) = run(&[kernel, "sph.hourglass=1.0"]);
-        assert!(
-            apart > 0.4,
-            "{kernel} with control: closest pair {apart} dx"
-        );
-        assert!(close < 0.01, "{kernel} with control: close pairs {close}");
+    // With the default control, through the CLI: the run warns.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut args = vec![
+        "run",
+        "squeeze-flow",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    for s in base.iter().chain([&kernel]) {
+        args.extend(["--set", s]);
     }
+    let o = fibersph(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stderr(&o).contains("have paired"), "{}", stderr(&o));
+    let m = &summary(&out)["metrics"];
+    let paired = m["min_pair_distance_over_dx"].as_f64().unwrap();
+    let close = m["close_pair_fraction"].as_f64().unwrap();
+    assert!(paired < 0.1, "{kernel}: closest pair {paired} dx");
+    assert!(close > 0.15, "{kernel}: close pairs {close}");
+    let (apart, close) = run(&[kernel, "sph.hourglass=1.0"]);
+    assert!(
+        apart > 0.4,
+        "{kernel} with control: closest pair {apart} dx"
+    );
+    assert!(close < 0.01, "{kernel} with control: close pairs {close}");
+}
+
+/// The default kernel, Wendland C2 ([`pairing_at_h_2dx`]).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apart() {
+    pairing_at_h_2dx("sph.kernel=\"wendland-c2\"");
+}
+
+/// The cubic spline ([`pairing_at_h_2dx`]). The extended tier: its two runs at about 270 neighbours are half of the
+/// test above's 337 s beside another test here, when it held both kernels.
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
+fn at_a_high_neighbour_count_the_cubic_spline_pairs_too_and_hourglass_control_keeps_it_apart() {
+    pairing_at_h_2dx("sph.kernel=\"cubic-spline\"");
 }
 
 /// Tensile instability in the free extension of a bar (`tests/scenes/bar-extension.toml`): a

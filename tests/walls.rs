@@ -997,12 +997,18 @@ fn disk_to_17_percent(extra: &[&str]) -> RunOutcome {
     run_scene("center-gated-disk", &sets)
 }
 
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isotropic() {
-    // Planar fibers within ±θ of x1 resist the flow along x1 more than across: front_r2/front_r1
-    // grows as the spread narrows (seed Figs. 7-8).
-    let ecc: Vec<f64> = ["0.5", "45", "90"]
+/// Planar fibers within ±θ of x1 resist the flow along x1 more than across: front_r2/front_r1
+/// at 17% fill grows as the spread narrows (seed Figs. 7-8). Runs the disk to 17% at each
+/// half angle of `spreads` (degrees, widening; the first 0.5°, the last 90°) and asserts the
+/// eccentricities fall strictly along them; ±90° spreads the fibers evenly over the plane,
+/// planar isotropic, a round front within the isotropic fluid's 3%; ±0.5° is strongly
+/// eccentric, over 1.2. The isotropic fluid, read last (the isotropic fill's test runs it
+/// meanwhile), is the whole isotropic fill's front at 17% ([`isotropic_disk`]): round within
+/// 3%, the x1 and x2 fronts differing by the lattice's own asymmetry only (the cubic lattice is
+/// symmetric under x1 <-> x2).
+fn fronts_order(spreads: &[&str]) {
+    assert_eq!((spreads[0], spreads[spreads.len() - 1]), ("0.5", "90"));
+    let ecc: Vec<f64> = spreads
         .iter()
         .map(|t| {
             let o = disk_to_17_percent(&[&format!("fibers.half_angle_deg={t}")]);
@@ -1010,23 +1016,32 @@ fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isot
             metric(&o, "eccentricity_17")
         })
         .collect();
-    // The isotropic fluid, read last (the isotropic fill's test runs it meanwhile): the whole
-    // isotropic fill's front at 17% ([`isotropic_disk`]). It fills a round front: the x1 and x2
-    // fronts differ by the lattice's own asymmetry only (the cubic lattice is symmetric under
-    // x1 <-> x2).
     let newt = isotropic_disk();
     assert_eq!(metric(newt, "leaks"), 0.0);
     let e_iso = metric(newt, "eccentricity_17");
-    eprintln!("eccentricity at 17% fill, isotropic {e_iso}, θ = 0.5, 45, 90°: {ecc:?}");
+    eprintln!("eccentricity at 17% fill, isotropic {e_iso}, θ = {spreads:?}°: {ecc:?}");
     assert!((e_iso - 1.0).abs() < 0.03, "isotropic eccentricity {e_iso}");
     assert!(
-        ecc[0] > ecc[1] && ecc[1] > ecc[2],
-        "eccentricity at 17% fill for θ = 0.5, 45, 90°: {ecc:?}"
+        ecc.windows(2).all(|w| w[0] > w[1]),
+        "eccentricity at 17% fill for θ = {spreads:?}°: {ecc:?}"
     );
-    // ±90° spreads the fibers evenly over the plane: planar isotropic, a round front within the
-    // isotropic tolerance; ±0.5° is strongly eccentric.
-    assert!((ecc[2] - 1.0).abs() < 0.03, "{ecc:?}");
+    assert!((ecc[ecc.len() - 1] - 1.0).abs() < 0.03, "{ecc:?}");
     assert!(ecc[0] > 1.2, "{ecc:?}");
+}
+
+/// The fronts at ±0.5° and ±90° and the isotropic fluid's ([`fronts_order`]).
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn center_gated_disk_fronts_order_with_the_fiber_spread_and_stay_round_when_isotropic() {
+    fronts_order(&["0.5", "90"]);
+}
+
+/// The intermediate spread ±45° between them ([`fronts_order`]). The extended tier: its three
+/// runs to 17% took 752 s beside another test here; the long tier keeps the two ends.
+#[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
+#[allow(dead_code)] // a test with the feature only
+fn center_gated_disk_front_at_a_45_degree_spread_lies_between_the_two_ends() {
+    fronts_order(&["0.5", "45", "90"]);
 }
 
 /// The disk with a sharp gate edge (`walls[0].gate_fillet = 0`) and `extra` overrides, to the
@@ -1239,8 +1254,8 @@ fn stefan_bins(o: &RunOutcome) -> Vec<(usize, f64)> {
 /// with nothing mirrored. Here at R0 = 4 mm over the first 800 steps (to h0/h = 1.01: the
 /// acoustic start, the plates' stick ghosts at the planes, the axis where both planes meet).
 /// The mid-plane is a symmetry wall of both models, so this holds the x = 0 and y = 0 planes
-/// and their corners; the mid-plane's images are held by Stefan's law below (the implicit
-/// test in the long tier, the explicit one in the extended tier).
+/// and their corners; the mid-plane's images are held by Stefan's law below (to h0/h = 1.3 in
+/// the long tier, to 2 in the extended tier).
 /// What may differ is the summation order, about 1e-16 of each sum, grown by the dynamics; the
 /// bounds, 1e-9 of the spacing for the positions, 1e-6 of the largest speed for the
 /// velocities and 1e-6 for the press force relative to its share of Stefan's law at every
@@ -1323,6 +1338,20 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
     assert!(df_worst < 1e-6, "press force ratio differs by {df_worst}");
 }
 
+/// Stefan's law with the explicit step to h0/h = 1.3, in the whole squeeze's bins and bound
+/// (below), the four from 1.10 to 1.25: the press force through the stick plates' ghosts, the
+/// mid-plane's images and the free rim. Measured: +3.2%, +1.7%, +0.4% and −2.0% (18,590
+/// steps, 747 s beside other runs here on a slow day). The long tier's Stefan squeeze (the
+/// whole squeeze and the implicit step's run to 1.6 are in the extended tier); named to sort
+/// early among this file's long tests, so that it starts before the shorter ones.
+#[test]
+#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
+fn a_stefan_squeeze_to_h0_over_h_1_3_follows_stefan_s_law_within_ten_percent() {
+    let o = run_scene("stefan-squeeze", &["squeeze.h0_over_h=1.3".into()]);
+    assert!((metric(&o, "h0_over_h") - 1.3).abs() < 1e-9);
+    assert_stefan_bins(&o, "explicit", 4);
+}
+
 /// Stefan's law: the built-in `stefan-squeeze` (R0 = 8 mm, h0 = 2 mm, stick plates) to
 /// h0/h = 2 carries 3πμR⁴|ḣ|/(2h³) within the issue's 10% in every bin of 0.05 in h0/h from
 /// 1.1 (11–22 history rows each; single rows carry ±2% noise and rare transients of the
@@ -1335,10 +1364,10 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
 /// The comparison starts at h0/h = 1.1: to h0/h ≈ 1.04 the impulsive start rings acoustically
 /// (single rows ±270%); the rows from 1.05 to 1.1 read +1.7…+3.8%.
 /// The extended tier: the whole squeeze is one of the longest runs (over 1,230 s beside another
-/// test here, when it was stopped); the long tier holds Stefan's law with the implicit step to
-/// h0/h = 1.6 (below), which holds the mid-plane's images too; the explicit step's images at
-/// the planes x = 0 and y = 0 and its stick plates at the start are held by the one-eighth model
-/// against the half model (above), its stick walls by the channels (Couette, Poiseuille).
+/// test here, when it was stopped); the long tier holds the same squeeze to h0/h = 1.3 (above),
+/// with the mid-plane's images; the explicit step's images at the planes x = 0 and y = 0 and its
+/// stick plates at the start are held by the one-eighth model against the half model (above),
+/// its stick walls by the channels (Couette, Poiseuille).
 #[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
 #[allow(dead_code)] // a test with the feature only
 fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
@@ -1347,8 +1376,9 @@ fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
     assert_stefan_bins(&o, "explicit", 18);
 }
 
-/// Stefan's law in every bin of at least `min_bins` within the issue's 10%, no leaks.
-fn assert_stefan_bins(o: &RunOutcome, label: &str, min_bins: usize) {
+/// Stefan's law in every bin of at least `min_bins` within the issue's 10%, no leaks (the
+/// implicit step's squeeze, `tests/implicit.rs`, reads it too).
+pub(crate) fn assert_stefan_bins(o: &RunOutcome, label: &str, min_bins: usize) {
     assert_eq!(o.summary["leaks"], 0);
     let bins = stefan_bins(o);
     assert!(bins.len() >= min_bins, "{label}: bins {}", bins.len());
@@ -1361,28 +1391,6 @@ fn assert_stefan_bins(o: &RunOutcome, label: &str, min_bins: usize) {
             1.1 + 0.05 * *k as f64
         );
     }
-}
-
-/// Stefan's law with the implicit step (real inertia S = 1, the scene's other numerics), in
-/// the explicit test's bins and bound, to h0/h = 1.6: the whole mid-run range where the
-/// implicit force ran low before the stick walls carried the stress continuation (−4.9…−10.4%
-/// from 1.15 to 1.55; the continuation is what the first layer's drag needs, README, "Implicit
-/// step"). Measured to h0/h = 2 with it: −0.1% at 1.10, −3.2…−7.6% from 1.15 to 1.55 (worst at
-/// 1.50), −3.7…+3.3% from 1.60 to 1.95, 614 steps (1,042 s on this machine; the run to 1.6 is
-/// 62% of it). The explicit run's bins: −2.0…+3.2% to 1.6.
-#[test]
-#[ignore = "long tier (minutes): cargo test --release -- --ignored"]
-fn the_implicit_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
-    let o = run_scene(
-        "stefan-squeeze",
-        &[
-            "time.integrator=\"implicit\"".into(),
-            "time.mass_scaling=1".into(),
-            "squeeze.h0_over_h=1.6".into(),
-        ],
-    );
-    assert!((metric(&o, "h0_over_h") - 1.6).abs() < 1e-9);
-    assert_stefan_bins(&o, "implicit", 9);
 }
 
 /// The plate mold read from an STL file (`scenes/molds/plate-step.toml`, its bulk modulus and
