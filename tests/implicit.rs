@@ -1495,16 +1495,12 @@ fn implicit_disk_sets(extra: &[&str]) -> Vec<String> {
 #[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
 #[allow(dead_code)] // a test with the feature only
 fn the_implicit_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
-    let o = run_scene(
-        "stefan-squeeze",
-        &[
-            "time.integrator=\"implicit\"".into(),
-            "time.mass_scaling=1".into(),
-            "squeeze.h0_over_h=1.6".into(),
-        ],
+    crate::walls::stefan_squeeze_to(
+        1.6,
+        &["time.integrator=\"implicit\"", "time.mass_scaling=1"],
+        "implicit",
+        9,
     );
-    assert!((metric(&o, "h0_over_h") - 1.6).abs() < 1e-9);
-    crate::walls::assert_stefan_bins(&o, "implicit", 9);
 }
 
 /// The whole isotropic implicit disk fill (the extended tier's gate-pressure test reads it).

@@ -353,8 +353,9 @@ fn at_a_high_neighbour_count_particles_pair_and_hourglass_control_keeps_them_apa
     pairing_at_h_2dx("sph.kernel=\"wendland-c2\"");
 }
 
-/// The cubic spline ([`pairing_at_h_2dx`]). The extended tier: its two runs at about 270 neighbours are half of the
-/// test above's 337 s beside another test here, when it held both kernels.
+/// The cubic spline ([`pairing_at_h_2dx`]). The extended tier: its two runs at about 270
+/// neighbours are half of the test above's 337 s beside another test here, when it held both
+/// kernels.
 #[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
 #[allow(dead_code)] // a test with the feature only
 fn at_a_high_neighbour_count_the_cubic_spline_pairs_too_and_hourglass_control_keeps_it_apart() {

@@ -1073,7 +1073,8 @@ fn disk_without_fillet(extra: &[&str]) -> RunOutcome {
 /// The sharp gate edge with the isotropic fluid of [`isotropic_disk`] (η = 10 Pa·s), whose
 /// whole fill costs a quarter of the planar fibers' at the explicit step (286 s against 1,166 s
 /// beside another test here): the fill's soundness of [`disk_without_fillet`], and its front
-/// round within the isotropic fill's 3% at 63% (the rim is axisymmetric; the lattice is symmetric under x1 <-> x2). Measured 1.006,
+/// round within the isotropic fill's 3% at 63% (the rim is axisymmetric; the lattice is
+/// symmetric under x1 <-> x2). Measured 1.006,
 /// volume error 2.7%, no leaks, 228,360 wall corrections.
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
@@ -1347,9 +1348,7 @@ fn the_one_eighth_stefan_model_is_the_half_model_restricted_to_its_quarter() {
 #[test]
 #[ignore = "long tier (minutes): cargo test --release -- --ignored"]
 fn a_stefan_squeeze_to_h0_over_h_1_3_follows_stefan_s_law_within_ten_percent() {
-    let o = run_scene("stefan-squeeze", &["squeeze.h0_over_h=1.3".into()]);
-    assert!((metric(&o, "h0_over_h") - 1.3).abs() < 1e-9);
-    assert_stefan_bins(&o, "explicit", 4);
+    stefan_squeeze_to(1.3, &[], "explicit", 4);
 }
 
 /// Stefan's law: the built-in `stefan-squeeze` (R0 = 8 mm, h0 = 2 mm, stick plates) to
@@ -1371,16 +1370,19 @@ fn a_stefan_squeeze_to_h0_over_h_1_3_follows_stefan_s_law_within_ten_percent() {
 #[cfg_attr(feature = "extended-tests", test, ignore = "extended tier (not in CI)")]
 #[allow(dead_code)] // a test with the feature only
 fn the_stefan_squeeze_follows_stefan_s_law_within_ten_percent() {
-    let o = run_scene("stefan-squeeze", &[]);
-    assert!((metric(&o, "h0_over_h") - 2.0).abs() < 1e-9);
-    assert_stefan_bins(&o, "explicit", 18);
+    stefan_squeeze_to(2.0, &[], "explicit", 18);
 }
 
-/// Stefan's law in every bin of at least `min_bins` within the 10%, no leaks (the
-/// implicit step's squeeze, `tests/implicit.rs`, reads it too).
-pub(crate) fn assert_stefan_bins(o: &RunOutcome, label: &str, min_bins: usize) {
+/// The built-in `stefan-squeeze` with the overrides `extra` to h0/h = `to` (the scene's own end
+/// is 2): Stefan's law in every bin of at least `min_bins` within the 10%, no leaks
+/// (the implicit step's squeeze, `tests/implicit.rs`, runs it too).
+pub(crate) fn stefan_squeeze_to(to: f64, extra: &[&str], label: &str, min_bins: usize) {
+    let mut sets: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    sets.push(format!("squeeze.h0_over_h={to}"));
+    let o = run_scene("stefan-squeeze", &sets);
+    assert!((metric(&o, "h0_over_h") - to).abs() < 1e-9, "{label}");
     assert_eq!(o.summary["leaks"], 0);
-    let bins = stefan_bins(o);
+    let bins = stefan_bins(&o);
     assert!(bins.len() >= min_bins, "{label}: bins {}", bins.len());
     // Shown with `cargo test --release -- --nocapture`.
     eprintln!("{label}: Stefan bins (h0/h, force / Stefan): {bins:?}");
