@@ -741,14 +741,24 @@ fn bicgstab_solves_the_implicit_step_with_the_stick_continuation_as_a_dense_lu_s
 fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_solves_with_it() {
     use fibersph::sph::coarse::{TwoLevel, COARSE_CELL};
     let dt = 1e-3;
-    for (solver, c) in [setup(dt), walled(dt)] {
+    // Without hourglass control, with and without walls; with it (c_hg = 0.3, the weights of
+    // the gradient pass's state) in the periodic box, where A_c holds its pairs exactly (its
+    // ghost pairs are left out of A_c).
+    for (solver, c, c_hg) in
+        [(setup(dt), 0.0), (walled(dt), 0.0), (setup(dt), 0.3)].map(|((s, c), hg)| (s, c, hg))
+    {
         let p = &solver.state.particles;
         let n = p.len();
         let pairs = pairs_of(&solver);
-        let op = ViscousOperator::new(&pairs, &c, &[], 1.0 / dt);
+        let mu = if c_hg > 0.0 {
+            pairs.hourglass_weights(c_hg, &p.v, &p.l, &p.lambda_min, &p.lambda_max)
+        } else {
+            Vec::new()
+        };
+        let op = ViscousOperator::new(&pairs, &c, &mu, 1.0 / dt);
         let mut d = vec![DMat3::ZERO; n];
-        pairs.diagonal(&c, &[], 1.0 / dt, &mut d);
-        let tl = TwoLevel::new(&pairs, &d, &c, 1.0 / dt, COARSE_CELL * solver.config.h)
+        pairs.diagonal(&c, &mu, 1.0 / dt, &mut d);
+        let tl = TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, COARSE_CELL * solver.config.h)
             .expect("the coarse matrix factors");
         let na = tl.aggregates();
         assert!(na > 1 && na < n, "{na} aggregates of {n} particles");
@@ -768,7 +778,7 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
             }
         }
         eprintln!(
-            "{} ghosts, {n} particles, {na} aggregates: A_c against P^T A P {err:.2e} of {scale:.2e}",
+            "{} ghosts, {n} particles, {na} aggregates, c_hg {c_hg}: A_c against P^T A P {err:.2e} of {scale:.2e}",
             solver.boundary.ghosts.len()
         );
         // The same sums in another order: round-off of the largest entry.

@@ -10,10 +10,16 @@
 //! is assembled exactly for the step's viscous and penalty part and its inertia,
 //! A_c = Pᵀ (S M/Δt) P + Σ_i V_i Γ_iᵀ C_i Γ_i with Γ_i the velocity gradient at i of the
 //! aggregates' translations ([`super::implicit::Pairs::aggregate_gradients`], the walls' ghost
-//! maps included); the hourglass energy is left out of A_c (a fraction c_hg λ_min/λ of the
-//! viscous part for the resolved modes, up to c_hg λ_max/λ where its sensor sees an unresolved
-//! one). A_c is symmetric positive definite (inertia plus a sum of positive
-//! semi-definite terms), so M⁻¹ is, and CG keeps its guarantees; it is factored once a step by
+//! maps included), plus hourglass control's fluid pairs, the Hessian ½ Σ w_ij J_ijᵀ J_ij of its
+//! energy over the translations ([`super::implicit::Pairs::coarse_hourglass`]; its ghost pairs
+//! are left out). The hourglass part matters: a piecewise-constant field's pair residual is not
+//! zero across an aggregate's boundary, where the sensor raises the pair's viscosity up to
+//! c_hg λ_max/2 at an unresolved pair, so an A_c without it under-estimates those modes and the
+//! correction overshoots. On the disk at η11/η12 = 1e4 (README, "Implicit step") it cut the
+//! median iterations a step from 516 to 447; without it, aggregates of 2h, or linear fields on
+//! every aggregate, took about 2.5 times the median iterations of the 4h translations. A_c is
+//! symmetric positive definite (inertia plus a sum of positive semi-definite terms), so M⁻¹
+//! is, and CG keeps its guarantees; it is factored once a step by
 //! faer's sparse Cholesky.
 //!
 //! What it buys (README, "Implicit step"): on the center-gated disk it keeps CG's iterations
@@ -43,6 +49,7 @@ use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
 use super::implicit::{BlockJacobi, Mandel};
+use crate::material::Sym3;
 
 /// The side of an aggregate's cell, in smoothing lengths h. Measured on the disk at 8 across
 /// the gap (30,856 particles, the first 0.03 s): 2h, 3h and 4h take 56, 56 and 57 CG
@@ -103,16 +110,30 @@ impl TwoLevel {
         pairs: &Pairs<'_, K>,
         diag: &[DMat3],
         c: &[Mandel],
+        mu: &[f64],
         inertia: f64,
         cell: f64,
     ) -> Option<TwoLevel> {
         let n = pairs.len();
         let (agg, na) = aggregates(pairs.positions(), cell);
         // Γ of every particle: the aggregates its gradient sees, and the Mandel vectors.
-        let grads: Vec<AggregateGradients> = (0..n)
+        let full: Vec<(Vec<u32>, Vec<[DMat3; 3]>)> = (0..n)
             .into_par_iter()
-            .map(|i| pairs.aggregate_gradients(i, &agg))
+            .map(|i| pairs.aggregate_gradient_cols(i, &agg))
             .collect();
+        let grads: Vec<AggregateGradients> = full
+            .par_iter()
+            .map(|(ids, cols)| {
+                let m = cols.iter().map(|c| c.map(|m| Sym3::sym(&m).to_mandel()));
+                (ids.clone(), m.collect())
+            })
+            .collect();
+        // Hourglass control's fluid pairs (empty without it).
+        let hourglass = if mu.is_empty() {
+            Vec::new()
+        } else {
+            pairs.coarse_hourglass(mu, &agg, &full)
+        };
         // Row I of A_c sums over the particles whose Γ sees I (a deterministic transpose).
         let seen = Rows::transpose(n, na, |i| &grads[i].0);
         let vol = pairs.volumes();
@@ -152,10 +173,29 @@ impl TwoLevel {
                         }
                     }
                 }
-                out.sort_by_key(|(col, _)| *col);
                 out
             })
             .collect();
+        let mut rows = rows;
+        // Hourglass control's blocks, particle by particle (a deterministic order).
+        for (r, col, blk) in hourglass.iter().flatten() {
+            let row = &mut rows[*r as usize];
+            let e = match row.iter().position(|(x, _)| x == col) {
+                Some(e) => e,
+                None => {
+                    row.push((*col, [[0.0; 3]; 3]));
+                    row.len() - 1
+                }
+            };
+            for (o, b) in row[e].1.iter_mut().zip(blk) {
+                for (o, b) in o.iter_mut().zip(b) {
+                    *o += b;
+                }
+            }
+        }
+        for row in rows.iter_mut() {
+            row.sort_by_key(|(col, _)| *col);
+        }
         let mut trip = Vec::new();
         for (row, entries) in rows.iter().enumerate() {
             for (col, blk) in entries {

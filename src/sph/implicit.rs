@@ -966,9 +966,19 @@ impl<K: Kernel> Pairs<'_, K> {
     /// The velocity gradient at particle `i` of each aggregate's translations: for the
     /// velocities v_j = u_{agg(j)} (piecewise constant over the aggregates `agg`, the ghosts at
     /// A_g u_{agg(src)}), L_i = Σ_I Σ_a u_{I,a} Γ_{I,a}; returns the aggregates I whose Γ_I is
-    /// not zero and the Mandel vectors of sym(Γ_{I,a}) (1/m · m/s per m/s: 1/m), the rows of
-    /// the coarse operator's Galerkin product Pᵀ Gᵀ V C G P ([`crate::sph::coarse`]).
+    /// the Mandel vectors of sym(Γ_{I,a}) (1/m · m/s per m/s: 1/m), the rows of the coarse
+    /// operator's Galerkin product Pᵀ Gᵀ V C G P ([`crate::sph::coarse`]).
     pub fn aggregate_gradients(&self, i: usize, agg: &[u32]) -> (Vec<u32>, Vec<[[f64; 6]; 3]>) {
+        let (ids, cols) = self.aggregate_gradient_cols(i, agg);
+        let m = cols
+            .iter()
+            .map(|c| c.map(|m| Sym3::sym(&m).to_mandel()))
+            .collect();
+        (ids, m)
+    }
+
+    /// As [`Self::aggregate_gradients`], the whole gradients Γ_{I,a} (1/m).
+    pub fn aggregate_gradient_cols(&self, i: usize, agg: &[u32]) -> (Vec<u32>, Vec<[DMat3; 3]>) {
         let mut ids: Vec<u32> = Vec::new();
         let mut cols: Vec<[DMat3; 3]> = Vec::new();
         let mut add = |id: u32, c: [DMat3; 3], sign: f64| {
@@ -985,28 +995,127 @@ impl<K: Kernel> Pairs<'_, K> {
             }
         };
         let axes = |w: DVec3| [outer(DVec3::X, w), outer(DVec3::Y, w), outer(DVec3::Z, w)];
-        let own = agg[i];
+        // L_i = Σ_j v_j ⊗ w_ij − v_i ⊗ Σ_j w_ij, w_ij = V_j B_i ∇W_ij.
+        let mut sum = DVec3::ZERO;
         self.pairs.each(i, |j, r, f| {
-            if agg[j] != own {
-                let w = self.b[i] * (r * f) * self.vol[j];
-                add(agg[j], axes(w), 1.0);
-                add(own, axes(w), -1.0);
-            }
+            let w = self.b[i] * (r * f) * self.vol[j];
+            sum += w;
+            let c = axes(w);
+            add(agg[j], c, 1.0);
         });
         if let Some(wp) = &self.walls {
             wp.pairs.each(i, |g, r, f| {
                 let w = self.b[i] * (r * f) * wp.vol[g];
+                sum += w;
                 let mut c = [DMat3::ZERO; 3];
                 add_ghost_cols(&mut c, wp.g.va[g], w);
                 add(agg[wp.g.src[g] as usize], c, 1.0);
-                add(own, axes(w), -1.0);
             });
         }
-        let m = cols
-            .iter()
-            .map(|c| c.map(|m| Sym3::sym(&m).to_mandel()))
-            .collect();
-        (ids, m)
+        add(agg[i], axes(sum), -1.0);
+        (ids, cols)
+    }
+
+    /// Hourglass control's fluid pairs in the coarse Galerkin product Pᵀ A_hg P: the Hessian
+    /// ½ Σ_i Σ_j w_ij J_ijᵀ J_ij of its energy ([`Self::hourglass`]) over the aggregates'
+    /// translations u, J_ij = ∂e_ij/∂u, e_ij = Σ_{I,a} u_{I,a} [([agg(j) = I] − [agg(i) = I]) e_a +
+    /// ½(Γ_{I,a}(i) + Γ_{I,a}(j))(x_i − x_j)] (the residual of a piecewise-constant field is
+    /// not zero where the pair or the gradients cross an aggregate's boundary), with the pair
+    /// viscosities `mu` (Pa·s), the aggregates `agg` and every particle's gradients `grads`
+    /// ([`Self::aggregate_gradient_cols`]). The ghost pairs are left out. Returns, particle by
+    /// particle, the (row aggregate, column aggregate, 3 × 3 block in kg/s) of its pairs.
+    #[allow(clippy::type_complexity)]
+    pub fn coarse_hourglass(
+        &self,
+        mu: &[f64],
+        agg: &[u32],
+        grads: &[(Vec<u32>, Vec<[DMat3; 3]>)],
+    ) -> Vec<Vec<(u32, u32, [[f64; 3]; 3])>> {
+        (0..self.len())
+            .into_par_iter()
+            .map(|i| {
+                // The nodes i's pairs touch (a local numbering), and their blocks.
+                let mut local: Vec<u32> = Vec::new();
+                let mut acc: Vec<[[f64; 3]; 3]> = Vec::new();
+                let mut jac: Vec<(usize, [DVec3; 3])> = Vec::new();
+                let mut e = self.pairs.start[i];
+                self.pairs.each(i, |j, r, f| {
+                    let mu_e = mu[e];
+                    e += 1;
+                    // w_ij, kg/s: the explicit pair term per unit residual, times m_i.
+                    let w = hourglass_term(
+                        DVec3::X,
+                        mu_e,
+                        self.m[j],
+                        self.fluid.rho(i),
+                        self.fluid.rho(j),
+                        f,
+                    )
+                    .x * self.m[i];
+                    if w == 0.0 {
+                        return;
+                    }
+                    jac.clear();
+                    let mut push = |n: u32, d: [DVec3; 3]| {
+                        let k = match local.iter().position(|x| *x == n) {
+                            Some(k) => k,
+                            None => {
+                                local.push(n);
+                                local.len() - 1
+                            }
+                        };
+                        match jac.iter_mut().find(|(x, _)| *x == k) {
+                            Some((_, c)) => {
+                                for (c, d) in c.iter_mut().zip(d) {
+                                    *c += d;
+                                }
+                            }
+                            None => jac.push((k, d)),
+                        }
+                    };
+                    let unit = [DVec3::X, DVec3::Y, DVec3::Z];
+                    push(agg[j], unit);
+                    push(agg[i], unit.map(|u| -u));
+                    for k in [i, j] {
+                        let (ids, cols) = &grads[k];
+                        for (n, c) in ids.iter().zip(cols) {
+                            push(*n, c.map(|g| g * (r * 0.5)));
+                        }
+                    }
+                    let kk = local.len();
+                    if acc.len() < kk * kk {
+                        // Grow the dense block matrix, keeping its entries at their (row, col).
+                        let old = (acc.len() as f64).sqrt() as usize;
+                        let mut next = vec![[[0.0; 3]; 3]; kk * kk];
+                        for r in 0..old {
+                            for c in 0..old {
+                                next[r * kk + c] = acc[r * old + c];
+                            }
+                        }
+                        acc = next;
+                    }
+                    let stride = (acc.len() as f64).sqrt() as usize;
+                    for (rk, rj) in &jac {
+                        for (ck, cj) in &jac {
+                            let o = &mut acc[rk * stride + ck];
+                            for (a, o) in o.iter_mut().enumerate() {
+                                for (b, o) in o.iter_mut().enumerate() {
+                                    *o += 0.5 * w * rj[a].dot(cj[b]);
+                                }
+                            }
+                        }
+                    }
+                });
+                let stride = (acc.len() as f64).sqrt() as usize;
+                let mut out = Vec::with_capacity(stride * stride);
+                for (r, rn) in local.iter().enumerate().take(stride) {
+                    for (c, cn) in local.iter().enumerate().take(stride) {
+                        out.push((*rn, *cn, acc[r * stride + c]));
+                    }
+                }
+                out
+            })
+            .collect()
     }
 
     /// The particles' masses, kg.

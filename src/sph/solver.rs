@@ -659,6 +659,7 @@ impl Solver {
                     &pairs,
                     &sc.diag,
                     &sc.c,
+                    mu_hg,
                     inertia,
                     super::coarse::COARSE_CELL * self.config.h,
                 ),
