@@ -9,10 +9,10 @@
 //! aggregation; additive two-level Schwarz, Toselli & Widlund 2005, §3.2). The Galerkin product
 //! is assembled exactly for the step's viscous and penalty part and its inertia,
 //! A_c = Pᵀ (S M/Δt) P + Σ_i V_i Γ_iᵀ C_i Γ_i with Γ_i the velocity gradient at i of the
-//! aggregates' translations ([`super::implicit::Pairs::aggregate_gradients`], the walls' ghost
-//! maps included), plus hourglass control's fluid pairs, the Hessian ½ Σ w_ij J_ijᵀ J_ij of its
-//! energy over the translations ([`super::implicit::Pairs::coarse_hourglass`]; its ghost pairs
-//! are left out). The hourglass part matters: a piecewise-constant field's pair residual is not
+//! aggregates' translations ([`super::implicit::Pairs::aggregate_gradient_cols`], the walls'
+//! ghost maps included), plus hourglass control's fluid pairs, the Hessian ½ Σ w_ij J_ijᵀ J_ij
+//! of its energy over the translations ([`super::implicit::Pairs::coarse_hourglass`]; its ghost
+//! pairs are left out). The hourglass part matters: a piecewise-constant field's pair residual is not
 //! zero across an aggregate's boundary, where the sensor raises the pair's viscosity up to
 //! c_hg λ_max/2 at an unresolved pair, so an A_c without it under-estimates those modes and the
 //! correction overshoots. On the disk at η11/η12 = 1e4 (README, "Implicit step") it cut the
@@ -55,6 +55,9 @@ use crate::material::Sym3;
 /// the gap (30,856 particles, the first 0.03 s): 2h, 3h and 4h take 56, 56 and 57 CG
 /// iterations a step (median), and the coarse set-up 0.50, 0.12 and 0.07 s a step.
 pub const COARSE_CELL: f64 = 4.0;
+
+/// Particles whose hourglass blocks are computed at once (in parallel) and then merged into A_c.
+const HOURGLASS_CHUNK: usize = 4096;
 
 /// The aggregates a particle's gradient sees and the Mandel vectors of its Γ_{I,a}, 1/m.
 type AggregateGradients = (Vec<u32>, Vec<[[f64; 6]; 3]>);
@@ -128,12 +131,6 @@ impl TwoLevel {
                 (ids.clone(), m.collect())
             })
             .collect();
-        // Hourglass control's fluid pairs (empty without it).
-        let hourglass = if mu.is_empty() {
-            Vec::new()
-        } else {
-            pairs.coarse_hourglass(mu, &agg, &full)
-        };
         // Row I of A_c sums over the particles whose Γ sees I (a deterministic transpose).
         let seen = Rows::transpose(n, na, |i| &grads[i].0);
         let vol = pairs.volumes();
@@ -177,19 +174,29 @@ impl TwoLevel {
             })
             .collect();
         let mut rows = rows;
-        // Hourglass control's blocks, particle by particle (a deterministic order).
-        for (r, col, blk) in hourglass.iter().flatten() {
-            let row = &mut rows[*r as usize];
-            let e = match row.iter().position(|(x, _)| x == col) {
-                Some(e) => e,
-                None => {
-                    row.push((*col, [[0.0; 3]; 3]));
-                    row.len() - 1
-                }
-            };
-            for (o, b) in row[e].1.iter_mut().zip(blk) {
-                for (o, b) in o.iter_mut().zip(b) {
-                    *o += b;
+        // Hourglass control's fluid pairs (none without it), particle by particle in chunks of
+        // HOURGLASS_CHUNK (a deterministic order; a particle's blocks are up to 27² of 72 bytes).
+        let chunks = if mu.is_empty() {
+            0
+        } else {
+            n.div_ceil(HOURGLASS_CHUNK)
+        };
+        for k in 0..chunks {
+            let range = k * HOURGLASS_CHUNK..((k + 1) * HOURGLASS_CHUNK).min(n);
+            let blocks = pairs.coarse_hourglass(mu, &agg, &full, range);
+            for (r, col, blk) in blocks.iter().flatten() {
+                let row = &mut rows[*r as usize];
+                let e = match row.iter().position(|(x, _)| x == col) {
+                    Some(e) => e,
+                    None => {
+                        row.push((*col, [[0.0; 3]; 3]));
+                        row.len() - 1
+                    }
+                };
+                for (o, b) in row[e].1.iter_mut().zip(blk) {
+                    for (o, b) in o.iter_mut().zip(b) {
+                        *o += b;
+                    }
                 }
             }
         }

@@ -966,18 +966,9 @@ impl<K: Kernel> Pairs<'_, K> {
     /// The velocity gradient at particle `i` of each aggregate's translations: for the
     /// velocities v_j = u_{agg(j)} (piecewise constant over the aggregates `agg`, the ghosts at
     /// A_g u_{agg(src)}), L_i = Σ_I Σ_a u_{I,a} Γ_{I,a}; returns the aggregates I whose Γ_I is
-    /// the Mandel vectors of sym(Γ_{I,a}) (1/m · m/s per m/s: 1/m), the rows of the coarse
-    /// operator's Galerkin product Pᵀ Gᵀ V C G P ([`crate::sph::coarse`]).
-    pub fn aggregate_gradients(&self, i: usize, agg: &[u32]) -> (Vec<u32>, Vec<[[f64; 6]; 3]>) {
-        let (ids, cols) = self.aggregate_gradient_cols(i, agg);
-        let m = cols
-            .iter()
-            .map(|c| c.map(|m| Sym3::sym(&m).to_mandel()))
-            .collect();
-        (ids, m)
-    }
-
-    /// As [`Self::aggregate_gradients`], the whole gradients Γ_{I,a} (1/m).
+    /// not zero and the gradients Γ_{I,a} (1/m · m/s per m/s: 1/m), whose symmetric parts are
+    /// the rows of the coarse operator's Galerkin product Pᵀ Gᵀ V C G P and which the hourglass
+    /// residuals read ([`crate::sph::coarse`], [`Self::coarse_hourglass`]).
     pub fn aggregate_gradient_cols(&self, i: usize, agg: &[u32]) -> (Vec<u32>, Vec<[DMat3; 3]>) {
         let mut ids: Vec<u32> = Vec::new();
         let mut cols: Vec<[DMat3; 3]> = Vec::new();
@@ -1022,16 +1013,17 @@ impl<K: Kernel> Pairs<'_, K> {
     /// ½(Γ_{I,a}(i) + Γ_{I,a}(j))(x_i − x_j)] (the residual of a piecewise-constant field is
     /// not zero where the pair or the gradients cross an aggregate's boundary), with the pair
     /// viscosities `mu` (Pa·s), the aggregates `agg` and every particle's gradients `grads`
-    /// ([`Self::aggregate_gradient_cols`]). The ghost pairs are left out. Returns, particle by
-    /// particle, the (row aggregate, column aggregate, 3 × 3 block in kg/s) of its pairs.
+    /// ([`Self::aggregate_gradient_cols`]). The ghost pairs are left out. Returns, for each of
+    /// the `particles`, the (row aggregate, column aggregate, 3 × 3 block in kg/s) of its pairs.
     #[allow(clippy::type_complexity)]
     pub fn coarse_hourglass(
         &self,
         mu: &[f64],
         agg: &[u32],
         grads: &[(Vec<u32>, Vec<[DMat3; 3]>)],
+        particles: std::ops::Range<usize>,
     ) -> Vec<Vec<(u32, u32, [[f64; 3]; 3])>> {
-        (0..self.len())
+        particles
             .into_par_iter()
             .map(|i| {
                 // The nodes i's pairs touch (a local numbering), and their blocks.
