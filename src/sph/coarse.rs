@@ -12,8 +12,8 @@
 //! aggregates' translations ([`super::implicit::Pairs::aggregate_gradient_cols`], the walls'
 //! ghost maps included), plus hourglass control's fluid pairs, the Hessian ½ Σ w_ij J_ijᵀ J_ij
 //! of its energy over the translations ([`super::implicit::Pairs::coarse_hourglass`]; its ghost
-//! pairs are left out). The hourglass part matters: a piecewise-constant field's pair residual is not
-//! zero across an aggregate's boundary, where the sensor raises the pair's viscosity up to
+//! pairs are left out). The hourglass part matters: a piecewise-constant field's pair residual
+//! is not zero across an aggregate's boundary, where the sensor raises the pair's viscosity up to
 //! c_hg λ_max/2 at an unresolved pair, so an A_c without it under-estimates those modes and the
 //! correction overshoots. On the disk at η11/η12 = 1e4 (README, "Implicit step") it cut the
 //! median iterations a step from 516 to 447; without it, aggregates of 2h, or linear fields on
@@ -59,8 +59,20 @@ pub const COARSE_CELL: f64 = 4.0;
 /// Particles whose hourglass blocks are computed at once (in parallel) and then merged into A_c.
 const HOURGLASS_CHUNK: usize = 4096;
 
-/// The aggregates a particle's gradient sees and the Mandel vectors of its Γ_{I,a}, 1/m.
-type AggregateGradients = (Vec<u32>, Vec<[[f64; 6]; 3]>);
+/// A row of A_c: its columns (aggregates) and their 3 × 3 blocks, kg/s.
+type CoarseRow = Vec<(u32, [[f64; 3]; 3])>;
+
+/// The block of `row` at column `col`, added (zero) where the row does not hold it yet.
+fn block(row: &mut CoarseRow, col: u32) -> &mut [[f64; 3]; 3] {
+    let e = match row.iter().position(|(x, _)| *x == col) {
+        Some(e) => e,
+        None => {
+            row.push((col, [[0.0; 3]; 3]));
+            row.len() - 1
+        }
+    };
+    &mut row[e].1
+}
 
 /// Block Jacobi plus the additive coarse correction P A_c⁻¹ Pᵀ.
 pub struct TwoLevel {
@@ -119,50 +131,44 @@ impl TwoLevel {
     ) -> Option<TwoLevel> {
         let n = pairs.len();
         let (agg, na) = aggregates(pairs.positions(), cell);
-        // Γ of every particle: the aggregates its gradient sees, and the Mandel vectors.
+        // Γ of every particle: the aggregates its gradient sees, the gradients and the Mandel
+        // vectors of their symmetric parts.
         let full: Vec<(Vec<u32>, Vec<[DMat3; 3]>)> = (0..n)
             .into_par_iter()
             .map(|i| pairs.aggregate_gradient_cols(i, &agg))
             .collect();
-        let grads: Vec<AggregateGradients> = full
+        let mandel: Vec<Vec<[[f64; 6]; 3]>> = full
             .par_iter()
-            .map(|(ids, cols)| {
+            .map(|(_, cols)| {
                 let m = cols.iter().map(|c| c.map(|m| Sym3::sym(&m).to_mandel()));
-                (ids.clone(), m.collect())
+                m.collect()
             })
             .collect();
         // Row I of A_c sums over the particles whose Γ sees I (a deterministic transpose).
-        let seen = Rows::transpose(n, na, |i| &grads[i].0);
+        let seen = Rows::transpose(n, na, |i| &full[i].0);
         let vol = pairs.volumes();
         let m = pairs.masses();
         let mut mass = vec![0.0; na];
         for (i, a) in agg.iter().enumerate() {
             mass[*a as usize] += m[i] * inertia;
         }
-        let rows: Vec<Vec<(u32, [[f64; 3]; 3])>> = (0..na)
+        let mut rows: Vec<CoarseRow> = (0..na)
             .into_par_iter()
             .map(|row| {
-                let mut out: Vec<(u32, [[f64; 3]; 3])> = vec![(row as u32, [[0.0; 3]; 3])];
+                let mut out: CoarseRow = vec![(row as u32, [[0.0; 3]; 3])];
                 for a in 0..3 {
                     out[0].1[a][a] = mass[row];
                 }
                 for &i in seen.of(row) {
                     let i = i as usize;
-                    let (ids, mv) = &grads[i];
+                    let (ids, mv) = (&full[i].0, &mandel[i]);
                     let k = ids.iter().position(|&x| x as usize == row).expect("seen");
                     // C_i sym(Γ_{row,a}), Pa·s/m.
                     let ci: [[f64; 6]; 3] = std::array::from_fn(|a| {
                         std::array::from_fn(|r| (0..6).map(|s| c[i][r][s] * mv[k][a][s]).sum())
                     });
                     for (col, mj) in ids.iter().zip(mv) {
-                        let e = match out.iter().position(|(x, _)| x == col) {
-                            Some(e) => e,
-                            None => {
-                                out.push((*col, [[0.0; 3]; 3]));
-                                out.len() - 1
-                            }
-                        };
-                        for (blk_row, ca) in out[e].1.iter_mut().zip(&ci) {
+                        for (blk_row, ca) in block(&mut out, *col).iter_mut().zip(&ci) {
                             for (x, mb) in blk_row.iter_mut().zip(mj) {
                                 let d: f64 = ca.iter().zip(mb).map(|(p, q)| p * q).sum();
                                 *x += vol[i] * d;
@@ -173,7 +179,6 @@ impl TwoLevel {
                 out
             })
             .collect();
-        let mut rows = rows;
         // Hourglass control's fluid pairs (none without it), particle by particle in chunks of
         // HOURGLASS_CHUNK (a deterministic order; a particle's blocks are up to 27² of 72 bytes).
         let chunks = if mu.is_empty() {
@@ -185,15 +190,7 @@ impl TwoLevel {
             let range = k * HOURGLASS_CHUNK..((k + 1) * HOURGLASS_CHUNK).min(n);
             let blocks = pairs.coarse_hourglass(mu, &agg, &full, range);
             for (r, col, blk) in blocks.iter().flatten() {
-                let row = &mut rows[*r as usize];
-                let e = match row.iter().position(|(x, _)| x == col) {
-                    Some(e) => e,
-                    None => {
-                        row.push((*col, [[0.0; 3]; 3]));
-                        row.len() - 1
-                    }
-                };
-                for (o, b) in row[e].1.iter_mut().zip(blk) {
+                for (o, b) in block(&mut rows[*r as usize], *col).iter_mut().zip(blk) {
                     for (o, b) in o.iter_mut().zip(b) {
                         *o += b;
                     }

@@ -1028,7 +1028,8 @@ impl<K: Kernel> Pairs<'_, K> {
             .map(|i| {
                 // The nodes i's pairs touch (a local numbering), and their blocks.
                 let mut local: Vec<u32> = Vec::new();
-                let mut acc: Vec<[[f64; 3]; 3]> = Vec::new();
+                // Blocks (row, col) of the local nodes at acc[row * size + col].
+                let (mut acc, mut size): (Vec<[[f64; 3]; 3]>, usize) = (Vec::new(), 0);
                 let mut jac: Vec<(usize, [DVec3; 3])> = Vec::new();
                 let mut e = self.pairs.start[i];
                 self.pairs.each(i, |j, r, f| {
@@ -1075,21 +1076,18 @@ impl<K: Kernel> Pairs<'_, K> {
                         }
                     }
                     let kk = local.len();
-                    if acc.len() < kk * kk {
+                    if kk > size {
                         // Grow the dense block matrix, keeping its entries at their (row, col).
-                        let old = (acc.len() as f64).sqrt() as usize;
                         let mut next = vec![[[0.0; 3]; 3]; kk * kk];
-                        for r in 0..old {
-                            for c in 0..old {
-                                next[r * kk + c] = acc[r * old + c];
-                            }
+                        for r in 0..size {
+                            next[r * kk..r * kk + size]
+                                .copy_from_slice(&acc[r * size..(r + 1) * size]);
                         }
-                        acc = next;
+                        (acc, size) = (next, kk);
                     }
-                    let stride = (acc.len() as f64).sqrt() as usize;
                     for (rk, rj) in &jac {
                         for (ck, cj) in &jac {
-                            let o = &mut acc[rk * stride + ck];
+                            let o = &mut acc[rk * size + ck];
                             for (a, o) in o.iter_mut().enumerate() {
                                 for (b, o) in o.iter_mut().enumerate() {
                                     *o += 0.5 * w * rj[a].dot(cj[b]);
@@ -1098,11 +1096,10 @@ impl<K: Kernel> Pairs<'_, K> {
                         }
                     }
                 });
-                let stride = (acc.len() as f64).sqrt() as usize;
-                let mut out = Vec::with_capacity(stride * stride);
-                for (r, rn) in local.iter().enumerate().take(stride) {
-                    for (c, cn) in local.iter().enumerate().take(stride) {
-                        out.push((*rn, *cn, acc[r * stride + c]));
+                let mut out = Vec::with_capacity(size * size);
+                for (r, rn) in local.iter().enumerate().take(size) {
+                    for (c, cn) in local.iter().enumerate().take(size) {
+                        out.push((*rn, *cn, acc[r * size + c]));
                     }
                 }
                 out
