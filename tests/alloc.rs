@@ -98,7 +98,7 @@ fn a_step_allocates_nothing_that_grows_with_the_particle_count() {
 
 /// `fibersph check`'s memory estimate against the heap's peak that this allocator measures over
 /// a run's first steps and a snapshot write (the writer and the resync after it are the peak),
-/// on the center-gated disk with both integrators: the estimate is to hold the run (no less
+/// on the center-gated disk with both integrators (the implicit one with each preconditioner): the estimate is to hold the run (no less
 /// than the measured peak), and to be no more than twice it, so that a user can size a
 /// machine by it. What the process holds besides (the scene, the fill lattice, the binary) is
 /// outside both, and so are the matrix kernels' buffers that faer's first Krylov solve reserves
@@ -114,11 +114,18 @@ fn the_memory_estimate_holds_the_measured_peak_heap() {
     drop(w);
     let dir = tempfile::tempdir().unwrap();
     std::fs::create_dir_all(dir.path().join("snapshots")).unwrap();
-    for integrator in ["explicit", "implicit"] {
-        let sets = vec![
+    for (integrator, preconditioner) in [
+        ("explicit", "none"),
+        ("implicit", "jacobi"),
+        ("implicit", "two-level"),
+    ] {
+        let mut sets = vec![
             format!("time.integrator=\"{integrator}\""),
             "time.mass_scaling=1".to_string(),
         ];
+        if integrator == "implicit" {
+            sets.push(format!("time.preconditioner=\"{preconditioner}\""));
+        }
         let scene = fibersph::scene::load("center-gated-disk", &sets).unwrap();
         let base = LIVE.load(Ordering::Relaxed);
         PEAK.store(base, Ordering::Relaxed);
@@ -139,14 +146,77 @@ fn the_memory_estimate_holds_the_measured_peak_heap() {
         let peak = PEAK.load(Ordering::Relaxed) - base;
         let estimate = pf.memory_bytes as usize;
         eprintln!(
-            "{integrator}: estimate {:.1} MB, measured peak {:.1} MB ({} particles)",
+            "{integrator} ({preconditioner}): estimate {:.1} MB, measured peak {:.1} MB ({} particles)",
             estimate as f64 / 1e6,
             peak as f64 / 1e6,
             pf.particles
         );
         assert!(
             peak <= estimate && estimate <= 2 * peak,
-            "{integrator}: estimate {estimate} bytes against a measured peak of {peak}"
+            "{integrator} ({preconditioner}): estimate {estimate} bytes against a measured peak of {peak}"
         );
     }
+}
+
+/// The two-level preconditioner's set-up ([`fibersph::sph::coarse::TwoLevel::new`]) against
+/// its memory estimate ([`fibersph::sph::coarse::memory_bytes`], part of `fibersph check`'s):
+/// on the center-gated disk after a step (its hourglass control's pairs, the ghosts of its
+/// plates), the heap's peak while the coarse matrix is built and factored is no more than the
+/// estimate and no less than half of it.
+#[test]
+fn the_two_level_set_up_takes_no_more_heap_than_its_estimate() {
+    use fibersph::sph::coarse::{memory_bytes, TwoLevel, COARSE_CELL};
+    use fibersph::sph::implicit::{add_bulk, Pairs};
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let sets = vec![
+        "time.integrator=\"implicit\"".to_string(),
+        "time.preconditioner=\"two-level\"".to_string(),
+        "time.mass_scaling=1".to_string(),
+    ];
+    let scene = fibersph::scene::load("center-gated-disk", &sets).unwrap();
+    let mut solver = fibersph::sim::setup::solver(&scene).unwrap();
+    solver.advance(f64::INFINITY);
+    solver.stage_gradient();
+    let dt = 1e-3;
+    let s = &solver;
+    let p = &s.state.particles;
+    let b = &s.boundary;
+    assert!(s.config.hourglass > 0.0 && !b.ghosts.is_empty());
+    let pairs = Pairs::<fibersph::sph::kernel::WendlandC2>::new(
+        p,
+        &s.grad.b,
+        &s.state.lists,
+        &b.ghosts,
+        &b.ghost_lists,
+        &s.domain,
+        s.config.h,
+    );
+    let law = s.material.viscosity;
+    let c: Vec<_> = (0..p.len())
+        .map(|i| {
+            let mut c = law.mandel_stiffness(p.fibers(i));
+            add_bulk(&mut c, s.material.bulk_modulus, p.j(i), dt);
+            c
+        })
+        .collect();
+    let mu = pairs.hourglass_weights(s.config.hourglass, &p.v, &p.l, &p.lambda_min, &p.lambda_max);
+    let mut d = vec![glam::DMat3::ZERO; p.len()];
+    pairs.diagonal(&c, &mu, 1.0 / dt, &mut d);
+    let cell = COARSE_CELL * s.config.h;
+    let estimate = memory_bytes(&pairs, true, cell);
+    let base = LIVE.load(Ordering::Relaxed);
+    PEAK.store(base, Ordering::Relaxed);
+    let tl = TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, cell).expect("A_c factors");
+    let peak = PEAK.load(Ordering::Relaxed) - base;
+    eprintln!(
+        "two-level set-up ({} particles, {} aggregates): estimate {:.2} MB, measured peak {:.2} MB",
+        p.len(),
+        tl.aggregates(),
+        estimate as f64 / 1e6,
+        peak as f64 / 1e6
+    );
+    assert!(
+        peak <= estimate && estimate <= 2 * peak,
+        "estimate {estimate} bytes against a measured peak of {peak}"
+    );
 }

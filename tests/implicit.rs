@@ -741,12 +741,16 @@ fn bicgstab_solves_the_implicit_step_with_the_stick_continuation_as_a_dense_lu_s
 fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_solves_with_it() {
     use fibersph::sph::coarse::{TwoLevel, COARSE_CELL};
     let dt = 1e-3;
-    // Without hourglass control, with and without walls; with it (c_hg = 0.3, the weights of
-    // the gradient pass's state) in the periodic box, where A_c holds its pairs exactly (its
-    // ghost pairs are left out of A_c).
-    for (solver, c, c_hg) in
-        [(setup(dt), 0.0), (walled(dt), 0.0), (setup(dt), 0.3)].map(|((s, c), hg)| (s, c, hg))
-    {
+    // Without hourglass control and with it (c_hg = 0.3, the weights of the gradient pass's
+    // state), each in the periodic box and between walls (a stick floor and a slip lid, where
+    // A_c holds the ghost pairs through their velocity and gradient maps).
+    let cases = [
+        (setup(dt), 0.0),
+        (walled(dt), 0.0),
+        (setup(dt), 0.3),
+        (walled(dt), 0.3),
+    ];
+    for (solver, c, c_hg) in cases.map(|((s, c), hg)| (s, c, hg)) {
         let p = &solver.state.particles;
         let n = p.len();
         let pairs = pairs_of(&solver);
@@ -755,6 +759,16 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
         } else {
             Vec::new()
         };
+        // Between walls with hourglass control the ghost pairs must hold weight, or the case
+        // would not test them.
+        let ghost_weights = mu
+            .iter()
+            .skip(pairs.pair_count())
+            .filter(|w| **w > 0.0)
+            .count();
+        if c_hg > 0.0 && !solver.boundary.ghosts.is_empty() {
+            assert!(ghost_weights > 0, "no ghost pair carries hourglass weight");
+        }
         let op = ViscousOperator::new(&pairs, &c, &mu, 1.0 / dt);
         let mut d = vec![DMat3::ZERO; n];
         pairs.diagonal(&c, &mu, 1.0 / dt, &mut d);
@@ -778,7 +792,7 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
             }
         }
         eprintln!(
-            "{} ghosts, {n} particles, {na} aggregates, c_hg {c_hg}: A_c against P^T A P {err:.2e} of {scale:.2e}",
+            "{} ghosts ({ghost_weights} ghost pairs with hourglass weight), {n} particles, {na} aggregates, c_hg {c_hg}: A_c against P^T A P {err:.2e} of {scale:.2e}",
             solver.boundary.ghosts.len()
         );
         // The same sums in another order: round-off of the largest entry.

@@ -10,9 +10,9 @@
 //! is assembled exactly for the step's viscous and penalty part and its inertia,
 //! A_c = Pᵀ (S M/Δt) P + Σ_i V_i Γ_iᵀ C_i Γ_i with Γ_i the velocity gradient at i of the
 //! aggregates' translations ([`super::implicit::Pairs::aggregate_gradient_cols`], the walls'
-//! ghost maps included), plus hourglass control's fluid pairs, the Hessian ½ Σ w_ij J_ijᵀ J_ij
-//! of its energy over the translations ([`super::implicit::Pairs::coarse_hourglass`]; its ghost
-//! pairs are left out). The hourglass part matters: a piecewise-constant field's pair residual
+//! ghost maps included), plus hourglass control's pairs, the Hessian of its energy over the
+//! translations ([`super::implicit::Pairs::coarse_hourglass`]; the ghost pairs through their
+//! velocity and gradient maps). The hourglass part matters: a piecewise-constant field's pair residual
 //! is not zero across an aggregate's boundary, where the sensor raises the pair's viscosity up to
 //! c_hg λ_max/2 at an unresolved pair, so an A_c without it under-estimates those modes and the
 //! correction overshoots. On the disk at η11/η12 = 1e4 (README, "Implicit step") it cut the
@@ -114,6 +114,81 @@ pub fn aggregates(x: &[DVec3], cell: f64) -> (Vec<u32>, usize) {
         })
         .collect();
     (agg, ids.len())
+}
+
+/// The capacity a `Vec` reaches by pushing `k` elements one at a time (amortised doubling from
+/// four; the standard library's growth for elements of up to 1 kB).
+fn grown(k: usize) -> usize {
+    if k == 0 {
+        0
+    } else {
+        k.next_power_of_two().max(4)
+    }
+}
+
+/// The heap that [`TwoLevel::new`] takes at its peak, bytes, for `pairs` and aggregates of
+/// cells `cell` (m) wide (`hourglass`: with hourglass control's pairs), counted from the
+/// aggregates that each particle's gradient and pairs touch: the gradients' columns and their
+/// Mandel vectors (220 and 144 bytes an aggregate a particle), the blocks of one chunk of
+/// hourglass pairs (80 bytes a block, and each thread's dense work matrix), A_c's rows and,
+/// bounded by the dense lower triangle, its triplets, its compressed matrix and its Cholesky
+/// factor. For `fibersph check`'s memory estimate.
+pub fn memory_bytes<K: Kernel>(pairs: &Pairs<'_, K>, hourglass: bool, cell: f64) -> usize {
+    let n = pairs.len();
+    let (agg, na) = aggregates(pairs.positions(), cell);
+    // The aggregates each particle's gradient Γ sees: its own and its sources'.
+    let sets: Vec<Vec<u32>> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut s = vec![agg[i]];
+            pairs.each_source(i, |j| s.push(agg[j]));
+            s.sort_unstable();
+            s.dedup();
+            s
+        })
+        .collect();
+    // Γ's ids and columns (grown by pushes) and its Mandel vectors (collected), each particle's
+    // entries in the transpose, and the headers.
+    let gradients: usize = sets
+        .iter()
+        .map(|s| grown(s.len()) * (4 + 216) + s.len() * (144 + 4) + 48 + 24)
+        .sum();
+    // A row of A_c couples aggregates at most two cells apart (a gradient's support and a
+    // pair's reach), and doubles its capacity as it grows.
+    let cols = na.min(125);
+    let rows = na * (24 + 2 * cols * 80);
+    // Hourglass control's blocks: a particle's pairs touch the aggregates of its own and its
+    // sources' gradients, local² blocks of 80 bytes, a chunk at a time; each thread's dense
+    // work matrix (72 bytes a block, the old and the grown one alive at once).
+    let chunk = if hourglass {
+        let local: Vec<usize> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let mut u = sets[i].clone();
+                pairs.each_source(i, |j| u.extend_from_slice(&sets[j]));
+                u.sort_unstable();
+                u.dedup();
+                u.len() * u.len()
+            })
+            .collect();
+        let blocks = local
+            .chunks(HOURGLASS_CHUNK)
+            .map(|c| c.iter().map(|b| 80 * b + 24).sum::<usize>())
+            .max()
+            .unwrap_or(0);
+        let work = local.iter().copied().max().unwrap_or(0) * 2 * 72;
+        blocks + work * rayon::current_num_threads()
+    } else {
+        0
+    };
+    // The lower triangle's scalars, bounded by the dense one and by the rows' blocks: 16 bytes
+    // a triplet (grown by pushes), 12 in the compressed matrix, and as much again for its
+    // construction; the factor, bounded by the dense triangle, 12 bytes an entry and twice it
+    // while factored.
+    let dense = 3 * na * (3 * na + 1) / 2;
+    let lower = dense.min(9 * na * cols);
+    let factor = grown(lower) * 16 + 2 * 12 * lower + 2 * 12 * dense;
+    gradients + rows + chunk.max(factor) + 4 * n
 }
 
 impl TwoLevel {

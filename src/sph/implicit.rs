@@ -963,6 +963,15 @@ impl<'a, K: Kernel> Pairs<'a, K> {
 }
 
 impl<K: Kernel> Pairs<'_, K> {
+    /// Calls `f` with every fluid neighbour j of particle `i` and the source of every ghost
+    /// it sees: the particles whose velocities its gradient and its hourglass pairs read.
+    pub fn each_source(&self, i: usize, mut f: impl FnMut(usize)) {
+        self.pairs.each(i, |j, _, _| f(j));
+        if let Some(wp) = &self.walls {
+            wp.pairs.each(i, |g, _, _| f(wp.g.src[g] as usize));
+        }
+    }
+
     /// The velocity gradient at particle `i` of each aggregate's translations: for the
     /// velocities v_j = u_{agg(j)} (piecewise constant over the aggregates `agg`, the ghosts at
     /// A_g u_{agg(src)}), L_i = Σ_I Σ_a u_{I,a} Γ_{I,a}; returns the aggregates I whose Γ_I is
@@ -1007,14 +1016,17 @@ impl<K: Kernel> Pairs<'_, K> {
         (ids, cols)
     }
 
-    /// Hourglass control's fluid pairs in the coarse Galerkin product Pᵀ A_hg P: the Hessian
-    /// ½ Σ_i Σ_j w_ij J_ijᵀ J_ij of its energy ([`Self::hourglass`]) over the aggregates'
-    /// translations u, J_ij = ∂e_ij/∂u, e_ij = Σ_{I,a} u_{I,a} [([agg(j) = I] − [agg(i) = I]) e_a +
-    /// ½(Γ_{I,a}(i) + Γ_{I,a}(j))(x_i − x_j)] (the residual of a piecewise-constant field is
-    /// not zero where the pair or the gradients cross an aggregate's boundary), with the pair
+    /// Hourglass control's pairs in the coarse Galerkin product Pᵀ A_hg P: the Hessian of its
+    /// energy ([`Self::hourglass`]) over the aggregates' translations u, ½ Σ_i Σ_j w_ij J_ijᵀ J_ij
+    /// over the fluid pairs and Σ_i Σ_g w_ig J_igᵀ J_ig over the ghost pairs, J = ∂e/∂u. A fluid
+    /// pair's residual is e_ij = Σ_{I,a} u_{I,a} [([agg(j) = I] − [agg(i) = I]) e_a +
+    /// ½(Γ_{I,a}(i) + Γ_{I,a}(j))(x_i − x_j)] (the residual of a piecewise-constant field is not
+    /// zero where the pair or the gradients cross an aggregate's boundary); a ghost pair's reads
+    /// the ghost's velocity map A_g u_{agg(s)} and its mirrored gradient 𝓛_g(Γ(s)) of its source
+    /// s in place of j's (the walls' motion c_g is not in the operator). With the pair
     /// viscosities `mu` (Pa·s), the aggregates `agg` and every particle's gradients `grads`
-    /// ([`Self::aggregate_gradient_cols`]). The ghost pairs are left out. Returns, for each of
-    /// the `particles`, the (row aggregate, column aggregate, 3 × 3 block in kg/s) of its pairs.
+    /// ([`Self::aggregate_gradient_cols`]). Returns, for each of the `particles`, the (row
+    /// aggregate, column aggregate, 3 × 3 block in kg/s) of its pairs.
     #[allow(clippy::type_complexity)]
     pub fn coarse_hourglass(
         &self,
@@ -1023,86 +1035,60 @@ impl<K: Kernel> Pairs<'_, K> {
         grads: &[(Vec<u32>, Vec<[DMat3; 3]>)],
         particles: std::ops::Range<usize>,
     ) -> Vec<Vec<(u32, u32, [[f64; 3]; 3])>> {
+        let unit = [DVec3::X, DVec3::Y, DVec3::Z];
+        let nf = self.pairs.k.len();
         particles
             .into_par_iter()
             .map(|i| {
-                // The nodes i's pairs touch (a local numbering), and their blocks.
-                let mut local: Vec<u32> = Vec::new();
-                // Blocks (row, col) of the local nodes at acc[row * size + col].
-                let (mut acc, mut size): (Vec<[[f64; 3]; 3]>, usize) = (Vec::new(), 0);
-                let mut jac: Vec<(usize, [DVec3; 3])> = Vec::new();
+                let mut hess = LocalHessian::default();
+                let (rho_i, mi) = (self.fluid.rho(i), self.m[i]);
                 let mut e = self.pairs.start[i];
                 self.pairs.each(i, |j, r, f| {
-                    let mu_e = mu[e];
-                    e += 1;
                     // w_ij, kg/s: the explicit pair term per unit residual, times m_i.
-                    let w = hourglass_term(
-                        DVec3::X,
-                        mu_e,
-                        self.m[j],
-                        self.fluid.rho(i),
-                        self.fluid.rho(j),
-                        f,
-                    )
-                    .x * self.m[i];
+                    let (rho_j, mj) = (self.fluid.rho(j), self.m[j]);
+                    let w = hourglass_term(DVec3::X, mu[e], mj, rho_i, rho_j, f).x * mi;
+                    e += 1;
                     if w == 0.0 {
                         return;
                     }
-                    jac.clear();
-                    let mut push = |n: u32, d: [DVec3; 3]| {
-                        let k = match local.iter().position(|x| *x == n) {
-                            Some(k) => k,
-                            None => {
-                                local.push(n);
-                                local.len() - 1
-                            }
-                        };
-                        match jac.iter_mut().find(|(x, _)| *x == k) {
-                            Some((_, c)) => {
-                                for (c, d) in c.iter_mut().zip(d) {
-                                    *c += d;
-                                }
-                            }
-                            None => jac.push((k, d)),
-                        }
-                    };
-                    let unit = [DVec3::X, DVec3::Y, DVec3::Z];
-                    push(agg[j], unit);
-                    push(agg[i], unit.map(|u| -u));
+                    hess.start();
+                    hess.push(agg[j], unit);
+                    hess.push(agg[i], unit.map(|u| -u));
                     for k in [i, j] {
                         let (ids, cols) = &grads[k];
                         for (n, c) in ids.iter().zip(cols) {
-                            push(*n, c.map(|g| g * (r * 0.5)));
+                            hess.push(*n, c.map(|g| g * (r * 0.5)));
                         }
                     }
-                    let kk = local.len();
-                    if kk > size {
-                        // Grow the dense block matrix, keeping its entries at their (row, col).
-                        let mut next = vec![[[0.0; 3]; 3]; kk * kk];
-                        for r in 0..size {
-                            next[r * kk..r * kk + size]
-                                .copy_from_slice(&acc[r * size..(r + 1) * size]);
-                        }
-                        (acc, size) = (next, kk);
-                    }
-                    for (rk, rj) in &jac {
-                        for (ck, cj) in &jac {
-                            let o = &mut acc[rk * size + ck];
-                            for (a, o) in o.iter_mut().enumerate() {
-                                for (b, o) in o.iter_mut().enumerate() {
-                                    *o += 0.5 * w * rj[a].dot(cj[b]);
-                                }
-                            }
-                        }
-                    }
+                    hess.add(0.5 * w);
                 });
-                let mut out = Vec::with_capacity(size * size);
-                for (r, rn) in local.iter().enumerate().take(size) {
-                    for (c, cn) in local.iter().enumerate().take(size) {
-                        out.push((*rn, *cn, acc[r * size + c]));
-                    }
+                if let Some(wp) = &self.walls {
+                    let mut e = wp.pairs.start[i];
+                    wp.pairs.each(i, |g, r, f| {
+                        let s = wp.g.src[g] as usize;
+                        let mass = self.m[s] * wp.g.jac[g];
+                        let rho_s = self.fluid.rho(s);
+                        let w = hourglass_term(DVec3::X, mu[nf + e], mass, rho_i, rho_s, f).x * mi;
+                        e += 1;
+                        if w == 0.0 {
+                            return;
+                        }
+                        let a = wp.g.va[g];
+                        hess.start();
+                        hess.push(agg[s], [a.x_axis, a.y_axis, a.z_axis]);
+                        hess.push(agg[i], unit.map(|u| -u));
+                        let (ids, cols) = &grads[i];
+                        for (n, c) in ids.iter().zip(cols) {
+                            hess.push(*n, c.map(|l| l * (r * 0.5)));
+                        }
+                        let (ids, cols) = &grads[s];
+                        for (n, c) in ids.iter().zip(cols) {
+                            hess.push(*n, c.map(|l| wp.g.gradient_map(g, l) * (r * 0.5)));
+                        }
+                        hess.add(w);
+                    });
                 }
-                out
+                hess.blocks()
             })
             .collect()
     }
@@ -1120,6 +1106,79 @@ impl<K: Kernel> Pairs<'_, K> {
     /// The particles' positions, m.
     pub fn positions(&self) -> &[DVec3] {
         self.x
+    }
+}
+
+/// One particle's pairs' share of the coarse hourglass Hessian: the aggregates its pairs touch
+/// (a local numbering) and the dense blocks between them, kg/s.
+#[derive(Default)]
+struct LocalHessian {
+    local: Vec<u32>,
+    /// Blocks (row, col) of the local nodes at acc[row * size + col].
+    acc: Vec<[[f64; 3]; 3]>,
+    size: usize,
+    /// The pair's Jacobian: per local node, ∂e/∂u_a (a = 0, 1, 2).
+    jac: Vec<(usize, [DVec3; 3])>,
+}
+
+impl LocalHessian {
+    /// Starts a pair's Jacobian.
+    fn start(&mut self) {
+        self.jac.clear();
+    }
+
+    /// Adds `d` (∂e/∂u_a of aggregate `n`) to the pair's Jacobian.
+    fn push(&mut self, n: u32, d: [DVec3; 3]) {
+        let k = match self.local.iter().position(|x| *x == n) {
+            Some(k) => k,
+            None => {
+                self.local.push(n);
+                self.local.len() - 1
+            }
+        };
+        match self.jac.iter_mut().find(|(x, _)| *x == k) {
+            Some((_, c)) => {
+                for (c, d) in c.iter_mut().zip(d) {
+                    *c += d;
+                }
+            }
+            None => self.jac.push((k, d)),
+        }
+    }
+
+    /// Adds the pair's w JᵀJ (`w` in kg/s).
+    fn add(&mut self, w: f64) {
+        let kk = self.local.len();
+        if kk > self.size {
+            // Grow the dense block matrix, keeping its entries at their (row, col).
+            let (size, mut next) = (self.size, vec![[[0.0; 3]; 3]; kk * kk]);
+            for r in 0..size {
+                next[r * kk..r * kk + size].copy_from_slice(&self.acc[r * size..(r + 1) * size]);
+            }
+            (self.acc, self.size) = (next, kk);
+        }
+        let size = self.size;
+        for (rk, rj) in &self.jac {
+            for (ck, cj) in &self.jac {
+                let o = &mut self.acc[rk * size + ck];
+                for (a, o) in o.iter_mut().enumerate() {
+                    for (b, o) in o.iter_mut().enumerate() {
+                        *o += w * rj[a].dot(cj[b]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The (row aggregate, column aggregate, block) list.
+    fn blocks(self) -> Vec<(u32, u32, [[f64; 3]; 3])> {
+        let mut out = Vec::with_capacity(self.size * self.size);
+        for (r, rn) in self.local.iter().enumerate().take(self.size) {
+            for (c, cn) in self.local.iter().enumerate().take(self.size) {
+                out.push((*rn, *cn, self.acc[r * self.size + c]));
+            }
+        }
+        out
     }
 }
 

@@ -705,13 +705,27 @@ impl Solver {
 
     /// The implicit step's memory beyond the explicit run's, bytes: its pair lists and their
     /// largest transient while built ([`super::implicit::Pairs::heap_bytes`], counted on the
-    /// particles now), hourglass control's pair viscosities, and its per-particle buffers during a solve,
-    /// [`IMPLICIT_BYTES_PER_PARTICLE`].
+    /// particles now), hourglass control's pair viscosities, the two-level preconditioner's
+    /// set-up at its peak ([`super::coarse::memory_bytes`]), and its per-particle buffers during
+    /// a solve, [`IMPLICIT_BYTES_PER_PARTICLE`].
     pub fn implicit_memory_bytes(&self) -> u64 {
-        let (held, transient, pairs, fluid_pairs) = with_kernel!(self.config.kernel, K => {
+        let two_level = matches!(
+            self.config.integrator,
+            Integrator::Implicit(ImplicitSettings {
+                preconditioner: crate::config::PreconditionerName::TwoLevel,
+                ..
+            })
+        );
+        let (held, transient, pairs, fluid_pairs, coarse) = with_kernel!(self.config.kernel, K => {
             let p = self.implicit_pairs::<K>();
             let (held, transient) = p.heap_bytes();
-            (held, transient, p.hourglass_pair_count(), p.pair_count())
+            let coarse = if two_level {
+                let cell = super::coarse::COARSE_CELL * self.config.h;
+                super::coarse::memory_bytes(&p, self.config.hourglass > 0.0, cell)
+            } else {
+                0
+            };
+            (held, transient, p.hourglass_pair_count(), p.pair_count(), coarse)
         });
         // Hourglass control's pair viscosities (8 bytes a fluid or ghost pair, and as much
         // again in their rows while built), held through the solve, and an application's
@@ -730,7 +744,7 @@ impl Solver {
         } else {
             0
         };
-        (held + transient + hourglass + friction + IMPLICIT_BYTES_PER_PARTICLE * n) as u64
+        (held + transient + hourglass + friction + coarse + IMPLICIT_BYTES_PER_PARTICLE * n) as u64
     }
 
     /// The implicit operator's view of the particles now: the lists, the gradient pass's kernel
