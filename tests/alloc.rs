@@ -98,9 +98,9 @@ fn a_step_allocates_nothing_that_grows_with_the_particle_count() {
 
 /// `fibersph check`'s memory estimate against the heap's peak that this allocator measures over
 /// a run's first steps and a snapshot write (the writer and the resync after it are the peak),
-/// on the center-gated disk with both integrators (the implicit one with each preconditioner): the estimate is to hold the run (no less
-/// than the measured peak), and to be no more than twice it, so that a user can size a
-/// machine by it. What the process holds besides (the scene, the fill lattice, the binary) is
+/// on the center-gated disk with both integrators (the implicit one with each preconditioner):
+/// the estimate is to hold the run (no less than the measured peak), and to be no more than
+/// twice it, so that a user can size a machine by it. What the process holds besides (the scene, the fill lattice, the binary) is
 /// outside both, and so are the matrix kernels' buffers that faer's first Krylov solve reserves
 /// once per process (67 MB of heap here, sized by the cache, not by the particles, and mostly
 /// never touched): a one-step implicit run on a small scene takes them first.
@@ -161,8 +161,8 @@ fn the_memory_estimate_holds_the_measured_peak_heap() {
 /// The two-level preconditioner's set-up ([`fibersph::sph::coarse::TwoLevel::new`]) against
 /// its memory estimate ([`fibersph::sph::coarse::memory_bytes`], part of `fibersph check`'s):
 /// on the center-gated disk after a step (its hourglass control's pairs, the ghosts of its
-/// plates), the heap's peak while the coarse matrix is built and factored is no more than the
-/// estimate and no less than half of it.
+/// plates), with and without hourglass control, the heap's peak while the coarse matrix is built
+/// and factored is no more than the estimate and no less than half of it.
 #[test]
 fn the_two_level_set_up_takes_no_more_heap_than_its_estimate() {
     use fibersph::sph::coarse::{memory_bytes, TwoLevel, COARSE_CELL};
@@ -199,24 +199,31 @@ fn the_two_level_set_up_takes_no_more_heap_than_its_estimate() {
             c
         })
         .collect();
-    let mu = pairs.hourglass_weights(s.config.hourglass, &p.v, &p.l, &p.lambda_min, &p.lambda_max);
-    let mut d = vec![glam::DMat3::ZERO; p.len()];
-    pairs.diagonal(&c, &mu, 1.0 / dt, &mut d);
-    let cell = COARSE_CELL * s.config.h;
-    let estimate = memory_bytes(&pairs, true, cell);
-    let base = LIVE.load(Ordering::Relaxed);
-    PEAK.store(base, Ordering::Relaxed);
-    let tl = TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, cell).expect("A_c factors");
-    let peak = PEAK.load(Ordering::Relaxed) - base;
-    eprintln!(
-        "two-level set-up ({} particles, {} aggregates): estimate {:.2} MB, measured peak {:.2} MB",
-        p.len(),
-        tl.aggregates(),
-        estimate as f64 / 1e6,
-        peak as f64 / 1e6
-    );
-    assert!(
-        peak <= estimate && estimate <= 2 * peak,
-        "estimate {estimate} bytes against a measured peak of {peak}"
-    );
+    // With hourglass control its blocks are the peak; without it, the factorisation.
+    for hourglass in [true, false] {
+        let mu = if hourglass {
+            pairs.hourglass_weights(s.config.hourglass, &p.v, &p.l, &p.lambda_min, &p.lambda_max)
+        } else {
+            Vec::new()
+        };
+        let mut d = vec![glam::DMat3::ZERO; p.len()];
+        pairs.diagonal(&c, &mu, 1.0 / dt, &mut d);
+        let cell = COARSE_CELL * s.config.h;
+        let estimate = memory_bytes(&pairs, hourglass, cell);
+        let base = LIVE.load(Ordering::Relaxed);
+        PEAK.store(base, Ordering::Relaxed);
+        let tl = TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, cell).expect("A_c factors");
+        let peak = PEAK.load(Ordering::Relaxed) - base;
+        eprintln!(
+            "two-level set-up ({} particles, {} aggregates, hourglass {hourglass}): estimate {:.3} MB, measured peak {:.3} MB",
+            p.len(),
+            tl.aggregates(),
+            estimate as f64 / 1e6,
+            peak as f64 / 1e6
+        );
+        assert!(
+            peak <= estimate && estimate <= 2 * peak,
+            "hourglass {hourglass}: estimate {estimate} bytes against a measured peak of {peak}"
+        );
+    }
 }

@@ -737,9 +737,14 @@ fn bicgstab_solves_the_implicit_step_with_the_stick_continuation_as_a_dense_lu_s
     assert!(err < 1e-8 * norm, "BiCGSTAB solution off by {err:e}");
 }
 
+/// The two-level preconditioner's aggregate cell for the solver's smoothing length, m.
+fn tl_cell(solver: &fibersph::sph::solver::Solver) -> f64 {
+    fibersph::sph::coarse::COARSE_CELL * solver.config.h
+}
+
 #[test]
 fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_solves_with_it() {
-    use fibersph::sph::coarse::{TwoLevel, COARSE_CELL};
+    use fibersph::sph::coarse::TwoLevel;
     let dt = 1e-3;
     // Without hourglass control and with it (c_hg = 0.3, the weights of the gradient pass's
     // state), each in the periodic box and between walls (a stick floor and a slip lid, where
@@ -772,7 +777,7 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
         let op = ViscousOperator::new(&pairs, &c, &mu, 1.0 / dt);
         let mut d = vec![DMat3::ZERO; n];
         pairs.diagonal(&c, &mu, 1.0 / dt, &mut d);
-        let tl = TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, COARSE_CELL * solver.config.h)
+        let tl = TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, tl_cell(&solver))
             .expect("the coarse matrix factors");
         let na = tl.aggregates();
         assert!(na > 1 && na < n, "{na} aggregates of {n} particles");
@@ -800,6 +805,24 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
             err < 1e-12 * scale,
             "coarse matrix off by {err:e} of {scale:e}"
         );
+        if ghost_weights > 0 {
+            // The ghost pairs' part is far above that: A_c without it is off by a share of
+            // the scale.
+            let mut fluid_only = mu.clone();
+            fluid_only[pairs.pair_count()..].fill(0.0);
+            let without = TwoLevel::new(&pairs, &d, &c, &fluid_only, 1.0 / dt, tl_cell(&solver))
+                .expect("the coarse matrix factors")
+                .coarse_dense();
+            let off = (0..3 * na)
+                .flat_map(|r| (0..3 * na).map(move |col| (r, col)))
+                .map(|(r, col)| (without[(r, col)] - reference[(r, col)]).abs())
+                .fold(0.0, f64::max);
+            eprintln!("without the ghost pairs: {off:.2e} of {scale:.2e}");
+            assert!(
+                off > 1e-3 * scale,
+                "the ghost pairs weigh {off:e} of {scale:e}"
+            );
+        }
         // CG with it solves the system as the dense Cholesky solve does (its iterations are
         // printed, not asserted: the coarse space does not cut them, see sph::coarse).
         let rhs: Vec<DVec3> = (0..n).map(|i| rvec(90_000 + i as u64) * 1e-5).collect();

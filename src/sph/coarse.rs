@@ -15,8 +15,9 @@
 //! velocity and gradient maps). The hourglass part matters: a piecewise-constant field's pair residual
 //! is not zero across an aggregate's boundary, where the sensor raises the pair's viscosity up to
 //! c_hg λ_max/2 at an unresolved pair, so an A_c without it under-estimates those modes and the
-//! correction overshoots. On the disk at η11/η12 = 1e4 (README, "Implicit step") it cut the
-//! median iterations a step from 516 to 447; without it, aggregates of 2h, or linear fields on
+//! correction overshoots. On the disk at η11/η12 = 1e4 (README, "Implicit step") its fluid
+//! pairs cut the median iterations a step from 516 to 447 (473 with the ghost pairs too, within
+//! the run's noise); without it, aggregates of 2h, or linear fields on
 //! every aggregate, took about 2.5 times the median iterations of the 4h translations. A_c is
 //! symmetric positive definite (inertia plus a sum of positive semi-definite terms), so M⁻¹
 //! is, and CG keeps its guarantees; it is factored once a step by
@@ -127,68 +128,164 @@ fn grown(k: usize) -> usize {
 }
 
 /// The heap that [`TwoLevel::new`] takes at its peak, bytes, for `pairs` and aggregates of
-/// cells `cell` (m) wide (`hourglass`: with hourglass control's pairs), counted from the
-/// aggregates that each particle's gradient and pairs touch: the gradients' columns and their
-/// Mandel vectors (220 and 144 bytes an aggregate a particle), the blocks of one chunk of
-/// hourglass pairs (80 bytes a block, and each thread's dense work matrix), A_c's rows and,
-/// bounded by the dense lower triangle, its triplets, its compressed matrix and its Cholesky
-/// factor. For `fibersph check`'s memory estimate.
+/// cells `cell` (m) wide (`hourglass`: with hourglass control's pairs), for `fibersph check`'s
+/// memory estimate. It follows the set-up's phases, each counted from what it holds:
+/// - the gradients Γ (the aggregates each particle's gradient sees, its own and its sources':
+///   their ids, columns and Mandel vectors), A_c's block rows and, with hourglass control, one
+///   chunk's blocks and each thread's dense work matrix (the pairs' aggregates taken as all of
+///   their gradients', so that pairs without weight count too);
+/// - A_c's rows and its lower triangle's triplets, then the triplets and the compressed matrix
+///   (twice, for its construction);
+/// - the compressed matrix, the block-Jacobi inverses, and faer's symbolic Cholesky
+///   factorisation of the pattern (AMD's scratch while ordered, its index arrays counted as
+///   one 4-byte index a factor entry) with the factor's values and the numeric scratch that
+///   faer asks for.
+///
+/// A_c's pattern is the set-up's own: row I holds every aggregate that a particle's pairs
+/// couple with I.
 pub fn memory_bytes<K: Kernel>(pairs: &Pairs<'_, K>, hourglass: bool, cell: f64) -> usize {
+    use std::mem::size_of;
     let n = pairs.len();
     let (agg, na) = aggregates(pairs.positions(), cell);
+    let sorted = |mut s: Vec<u32>| {
+        s.sort_unstable();
+        s.dedup();
+        s
+    };
     // The aggregates each particle's gradient Γ sees: its own and its sources'.
     let sets: Vec<Vec<u32>> = (0..n)
         .into_par_iter()
         .map(|i| {
             let mut s = vec![agg[i]];
             pairs.each_source(i, |j| s.push(agg[j]));
-            s.sort_unstable();
-            s.dedup();
-            s
+            sorted(s)
         })
         .collect();
-    // Γ's ids and columns (grown by pushes) and its Mandel vectors (collected), each particle's
-    // entries in the transpose, and the headers.
-    let gradients: usize = sets
-        .iter()
-        .map(|s| grown(s.len()) * (4 + 216) + s.len() * (144 + 4) + 48 + 24)
-        .sum();
-    // A row of A_c couples aggregates at most two cells apart (a gradient's support and a
-    // pair's reach), and doubles its capacity as it grows.
-    let cols = na.min(125);
-    let rows = na * (24 + 2 * cols * 80);
-    // Hourglass control's blocks: a particle's pairs touch the aggregates of its own and its
-    // sources' gradients, local² blocks of 80 bytes, a chunk at a time; each thread's dense
-    // work matrix (72 bytes a block, the old and the grown one alive at once).
-    let chunk = if hourglass {
-        let local: Vec<usize> = (0..n)
+    // The aggregates each particle's pairs couple: its gradient's and, with hourglass control,
+    // its sources' gradients'.
+    let local: Vec<Vec<u32>> = if hourglass {
+        (0..n)
             .into_par_iter()
             .map(|i| {
                 let mut u = sets[i].clone();
                 pairs.each_source(i, |j| u.extend_from_slice(&sets[j]));
-                u.sort_unstable();
-                u.dedup();
-                u.len() * u.len()
+                sorted(u)
             })
-            .collect();
+            .collect()
+    } else {
+        sets.clone()
+    };
+    let mut pattern: Vec<Vec<u32>> = (0..na as u32).map(|r| vec![r]).collect();
+    for l in &local {
+        for &r in l {
+            pattern[r as usize].extend_from_slice(l);
+        }
+    }
+    let pattern: Vec<Vec<u32>> = pattern.into_par_iter().map(sorted).collect();
+    // Γ's ids and columns (grown by pushes), its Mandel vectors (collected), each particle's
+    // entries in their transpose and the headers.
+    let column = size_of::<u32>() + size_of::<[DMat3; 3]>();
+    let mandel = size_of::<[[f64; 6]; 3]>() + size_of::<u32>();
+    let header = size_of::<(Vec<u32>, Vec<[DMat3; 3]>)>() + size_of::<Vec<[[f64; 6]; 3]>>();
+    let gradients: usize = sets
+        .iter()
+        .map(|s| grown(s.len()) * column + s.len() * mandel + header)
+        .sum::<usize>()
+        + size_of::<u32>() * (na + 1);
+    // A_c's rows (grown by pushes from their diagonal block; a stable sort's buffer of half
+    // the longest) and the inertia per aggregate.
+    let entry = size_of::<(u32, [[f64; 3]; 3])>();
+    let longest = pattern.iter().map(Vec::len).max().unwrap_or(0);
+    let rows = pattern
+        .iter()
+        .map(|r| size_of::<CoarseRow>() + grown(r.len()) * entry)
+        .sum::<usize>()
+        + size_of::<f64>() * na
+        + entry * longest.div_ceil(2);
+    // One chunk's hourglass blocks, and each thread's work: the dense blocks (the old and the
+    // grown matrix at once), its aggregates and its pair's Jacobian.
+    let chunk = if hourglass {
+        let block = size_of::<(u32, u32, [[f64; 3]; 3])>();
+        let outer = size_of::<Vec<(u32, u32, [[f64; 3]; 3])>>();
         let blocks = local
             .chunks(HOURGLASS_CHUNK)
-            .map(|c| c.iter().map(|b| 80 * b + 24).sum::<usize>())
+            .map(|c| {
+                c.iter()
+                    .map(|l| block * l.len() * l.len() + outer)
+                    .sum::<usize>()
+            })
             .max()
             .unwrap_or(0);
-        let work = local.iter().copied().max().unwrap_or(0) * 2 * 72;
+        let widest = local.iter().map(Vec::len).max().unwrap_or(0);
+        let jac = size_of::<u32>() + size_of::<(usize, [DVec3; 3])>();
+        let work = 2 * widest * widest * size_of::<[[f64; 3]; 3]>() + grown(widest) * jac;
         blocks + work * rayon::current_num_threads()
     } else {
         0
     };
-    // The lower triangle's scalars, bounded by the dense one and by the rows' blocks: 16 bytes
-    // a triplet (grown by pushes), 12 in the compressed matrix, and as much again for its
-    // construction; the factor, bounded by the dense triangle, 12 bytes an entry and twice it
-    // while factored.
-    let dense = 3 * na * (3 * na + 1) / 2;
-    let lower = dense.min(9 * na * cols);
-    let factor = grown(lower) * 16 + 2 * 12 * lower + 2 * 12 * dense;
-    gradients + rows + chunk.max(factor) + 4 * n
+    // The lower triangle's scalars: nine a block below the diagonal, six a diagonal block.
+    let lower: usize = pattern
+        .iter()
+        .enumerate()
+        .map(|(r, cols)| cols.iter().filter(|c| (**c as usize) < r).count() * 9 + 6)
+        .sum();
+    let dim = 3 * na;
+    let triplets = grown(lower) * size_of::<Triplet<u32, u32, f64>>();
+    let csc = size_of::<u32>() * (dim + 1) + (size_of::<u32>() + size_of::<f64>()) * lower;
+    let factor = factor_bytes(&pattern, dim, lower);
+    let jacobi = size_of::<DMat3>() * n;
+    let set_up = (gradients + rows + chunk).max(rows + triplets);
+    let assembly = triplets + 2 * csc;
+    size_of::<u32>() * n + set_up.max(assembly).max(csc + jacobi + factor)
+}
+
+/// The heap of faer's sparse Cholesky factorisation of A_c, bytes, for its block `pattern`
+/// (every row's aggregates, sorted), `dim` = 3 × aggregates unknowns and `lower` scalars in the
+/// lower triangle: the symbolic factorisation of that pattern (as `sp_cholesky` makes it) read
+/// for the factor's length, its index arrays bounded by one 4-byte index an entry and five a
+/// row, and the larger of AMD's ordering scratch and the factor's values with faer's numeric
+/// scratch.
+fn factor_bytes(pattern: &[Vec<u32>], dim: usize, lower: usize) -> usize {
+    use faer::sparse::linalg::{amd, cholesky};
+    let mut col_ptr = Vec::with_capacity(dim + 1);
+    let mut row_idx: Vec<u32> = Vec::with_capacity(lower);
+    col_ptr.push(0u32);
+    for (c, cols) in pattern.iter().enumerate() {
+        for b in 0..3 {
+            for &r in cols.iter().filter(|r| **r as usize >= c) {
+                for a in 0..3 {
+                    let row = 3 * r as usize + a;
+                    if row >= 3 * c + b {
+                        row_idx.push(row as u32);
+                    }
+                }
+            }
+            col_ptr.push(row_idx.len() as u32);
+        }
+    }
+    let sym =
+        faer::sparse::SymbolicSparseColMatRef::new_checked(dim, dim, &col_ptr, None, &row_idx);
+    let ordering = amd::order_maybe_unsorted_scratch::<u32>(dim, lower).size_bytes()
+        + std::mem::size_of::<u32>() * (4 * dim + lower);
+    match cholesky::factorize_symbolic_cholesky(
+        sym,
+        faer::Side::Lower,
+        Default::default(),
+        Default::default(),
+    ) {
+        Ok(symbolic) => {
+            let len = symbolic.len_val();
+            let indices = std::mem::size_of::<u32>() * (len + 5 * dim);
+            let numeric = symbolic
+                .factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default())
+                .size_bytes();
+            indices + ordering.max(std::mem::size_of::<f64>() * len + numeric)
+        }
+        // No symbolic factorisation of the pattern: the dense triangle, twice.
+        Err(_) => {
+            2 * (std::mem::size_of::<f64>() + std::mem::size_of::<u32>()) * dim * (dim + 1) / 2
+        }
+    }
 }
 
 impl TwoLevel {
@@ -254,8 +351,9 @@ impl TwoLevel {
                 out
             })
             .collect();
-        // Hourglass control's fluid pairs (none without it), particle by particle in chunks of
-        // HOURGLASS_CHUNK (a deterministic order; a particle's blocks are up to 27² of 72 bytes).
+        // Hourglass control's fluid and ghost pairs (none without it), particle by particle in
+        // chunks of HOURGLASS_CHUNK (a deterministic order; a particle's blocks are up to 27² of
+        // 80 bytes).
         let chunks = if mu.is_empty() {
             0
         } else {
@@ -272,6 +370,8 @@ impl TwoLevel {
                 }
             }
         }
+        // The gradients are not needed past here.
+        drop((full, mandel, seen));
         for row in rows.iter_mut() {
             row.sort_by_key(|(col, _)| *col);
         }
@@ -292,7 +392,9 @@ impl TwoLevel {
                 }
             }
         }
+        drop(rows);
         let a = SparseColMat::<u32, f64>::try_new_from_triplets(3 * na, 3 * na, &trip).ok()?;
+        drop(trip);
         // The coarse factorisation runs on one thread, so that the step does not depend on
         // the thread count (faer reads its parallelism from a global: set for the call, then
         // restored).

@@ -1173,8 +1173,8 @@ impl LocalHessian {
     /// The (row aggregate, column aggregate, block) list.
     fn blocks(self) -> Vec<(u32, u32, [[f64; 3]; 3])> {
         let mut out = Vec::with_capacity(self.size * self.size);
-        for (r, rn) in self.local.iter().enumerate().take(self.size) {
-            for (c, cn) in self.local.iter().enumerate().take(self.size) {
+        for (r, rn) in self.local.iter().enumerate() {
+            for (c, cn) in self.local.iter().enumerate() {
                 out.push((*rn, *cn, self.acc[r * self.size + c]));
             }
         }

@@ -32,6 +32,7 @@ use super::particles::Particles;
 use super::passes::{self, forces::ForceParams, gradient::GradientParams, GradientScratch};
 use super::state::State;
 use super::timestep::{self, Binding, DtLimits, StepInfo};
+use crate::config::PreconditionerName;
 use crate::material::{Material, Sym3};
 use crate::walls::Wall;
 use rayon::prelude::*;
@@ -712,7 +713,7 @@ impl Solver {
         let two_level = matches!(
             self.config.integrator,
             Integrator::Implicit(ImplicitSettings {
-                preconditioner: crate::config::PreconditionerName::TwoLevel,
+                preconditioner: PreconditionerName::TwoLevel,
                 ..
             })
         );
