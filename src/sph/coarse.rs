@@ -163,20 +163,22 @@ pub fn memory_bytes<K: Kernel>(pairs: &Pairs<'_, K>, hourglass: bool, cell: f64)
         .collect();
     // The aggregates each particle's pairs couple: its gradient's and, with hourglass control,
     // its sources' gradients'.
-    let local: Vec<Vec<u32>> = if hourglass {
-        (0..n)
+    let unions: Vec<Vec<u32>>;
+    let local: &[Vec<u32>] = if hourglass {
+        unions = (0..n)
             .into_par_iter()
             .map(|i| {
                 let mut u = sets[i].clone();
                 pairs.each_source(i, |j| u.extend_from_slice(&sets[j]));
                 sorted(u)
             })
-            .collect()
+            .collect();
+        &unions
     } else {
-        sets.clone()
+        &sets
     };
     let mut pattern: Vec<Vec<u32>> = (0..na as u32).map(|r| vec![r]).collect();
-    for l in &local {
+    for l in local {
         for &r in l {
             pattern[r as usize].extend_from_slice(l);
         }
