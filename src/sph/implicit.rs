@@ -764,15 +764,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 let mut e = self.pairs.start[i];
                 self.pairs.each(i, |j, r, f| {
                     let (res, _) = hourglass_residual(v[j] - v[i], l[i] + l[j], r);
-                    // w_ij e_ij: the explicit pair term, per unit mass of i, times m_i.
-                    let we = hourglass_term(
-                        res,
-                        mu[e],
-                        self.m[j],
-                        self.fluid.rho(i),
-                        self.fluid.rho(j),
-                        f,
-                    ) * self.m[i];
+                    let we = self.fluid_pair_term(res, mu[e], i, j, f);
                     e += 1;
                     di += we;
                     ti += outer(we * 0.5, r);
@@ -796,6 +788,31 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 *d = di;
                 *t = ti * (1.0 / self.vol[i]);
             });
+    }
+
+    /// Hourglass control's term w_ij e_ij of the fluid pair (i, j) (N): the explicit step's
+    /// pair term ([`hourglass_term`], per unit mass of i) for the residual `res` (m/s), the pair
+    /// viscosity `mu` (Pa·s) and `f` = (dW/dr)/r, times m_i.
+    fn fluid_pair_term(&self, res: DVec3, mu: f64, i: usize, j: usize, f: f64) -> DVec3 {
+        let (rho_i, rho_j) = (self.fluid.rho(i), self.fluid.rho(j));
+        hourglass_term(res, mu, self.m[j], rho_i, rho_j, f) * self.m[i]
+    }
+
+    /// As [`Self::fluid_pair_term`] for the ghost pair (i, g): the ghost at its source's
+    /// density and its mass times the ghost's volume ratio.
+    fn ghost_pair_term(
+        &self,
+        w: &WallPairs<'_>,
+        res: DVec3,
+        mu: f64,
+        i: usize,
+        g: usize,
+        f: f64,
+    ) -> DVec3 {
+        let s = w.g.src[g] as usize;
+        let mass = self.m[s] * w.g.jac[g];
+        let (rho_i, rho_s) = (self.fluid.rho(i), self.fluid.rho(s));
+        hourglass_term(res, mu, mass, rho_i, rho_s, f) * self.m[i]
     }
 
     /// Every ghost's velocity A_g v_s (+ c_g when `affine`) and gradient 𝓛_g(L_s) for the
@@ -831,12 +848,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .into_par_iter()
             .map(|e| {
                 let (i, g) = (w.pair_row[e] as usize, w.pairs.k[e] as usize);
-                let s = w.g.src[g] as usize;
                 let (vg, lg) = ghost[g];
                 let (res, _) = hourglass_residual(vg - v[i], l[i] + lg, w.pairs.r[e]);
-                let mass = self.m[s] * w.g.jac[g];
-                let (rho_i, rho_s) = (self.fluid.rho(i), self.fluid.rho(s));
-                hourglass_term(res, mu[nf + e], mass, rho_i, rho_s, w.pairs.f[e]) * self.m[i]
+                self.ghost_pair_term(w, res, mu[nf + e], i, g, w.pairs.f[e])
             })
             .collect()
     }
@@ -982,14 +996,10 @@ impl<K: Kernel> Pairs<'_, K> {
         let mut ids: Vec<u32> = Vec::new();
         let mut cols: Vec<[DMat3; 3]> = Vec::new();
         let mut add = |id: u32, c: [DMat3; 3], sign: f64| {
-            let k = match ids.iter().position(|&x| x == id) {
-                Some(k) => k,
-                None => {
-                    ids.push(id);
-                    cols.push([DMat3::ZERO; 3]);
-                    ids.len() - 1
-                }
-            };
+            let k = slot(&mut ids, id);
+            if k == cols.len() {
+                cols.push([DMat3::ZERO; 3]);
+            }
             for (a, m) in c.iter().enumerate() {
                 cols[k][a] += *m * sign;
             }
@@ -1041,12 +1051,10 @@ impl<K: Kernel> Pairs<'_, K> {
             .into_par_iter()
             .map(|i| {
                 let mut hess = LocalHessian::default();
-                let (rho_i, mi) = (self.fluid.rho(i), self.m[i]);
                 let mut e = self.pairs.start[i];
                 self.pairs.each(i, |j, r, f| {
-                    // w_ij, kg/s: the explicit pair term per unit residual, times m_i.
-                    let (rho_j, mj) = (self.fluid.rho(j), self.m[j]);
-                    let w = hourglass_term(DVec3::X, mu[e], mj, rho_i, rho_j, f).x * mi;
+                    // w_ij, kg/s: the pair term per unit residual.
+                    let w = self.fluid_pair_term(DVec3::X, mu[e], i, j, f).x;
                     e += 1;
                     if w == 0.0 {
                         return;
@@ -1066,9 +1074,7 @@ impl<K: Kernel> Pairs<'_, K> {
                     let mut e = wp.pairs.start[i];
                     wp.pairs.each(i, |g, r, f| {
                         let s = wp.g.src[g] as usize;
-                        let mass = self.m[s] * wp.g.jac[g];
-                        let rho_s = self.fluid.rho(s);
-                        let w = hourglass_term(DVec3::X, mu[nf + e], mass, rho_i, rho_s, f).x * mi;
+                        let w = self.ghost_pair_term(wp, DVec3::X, mu[nf + e], i, g, f).x;
                         e += 1;
                         if w == 0.0 {
                             return;
@@ -1109,6 +1115,17 @@ impl<K: Kernel> Pairs<'_, K> {
     }
 }
 
+/// The position of `id` in `ids`, appended where it is not there yet.
+fn slot(ids: &mut Vec<u32>, id: u32) -> usize {
+    match ids.iter().position(|&x| x == id) {
+        Some(k) => k,
+        None => {
+            ids.push(id);
+            ids.len() - 1
+        }
+    }
+}
+
 /// One particle's pairs' share of the coarse hourglass Hessian: the aggregates its pairs touch
 /// (a local numbering) and the dense blocks between them, kg/s.
 #[derive(Default)]
@@ -1129,13 +1146,7 @@ impl LocalHessian {
 
     /// Adds `d` (∂e/∂u_a of aggregate `n`) to the pair's Jacobian.
     fn push(&mut self, n: u32, d: [DVec3; 3]) {
-        let k = match self.local.iter().position(|x| *x == n) {
-            Some(k) => k,
-            None => {
-                self.local.push(n);
-                self.local.len() - 1
-            }
-        };
+        let k = slot(&mut self.local, n);
         match self.jac.iter_mut().find(|(x, _)| *x == k) {
             Some((_, c)) => {
                 for (c, d) in c.iter_mut().zip(d) {
