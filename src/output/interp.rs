@@ -129,6 +129,33 @@ impl Interpolator {
         reached
     }
 
+    /// A ray along axis `a` through `at` (its other two coordinates), to be marched from
+    /// depth `start` (m) in the direction `dir` (+1 or −1) with [`Ray::fill_reaches`]. None
+    /// where the domain is periodic along `a` (the nearest image along the ray changes with
+    /// depth; use [`Interpolator::fill_reaches`]).
+    pub fn ray(&self, at: DVec3, a: usize, start: f64, dir: f64) -> Option<Ray<'_>> {
+        if self.domain.periodic[a] {
+            return None;
+        }
+        let mut p = at;
+        p[a] = start;
+        let ci = self.grid.cell_of(p);
+        let step: i64 = if dir > 0.0 { 1 } else { -1 };
+        let (u, v) = ((a + 1) % 3, (a + 2) % 3);
+        Some(Ray {
+            interp: self,
+            at,
+            a,
+            step,
+            cu: self.grid.adjacent(u, ci[u]),
+            cv: self.grid.adjacent(v, ci[v]),
+            axes: (u, v),
+            // The layer before the start's: a point at `start` reaches it.
+            next: ci[a] as i64 - step,
+            pts: Vec::new(),
+        })
+    }
+
     fn for_each(&self, at: DVec3, mut f: impl FnMut(u32, DVec3, f64)) {
         let s2 = self.support * self.support;
         self.grid.for_each_near(at, |j| {
@@ -235,6 +262,92 @@ pub struct SnapshotFields {
     /// For each view axis pair (u, v): the particles' columns, a 2-D occupancy grid of cell
     /// h dilated by the kernel's support (built on first use).
     columns: Mutex<HashMap<(usize, usize), Arc<Columns>>>,
+}
+
+/// A ray through a particle cloud along one axis, marched one way: the particles within the
+/// kernel's reach of its line are gathered one layer of grid cells at a time as the march
+/// reaches them (the layers of [`CellGrid::for_each_near`]'s 27 cells at each depth) and kept
+/// sorted along the ray, so that the Shepard sum at a depth visits only those within a support
+/// radius of it. The sum has the terms of [`Interpolator::fill`] (the same particles, the same
+/// kernel), summed in another order. A report's picture marches one per pixel.
+pub struct Ray<'a> {
+    interp: &'a Interpolator,
+    at: DVec3,
+    a: usize,
+    /// +1 marching towards higher layers, −1 towards lower ones.
+    step: i64,
+    /// The grid cells across the ray (along the two other axes) and their counts.
+    cu: ([usize; 3], usize),
+    cv: ([usize; 3], usize),
+    axes: (usize, usize),
+    /// The next cell layer along the ray to gather.
+    next: i64,
+    /// (the coordinate along the ray times the direction, m; the squared distance from the
+    /// line, m²; the volume, m³), sorted by the first.
+    pts: Vec<(f64, f64, f64)>,
+}
+
+impl Ray<'_> {
+    /// Whether the Shepard sum at depth `depth` (m) along the ray reaches `level`. Depths are
+    /// taken in the march's direction from its start (a bisection back between two depths
+    /// already taken is allowed).
+    pub fn fill_reaches(&mut self, depth: f64, level: f64) -> bool {
+        let g = &self.interp.grid;
+        let mut p = self.at;
+        p[self.a] = depth;
+        // Gather up to the layer past the depth's own (clamped to the grid).
+        let last = (g.cell_of(p)[self.a] as i64 + self.step).clamp(0, g.dims[self.a] as i64 - 1);
+        while (last - self.next) * self.step >= 0 {
+            self.gather(self.next);
+            self.next += self.step;
+        }
+        let s = self.interp.support;
+        let (s2, key) = (s * s, depth * self.step as f64);
+        let lo = self.pts.partition_point(|q| q.0 <= key - s);
+        let mut m0 = 0.0;
+        for &(k, r2, vol) in &self.pts[lo..] {
+            if k >= key + s {
+                break;
+            }
+            let d2 = r2 + (k - key) * (k - key);
+            if d2 < s2 {
+                m0 += vol * (self.interp.w)(d2.sqrt(), self.interp.h);
+                if m0 >= level {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Appends layer `k`'s particles within the support of the line, sorted along the ray
+    /// (layers come in the march's order, so the whole list stays sorted).
+    fn gather(&mut self, k: i64) {
+        if k < 0 || k >= self.interp.grid.dims[self.a] as i64 {
+            return;
+        }
+        let it = self.interp;
+        let s2 = it.support * it.support;
+        let from = self.pts.len();
+        let (u, v) = self.axes;
+        for &cu in &self.cu.0[..self.cu.1] {
+            for &cv in &self.cv.0[..self.cv.1] {
+                let mut c = [0usize; 3];
+                (c[self.a], c[u], c[v]) = (k as usize, cu, cv);
+                for &j in it.grid.cell(c) {
+                    let xj = it.x[j as usize];
+                    let mut on = self.at;
+                    on[self.a] = xj[self.a];
+                    let r2 = it.domain.separation(xj, on).length_squared();
+                    if r2 < s2 {
+                        self.pts
+                            .push((xj[self.a] * self.step as f64, r2, it.vol[j as usize]));
+                    }
+                }
+            }
+        }
+        self.pts[from..].sort_unstable_by(|p, q| p.0.total_cmp(&q.0));
+    }
 }
 
 /// Which (u, v) columns hold a particle within the kernel's support.

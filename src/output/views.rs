@@ -159,14 +159,21 @@ fn march(
     } else {
         (lo_a, hi_a, 1.0)
     };
-    let inside = |x: DVec3| f.interp.fill_reaches(x, crate::output::interp::INSIDE_FILL);
+    // One ray per pixel (its particles gathered once along the march); the point-wise sum
+    // where the domain is periodic along the view axis.
+    let mut ray = f.interp.ray(x, a, start, dir);
+    let mut inside = |x: DVec3| match &mut ray {
+        Some(r) => r.fill_reaches(x[a], crate::output::interp::INSIDE_FILL),
+        None => f.interp.fill_reaches(x, crate::output::interp::INSIDE_FILL),
+    };
     let mut depth = start;
     while (end - depth) * dir > 0.0 {
         x[a] = depth;
-        if inside(x) && !refine {
+        let hit = inside(x);
+        if hit && !refine {
             return Some((x, a, dir));
         }
-        if inside(x) {
+        if hit {
             // Bisect between the last outside depth and this one.
             let (mut out_d, mut in_d) = (depth - dir * step, depth);
             for _ in 0..3 {

@@ -125,6 +125,13 @@ impl CellGrid {
         c
     }
 
+    /// The particles of cell `c`, in counting-sort order.
+    #[inline]
+    pub fn cell(&self, c: [usize; 3]) -> &[u32] {
+        let k = self.cell_index(c);
+        &self.sorted[self.cell_start[k] as usize..self.cell_start[k + 1] as usize]
+    }
+
     #[inline]
     pub fn cell_index(&self, c: [usize; 3]) -> usize {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
@@ -153,7 +160,7 @@ impl CellGrid {
     }
 
     /// The distinct cells along one axis adjacent to coordinate k (wrapping when periodic).
-    fn adjacent(&self, a: usize, k: usize) -> ([usize; 3], usize) {
+    pub fn adjacent(&self, a: usize, k: usize) -> ([usize; 3], usize) {
         let n = self.dims[a];
         let mut out = [0usize; 3];
         let mut len = 0;
