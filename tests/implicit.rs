@@ -67,6 +67,64 @@ const WALLED: [&str; 10] = [
     "fibers.directions=[[1,0,0],[0,1,0],[0.5,0.5,0.7]]",
 ];
 
+/// The walls' maps at their most general: a small center-gated disk mold (cavity radius 3 mm,
+/// gap 0.8 mm, reservoir radius 1.6 mm with a 0.4 mm fillet, all slip) cut in half by a
+/// symmetry plane x = 0, its charge filling the reservoir to a slip plunger, dx = 0.4 mm. A
+/// ghost of the reservoir's curved wall has the hoop ratio r_ghost/r_src as its volume
+/// (jac ≠ 1), and its image in the symmetry plane the map R_S (I − 2nnᵀ) with n radial, not
+/// normal to the plane: not symmetric. The material is the walled box's; the tangents at `dt`.
+fn halved_disk(dt: f64) -> (fibersph::sph::solver::Solver, Vec<Mandel>) {
+    let b = scene::builtin::find("center-gated-disk").unwrap();
+    let mut t: toml::Table = toml::from_str(b.text).unwrap();
+    let walls = t["walls"].as_array_mut().unwrap();
+    walls.push(toml::Value::Table(
+        toml::from_str(
+            "name = \"symmetry-x\"\nshape = \"half-space\"\nnormal = [1.0, 0.0, 0.0]\n\
+             contact = \"slip\"\nsymmetry = true",
+        )
+        .unwrap(),
+    ));
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("halved-disk.toml");
+    std::fs::write(&path, toml::to_string(&t).unwrap()).unwrap();
+    let mut sets: Vec<String> = [
+        "particles.dx=0.0004",
+        "geometry.radius=0.0016",
+        "geometry.height=0.0024",
+        "walls[0].radius=0.003",
+        "walls[0].gap=0.0008",
+        "walls[0].gate_radius=0.0016",
+        "walls[0].reservoir_height=0.0016",
+        "walls[0].gate_fillet=0.0004",
+        "walls[0].contact=\"slip\"",
+        "walls[1].position=[0,0,0.0024]",
+    ]
+    .map(String::from)
+    .to_vec();
+    sets.extend(WALLED[4..9].iter().map(|s| s.to_string()));
+    let (solver, c) = prepare(&scene::load(path.to_str().unwrap(), &sets).unwrap(), dt);
+    // The case holds what it is for: maps that are not symmetric, volumes other than 1.
+    let g = &solver.boundary.ghosts;
+    let asym =
+        g.va.iter()
+            .map(|a| {
+                (*a - a.transpose())
+                    .to_cols_array()
+                    .into_iter()
+                    .fold(0.0f64, |m, x| m.max(x.abs()))
+            })
+            .fold(0.0, f64::max);
+    let curved = g.jac.iter().filter(|j| (**j - 1.0).abs() > 0.01).count();
+    eprintln!(
+        "halved disk: {} particles, {} ghosts, largest |A - A^T| {asym:.2e}, {curved} volumes off 1",
+        solver.state.particles.len(),
+        g.len()
+    );
+    assert!(asym > 0.1, "the ghost maps are symmetric ({asym:e})");
+    assert!(curved > 0, "every ghost volume is 1");
+    (solver, c)
+}
+
 fn prepare(s: &scene::Scene, dt: f64) -> (fibersph::sph::solver::Solver, Vec<Mandel>) {
     let mut solver = fibersph::sim::setup::solver(s).unwrap();
     {
@@ -169,6 +227,7 @@ fn the_implicit_operator_is_symmetric_positive_definite_with_exact_diagonal_bloc
     let dt = 1e-3; // s: the viscous terms are ~1e3 times M/Δt, a stiff step
     check_operator(setup(dt), dt);
     check_operator(walled(dt), dt);
+    check_operator(halved_disk(dt), dt);
 }
 
 fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt: f64) {
@@ -198,7 +257,8 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
         hi > 100.0 * m_min / dt,
         "largest eigenvalue {hi:e}: not a stiff step"
     );
-    // The preconditioner's blocks are A's diagonal blocks.
+    // The preconditioner's blocks are A's diagonal blocks (in the halved disk also those of
+    // the particles that see a ghost of k but not k).
     let mut d = vec![DMat3::ZERO; n];
     pairs.diagonal(&c, &[], 1.0 / dt, &mut d);
     let mut worst = 0.0f64;
@@ -252,6 +312,7 @@ fn check_operator((solver, c): (fibersph::sph::solver::Solver, Vec<Mandel>), dt:
         asym < 1e-12 * scale,
         "asymmetry with hourglass control {asym:e} of {scale:e}"
     );
+
     let sym = faer::Mat::<f64>::from_fn(3 * n, 3 * n, |i, j| 0.5 * (a[(i, j)] + a[(j, i)]));
     let eig = sym.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
     let lo = eig.iter().copied().fold(f64::INFINITY, f64::min);
@@ -749,13 +810,18 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
     // Without hourglass control and with it (c_hg = 0.3, the weights of the gradient pass's
     // state), each in the periodic box and between walls (a stick floor and a slip lid, where
     // A_c holds the ghost pairs through their velocity and gradient maps).
+    // The halved disk (curved walls, symmetry images: maps that are not symmetric, ghost
+    // volumes other than 1) with aggregates of half the cell, or it would hold two.
     let cases = [
-        (setup(dt), 0.0),
-        (walled(dt), 0.0),
-        (setup(dt), 0.3),
-        (walled(dt), 0.3),
+        (setup(dt), 0.0, 1.0),
+        (walled(dt), 0.0, 1.0),
+        (setup(dt), 0.3, 1.0),
+        (walled(dt), 0.3, 1.0),
+        (halved_disk(dt), 0.0, 0.5),
+        (halved_disk(dt), 0.3, 0.5),
     ];
-    for (solver, c, c_hg) in cases.map(|((s, c), hg)| (s, c, hg)) {
+    for (solver, c, c_hg, cell) in cases.map(|((s, c), hg, cell)| (s, c, hg, cell)) {
+        let cell = cell * tl_cell(&solver);
         let p = &solver.state.particles;
         let n = p.len();
         let pairs = pairs_of(&solver);
@@ -777,8 +843,8 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
         let op = ViscousOperator::new(&pairs, &c, &mu, 1.0 / dt);
         let mut d = vec![DMat3::ZERO; n];
         pairs.diagonal(&c, &mu, 1.0 / dt, &mut d);
-        let tl = TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, tl_cell(&solver))
-            .expect("the coarse matrix factors");
+        let tl =
+            TwoLevel::new(&pairs, &d, &c, &mu, 1.0 / dt, cell).expect("the coarse matrix factors");
         let na = tl.aggregates();
         assert!(na > 1 && na < n, "{na} aggregates of {n} particles");
         // The reference: Pᵀ A P from the dense operator, P the aggregates' translations.
@@ -810,7 +876,7 @@ fn the_two_level_coarse_matrix_is_the_galerkin_product_of_the_operator_and_cg_so
             // the scale.
             let mut fluid_only = mu.clone();
             fluid_only[pairs.pair_count()..].fill(0.0);
-            let without = TwoLevel::new(&pairs, &d, &c, &fluid_only, 1.0 / dt, tl_cell(&solver))
+            let without = TwoLevel::new(&pairs, &d, &c, &fluid_only, 1.0 / dt, cell)
                 .expect("the coarse matrix factors")
                 .coarse_dense();
             let off = (0..3 * na)

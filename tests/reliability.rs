@@ -263,10 +263,10 @@ fn a_panic_in_a_worker_thread_is_a_named_error_and_keeps_the_last_good_snapshot(
 #[test]
 fn a_signal_stops_a_run_with_a_snapshot_that_restarts_it_bitwise() {
     use crate::common::whole_run_mass_scaling;
-    // Some 50 steps past a third of the snapshots (about 3 ms a step here; the next snapshot
-    // is 130 steps on).
+    // Some 50 steps past a third of the snapshots (about 3 ms a step here, a snapshot every
+    // 60 steps, about 1,150 steps to h0/h = 1.05).
     let sets = [
-        "squeeze.h0_over_h=1.1".to_string(),
+        "squeeze.h0_over_h=1.05".to_string(),
         "output.snapshot_interval=0.01".into(),
         whole_run_mass_scaling("squeeze-flow"),
     ];

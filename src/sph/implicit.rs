@@ -887,10 +887,10 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     }
 
     /// The exact 3×3 diagonal blocks of M/Δt + Gᵀ V C G for the tangents `c`, kg/s;
-    /// `inertia` = S/Δt (1/s, S the mass scaling), so that the inertia term is m S/Δt. (A
+    /// `inertia` = S/Δt (1/s, S the mass scaling), so that the inertia term is m S/Δt. A
     /// particle that sees a ghost of k sees k itself wherever the ghost is k's mirror in a
-    /// plane; elsewhere the block leaves out the rare term of a ghost seen without its source.)
-    /// With hourglass control (`mu` not empty: its pair viscosities, [`Self::hourglass_weights`])
+    /// plane; behind a curved wall, or through a ghost's image in a symmetry plane, it may see
+    /// the ghost alone, and that term is in the block too. With hourglass control (`mu` not empty: its pair viscosities, [`Self::hourglass_weights`])
     /// the blocks gain its direct part only, Σ_j w_kj I and the ghost pairs' (the preconditioner
     /// is then approximate).
     pub fn diagonal(&self, c: &[Mandel], mu: &[f64], inertia: f64, out: &mut [DMat3]) {
@@ -929,6 +929,30 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 sum += block_cols(&c[i], &cols) * self.vol[i];
             });
             if let Some(wp) = &self.walls {
+                // The particles that see a ghost of k but not k itself (behind a curved wall,
+                // or by a ghost's image in a symmetry plane): their L holds v_k through their
+                // pairs with k's ghosts alone, A_g δv ⊗ V_g g_ig summed over those ghosts.
+                let near = &self.pairs.k[self.pairs.start[k]..self.pairs.start[k + 1]];
+                let mut far: Vec<(u32, u32)> = Vec::new();
+                for &g in wp.own.of(k) {
+                    for &e in wp.pair_index.of(g as usize) {
+                        let i = wp.pair_row[e as usize];
+                        if i as usize != k && !near.contains(&i) {
+                            far.push((i, e));
+                        }
+                    }
+                }
+                far.sort_unstable();
+                for run in far.chunk_by(|a, b| a.0 == b.0) {
+                    let i = run[0].0 as usize;
+                    let mut cols = [DMat3::ZERO; 3];
+                    for &(_, e) in run {
+                        let (e, g) = (e as usize, wp.pairs.k[e as usize] as usize);
+                        let gig = self.b[i] * (wp.pairs.r[e] * wp.pairs.f[e]) * wp.vol[g];
+                        add_ghost_cols(&mut cols, wp.g.va[g], gig);
+                    }
+                    sum += block_cols(&c[i], &cols) * self.vol[i];
+                }
                 wp.pairs.each(k, |g, r, f| {
                     let gkg = self.b[k] * (r * f) * wp.vol[g];
                     total += gkg;
