@@ -1130,6 +1130,36 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
     assert!((on / expected - 1.0).abs() < 1e-12, "{on} vs {expected}");
 }
 
+/// The hydrostatic column with the implicit step (S = 1) for ten times the explicit test's two
+/// acoustic periods, over 15 steps that grow from the explicit one (2.9e-6 s) by the start
+/// rule to 0.024 s: the column keeps the exact profile p = ρg(H − y) within the explicit test's
+/// 1e-3 of ρgH, three times the penalty law's own compression ρgH/K = 2.9e-4 at the K it was
+/// derived for (measured 2.9e-4), at rest. The floor's ghosts carry their hydrostatic pressure
+/// ρ_s g·(x_g − x_s) on top of the adjoint's zero order ([`Pairs::hydrostatic_force`]):
+/// without it the column holds an odd–even pressure mode, layers alternating by ±3% of ρgH
+/// (measured 3.1e-2), which the gradient's adjoint cannot see.
+#[test]
+fn the_implicit_hydrostatic_column_keeps_the_pressure_profile_and_stays_at_rest() {
+    let o = run_scene(
+        "hydrostatic",
+        &[
+            "time.integrator=\"implicit\"".into(),
+            "time.mass_scaling=1".into(),
+            "time.end=5e-2".into(),
+            // The explicit test's K, for which its limit is three times the penalty law's
+            // compression ρgH/K = 2.9e-4 (the scene's derived K, 2.9e5 Pa, makes it 1e-3).
+            "material.bulk_modulus=1.0e6".into(),
+        ],
+    );
+    crate::walls::check_hydrostatic_profile(&o);
+    eprintln!(
+        "{} steps, largest {} s, bottom pressure error {:e}",
+        o.summary["steps"],
+        o.summary["dt_max"],
+        metric(&o, "bottom_pressure_error")
+    );
+}
+
 /// Start-up Couette flow at 20 particles across with the implicit step at Δt = 2e-5 s, seven
 /// times the explicit viscous limit (2.9e-6 s), against the series solution at 0.05, 0.1, 0.2,
 /// 0.5 and 1 diffusion times H²/ν, within the explicit test's 2% of U (measured 0.90%, 0.47%,

@@ -548,7 +548,7 @@ fn hydrostatic_column_keeps_the_pressure_profile_and_stays_at_rest() {
 
 /// The largest |p − ρg(H − y)| of the hydrostatic scene's column below the free surface's kernel
 /// truncation (2h from the top), relative to ρgH, asserted below 1e-3; and the column at rest.
-fn check_hydrostatic_profile(o: &RunOutcome) {
+pub(crate) fn check_hydrostatic_profile(o: &RunOutcome) {
     let (rho, g, top) = (1500.0, 9.81, 0.02);
     let p = o.solver.particles();
     let h = o.solver.config.h;
@@ -565,8 +565,9 @@ fn check_hydrostatic_profile(o: &RunOutcome) {
     assert!(n > p.len() / 2, "{n} of {} particles compared", p.len());
     eprintln!("largest pressure error {worst:e} of rho g H over {n} particles");
     // The particles start on the uncompressed lattice with the equilibrium density, so the
-    // column settles by the penalty law's own compression ρgH/K = 2.9e-4 (measured: 2.9e-4);
-    // the limit allows three times that.
+    // column settles by the penalty law's own compression ρgH/K: 2.9e-4 at K = 1e6 Pa, which
+    // the limit allows three times (the implicit step's test sets that K; with the scene's
+    // derived K, 2.9e5 Pa since the defaults were derived, it is 1.0e-3, measured 9.4e-4).
     assert!(worst < 1e-3, "largest pressure error {worst:e} of rho g H");
     assert!(metric(o, "max_speed_over_sqrt_gh") <= 1e-3);
     assert_eq!(o.summary["leaks"], 0);

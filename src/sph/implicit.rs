@@ -548,6 +548,72 @@ impl<'a, K: Kernel> Pairs<'a, K> {
         });
     }
 
+    /// Per ghost g of source s: −P_g ΔP_g B_g, the ghost's hydrostatic pressure ΔP_g = ρ_s
+    /// g·(x_g − x_s) (Pa; Adami et al. 2012, Eq. 27, for a wall at rest or moving uniformly,
+    /// as the explicit step's ghost pressure has it; `gravity` in m/s²) as a stress times the
+    /// ghost's kernel correction B_g = R_s R B_s R R_sᵀ, its pair shares projected by
+    /// P_g = β I + (1 − β) n_g n_gᵀ (n_g = R_s n, β the stick fraction) so that a slip wall
+    /// takes no tangential reaction from it, as from the adjoint's terms. Empty without
+    /// gravity or ghosts.
+    fn hydrostatic_shares(&self, gravity: DVec3) -> Vec<DMat3> {
+        let Some(w) = self.walls.as_ref().filter(|_| gravity != DVec3::ZERO) else {
+            return Vec::new();
+        };
+        (0..w.g.len())
+            .into_par_iter()
+            .map(|g| {
+                let s = w.g.src[g] as usize;
+                let dp = self.m[s] / self.vol[s] * gravity.dot(w.g.x[g] - self.x[s]);
+                let n = w.g.n[g];
+                let (rk, rs) = (DMat3::IDENTITY - outer(n, n) * 2.0, w.g.reflect[g]);
+                let (ng, beta) = (rs * n, w.g.beta[g]);
+                let project = DMat3::IDENTITY * beta + outer(ng, ng) * (1.0 - beta);
+                project * (rs * rk * self.b[s] * rk * rs.transpose()) * -dp
+            })
+            .collect()
+    }
+
+    /// The wall ghosts' hydrostatic pressure's force on the fluid (N), added to `out`: each
+    /// fluid particle k takes V_k Σ_g V_g (−ΔP_g B_g) ∇_k W_kg over its ghost pairs
+    /// ([`Self::hydrostatic_shares`]). The ghosts' pressure otherwise continues their sources'
+    /// at zero order (the adjoint's), which leaves a column at rest under gravity an odd–even
+    /// pressure mode of ±3% of ρgH (README, "Implicit step"); with it the ghost pressure is the
+    /// explicit step's. It does not depend on the velocities: a right-hand side term.
+    pub fn hydrostatic_force(&self, gravity: DVec3, out: &mut [DVec3]) {
+        let hp = self.hydrostatic_shares(gravity);
+        let Some(w) = self.walls.as_ref().filter(|_| !hp.is_empty()) else {
+            return;
+        };
+        out.par_iter_mut().enumerate().for_each(|(k, o)| {
+            let mut f = DVec3::ZERO;
+            w.pairs
+                .each(k, |g, r, fr| f += hp[g] * (r * (fr * w.vol[g])));
+            *o += f * self.vol[k];
+        });
+    }
+
+    /// Adds the walls' reaction to [`Self::hydrostatic_force`] into `out` (N, particle-major,
+    /// `walls` per particle, as [`Self::wall_reactions`]): the opposite of ghost g's pair shares,
+    /// on g's wall, in the row of g's source.
+    pub fn hydrostatic_reactions(&self, gravity: DVec3, walls: usize, out: &mut [DVec3]) {
+        let hp = self.hydrostatic_shares(gravity);
+        let Some(w) = self.walls.as_ref().filter(|_| !hp.is_empty()) else {
+            return;
+        };
+        out.par_chunks_mut(walls.max(1))
+            .enumerate()
+            .for_each(|(k, row)| {
+                for &g in w.own.of(k) {
+                    let g = g as usize;
+                    let mut on_fluid = DVec3::ZERO;
+                    w.seen_pairs.each(g, |i, r, fr| {
+                        on_fluid += hp[g] * (r * (fr * w.vol[g])) * self.vol[i];
+                    });
+                    row[w.g.wall[g] as usize] -= on_fluid;
+                }
+            });
+    }
+
     /// Adds the walls' reaction to the stick continuation's force for the stresses `s` (Pa)
     /// into `out` (N, particle-major, `walls` per particle, as [`Self::wall_reactions`]): the
     /// opposite of the pair shares ghost g gives the fluid particles that see it, on g's wall,

@@ -547,6 +547,12 @@ impl Solver {
                     .collect();
                 // The stick continuation's share of the fluid stress (hourglass T/V excluded).
                 pairs.continuation_reactions(&s1, self.boundary.walls.len(), &mut wall_force);
+                // The ghosts' hydrostatic pressure.
+                pairs.hydrostatic_reactions(
+                    self.config.gravity,
+                    self.boundary.walls.len(),
+                    &mut wall_force,
+                );
                 // The pair viscosities the step's solves used.
                 let mu_hg = &sc.hourglass;
                 if !mu_hg.is_empty() {
@@ -646,6 +652,8 @@ impl Solver {
                 }
             }
             pairs.force(&hist, &mut sc.force);
+            // The wall ghosts' hydrostatic pressure (Adami's term of the explicit step's).
+            pairs.hydrostatic_force(g, &mut sc.force);
             // M v⁰ S/Δt + M g + f(σ_h): gravity on the physical mass.
             for (k, rhs) in sc.rhs.iter_mut().enumerate() {
                 *rhs = v0[k] * (p.m[k] * inertia) + g * p.m[k] + sc.force[k] + d0[k] + cont0[k];
