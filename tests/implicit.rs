@@ -1130,8 +1130,8 @@ fn hourglass_control_gives_the_odd_even_mode_that_the_gradient_cannot_see_its_pa
     assert!((on / expected - 1.0).abs() < 1e-12, "{on} vs {expected}");
 }
 
-/// The hydrostatic column with the implicit step (S = 1) for ten times the explicit test's two
-/// acoustic periods, over 15 steps that grow from the explicit one (2.9e-6 s) by the start
+/// The hydrostatic column with the implicit step (S = 1) for ten times the explicit test's
+/// duration, over 15 steps that grow from the explicit one (2.9e-6 s) by the start
 /// rule to 0.024 s: the column keeps the exact profile p = ρg(H − y) within the explicit test's
 /// 1e-3 of ρgH, three times the penalty law's own compression ρgH/K = 2.9e-4 at the K it was
 /// derived for (measured 2.9e-4), at rest. The floor's ghosts carry their hydrostatic pressure
@@ -1152,6 +1152,11 @@ fn the_implicit_hydrostatic_column_keeps_the_pressure_profile_and_stays_at_rest(
         ],
     );
     crate::walls::check_hydrostatic_profile(&o);
+    // The floor carries the weight ρgH through the adjoint's reactions and the ghosts'
+    // hydrostatic share's (with the latter's sign flipped it reads −5.6e-2: measured), within
+    // the profile's own 1e-3 of ρgH, as the mass-scaling test reads it.
+    let bottom = metric(&o, "bottom_pressure_error");
+    assert!(bottom.abs() < 1e-3, "bottom pressure error {bottom:e}");
     eprintln!(
         "{} steps, largest {} s, bottom pressure error {:e}",
         o.summary["steps"],

@@ -150,8 +150,9 @@ impl Interpolator {
             cu: self.grid.adjacent(u, ci[u]),
             cv: self.grid.adjacent(v, ci[v]),
             axes: (u, v),
-            // The layer before the start's: a point at `start` reaches it.
-            next: ci[a] as i64 - step,
+            // Two layers before the start's: a point at `start` reaches the one before, and a
+            // bisection back from the first depth by less than a layer the one before that.
+            next: ci[a] as i64 - 2 * step,
             pts: Vec::new(),
         })
     }
@@ -290,7 +291,7 @@ pub struct Ray<'a> {
 impl Ray<'_> {
     /// Whether the Shepard sum at depth `depth` (m) along the ray reaches `level`. Depths are
     /// taken in the march's direction from its start (a bisection back between two depths
-    /// already taken is allowed).
+    /// already taken is allowed, and back from the start by less than a cell).
     pub fn fill_reaches(&mut self, depth: f64, level: f64) -> bool {
         let g = &self.interp.grid;
         let mut p = self.at;

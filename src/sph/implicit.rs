@@ -577,8 +577,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// fluid particle k takes V_k Σ_g V_g (−ΔP_g B_g) ∇_k W_kg over its ghost pairs
     /// ([`Self::hydrostatic_shares`]). The ghosts' pressure otherwise continues their sources'
     /// at zero order (the adjoint's), which leaves a column at rest under gravity an odd–even
-    /// pressure mode of ±3% of ρgH (README, "Implicit step"); with it the ghost pressure is the
-    /// explicit step's. It does not depend on the velocities: a right-hand side term.
+    /// pressure mode of ±3% of ρgH (README, "Implicit step"); with it the ghosts carry the
+    /// explicit step's hydrostatic term (at a slip wall its normal part only). It does not
+    /// depend on the velocities: a right-hand side term.
     pub fn hydrostatic_force(&self, gravity: DVec3, out: &mut [DVec3]) {
         let hp = self.hydrostatic_shares(gravity);
         let Some(w) = self.walls.as_ref().filter(|_| !hp.is_empty()) else {
