@@ -537,15 +537,57 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             return;
         };
         let db = self.continued_shares(w, c, s);
+        out.fill(DVec3::ZERO);
+        self.share_force(w, &db, |g| c.coef[g] != 0.0, out);
+    }
+
+    /// Adds the force of per-ghost stress shares `db` (δ_g B_g, Pa) on the fluid into `out`
+    /// (N): V_k Σ_g V_g δ_g B_g ∇_k W_kg over each particle's pairs with the ghosts `active`.
+    fn share_force(
+        &self,
+        w: &WallPairs<'_>,
+        db: &[DMat3],
+        active: impl Fn(usize) -> bool + Sync,
+        out: &mut [DVec3],
+    ) {
         out.par_iter_mut().enumerate().for_each(|(k, o)| {
             let mut f = DVec3::ZERO;
             w.pairs.each(k, |g, r, fr| {
-                if c.coef[g] != 0.0 {
+                if active(g) {
                     f += db[g] * (r * (fr * w.vol[g]));
                 }
             });
-            *o = f * self.vol[k];
+            *o += f * self.vol[k];
         });
+    }
+
+    /// Adds the walls' reaction to [`Self::share_force`] into `out` (N, particle-major,
+    /// `walls` per particle, as [`Self::wall_reactions`]): the opposite of the pair shares
+    /// ghost g gives the fluid particles that see it, on g's wall, in the row of g's source
+    /// (the slot the Coulomb walls' normal push is read from).
+    fn share_reactions(
+        &self,
+        w: &WallPairs<'_>,
+        db: &[DMat3],
+        active: impl Fn(usize) -> bool + Sync,
+        walls: usize,
+        out: &mut [DVec3],
+    ) {
+        out.par_chunks_mut(walls.max(1))
+            .enumerate()
+            .for_each(|(k, row)| {
+                for &g in w.own.of(k) {
+                    let g = g as usize;
+                    if !active(g) {
+                        continue;
+                    }
+                    let mut on_fluid = DVec3::ZERO;
+                    w.seen_pairs.each(g, |i, r, fr| {
+                        on_fluid += db[g] * (r * (fr * w.vol[g])) * self.vol[i];
+                    });
+                    row[w.g.wall[g] as usize] -= on_fluid;
+                }
+            });
     }
 
     /// Per ghost g of source s: −P_g ΔP_g B_g, the ghost's hydrostatic pressure ΔP_g = ρ_s
@@ -582,15 +624,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// depend on the velocities: a right-hand side term.
     pub fn hydrostatic_force(&self, gravity: DVec3, out: &mut [DVec3]) {
         let hp = self.hydrostatic_shares(gravity);
-        let Some(w) = self.walls.as_ref().filter(|_| !hp.is_empty()) else {
-            return;
-        };
-        out.par_iter_mut().enumerate().for_each(|(k, o)| {
-            let mut f = DVec3::ZERO;
-            w.pairs
-                .each(k, |g, r, fr| f += hp[g] * (r * (fr * w.vol[g])));
-            *o += f * self.vol[k];
-        });
+        if let Some(w) = self.walls.as_ref().filter(|_| !hp.is_empty()) {
+            self.share_force(w, &hp, |_| true, out);
+        }
     }
 
     /// Adds the walls' reaction to [`Self::hydrostatic_force`] into `out` (N, particle-major,
@@ -598,21 +634,9 @@ impl<'a, K: Kernel> Pairs<'a, K> {
     /// on g's wall, in the row of g's source.
     pub fn hydrostatic_reactions(&self, gravity: DVec3, walls: usize, out: &mut [DVec3]) {
         let hp = self.hydrostatic_shares(gravity);
-        let Some(w) = self.walls.as_ref().filter(|_| !hp.is_empty()) else {
-            return;
-        };
-        out.par_chunks_mut(walls.max(1))
-            .enumerate()
-            .for_each(|(k, row)| {
-                for &g in w.own.of(k) {
-                    let g = g as usize;
-                    let mut on_fluid = DVec3::ZERO;
-                    w.seen_pairs.each(g, |i, r, fr| {
-                        on_fluid += hp[g] * (r * (fr * w.vol[g])) * self.vol[i];
-                    });
-                    row[w.g.wall[g] as usize] -= on_fluid;
-                }
-            });
+        if let Some(w) = self.walls.as_ref().filter(|_| !hp.is_empty()) {
+            self.share_reactions(w, &hp, |_| true, walls, out);
+        }
     }
 
     /// Adds the walls' reaction to the stick continuation's force for the stresses `s` (Pa)
@@ -628,21 +652,7 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             return;
         };
         let db = self.continued_shares(w, c, s);
-        out.par_chunks_mut(walls.max(1))
-            .enumerate()
-            .for_each(|(k, row)| {
-                for &g in w.own.of(k) {
-                    let g = g as usize;
-                    if c.coef[g] == 0.0 {
-                        continue;
-                    }
-                    let mut on_fluid = DVec3::ZERO;
-                    w.seen_pairs.each(g, |i, r, fr| {
-                        on_fluid += db[g] * (r * (fr * w.vol[g])) * self.vol[i];
-                    });
-                    row[w.g.wall[g] as usize] -= on_fluid;
-                }
-            });
+        self.share_reactions(w, &db, |g| c.coef[g] != 0.0, walls, out);
     }
 
     /// The linear part of the corrected velocity gradients L = G v (1/s) of the velocities `v`
