@@ -37,7 +37,7 @@
 
 use crate::material::Sym3;
 use crate::sph::boundary::ghosts::{
-    continued_increment, GhostSource, Ghosts, StressGradientSums, NO_WALL,
+    continued_increment, hydrostatic_increment, GhostSource, Ghosts, StressGradientSums, NO_WALL,
 };
 use crate::sph::domain::Domain;
 use crate::sph::kernel::Kernel;
@@ -298,8 +298,6 @@ impl Continuation {
             if beta <= 0.0 || stick_mt.get(i).is_none_or(|m| *m == DMat3::ZERO) {
                 continue;
             }
-            let n = ghosts.n[k];
-            let rk = DMat3::IDENTITY - outer(n, n) * 2.0;
             let rs = ghosts.reflect[k];
             let double = ghosts.via[k][1] != NO_PLANE || ghosts.other[k] != NO_WALL;
             c.coef[k] = if ghosts.images[k] == 0 && double {
@@ -308,7 +306,7 @@ impl Continuation {
                 beta
             };
             c.rs[k] = rs;
-            c.bg[k] = rs * rk * b[i] * rk * rs.transpose();
+            c.bg[k] = ghosts.kernel_correction(k, b[i]);
             if c.slot[i] == u32::MAX {
                 c.slot[i] = c.sources.len() as u32;
                 c.sources.push(i as u32);
@@ -605,12 +603,11 @@ impl<'a, K: Kernel> Pairs<'a, K> {
             .into_par_iter()
             .map(|g| {
                 let s = w.g.src[g] as usize;
-                let dp = self.m[s] / self.vol[s] * gravity.dot(w.g.x[g] - self.x[s]);
-                let n = w.g.n[g];
-                let (rk, rs) = (DMat3::IDENTITY - outer(n, n) * 2.0, w.g.reflect[g]);
-                let (ng, beta) = (rs * n, w.g.beta[g]);
+                let dp =
+                    hydrostatic_increment(self.m[s] / self.vol[s], gravity, w.g.x[g] - self.x[s]);
+                let (ng, beta) = (w.g.reflect[g] * w.g.n[g], w.g.beta[g]);
                 let project = DMat3::IDENTITY * beta + outer(ng, ng) * (1.0 - beta);
-                project * (rs * rk * self.b[s] * rk * rs.transpose()) * -dp
+                project * w.g.kernel_correction(g, self.b[s]) * -dp
             })
             .collect()
     }
@@ -1009,13 +1006,17 @@ impl<'a, K: Kernel> Pairs<'a, K> {
                 // The particles that see a ghost of k but not k itself (behind a curved wall,
                 // or by a ghost's image in a symmetry plane): their L holds v_k through their
                 // pairs with k's ghosts alone, A_g δv ⊗ V_g g_ig summed over those ghosts.
-                let near = &self.pairs.k[self.pairs.start[k]..self.pairs.start[k + 1]];
                 let mut far: Vec<(u32, u32)> = Vec::new();
-                for &g in wp.own.of(k) {
-                    for &e in wp.pair_index.of(g as usize) {
-                        let i = wp.pair_row[e as usize];
-                        if i as usize != k && !near.contains(&i) {
-                            far.push((i, e));
+                if !wp.own.of(k).is_empty() {
+                    let mut near =
+                        self.pairs.k[self.pairs.start[k]..self.pairs.start[k + 1]].to_vec();
+                    near.sort_unstable();
+                    for &g in wp.own.of(k) {
+                        for &e in wp.pair_index.of(g as usize) {
+                            let i = wp.pair_row[e as usize];
+                            if i as usize != k && near.binary_search(&i).is_err() {
+                                far.push((i, e));
+                            }
                         }
                     }
                 }

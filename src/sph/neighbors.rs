@@ -148,10 +148,7 @@ impl CellGrid {
         for &cz in &zs[..nz] {
             for &cy in &ys[..ny] {
                 for &cx in &xs[..nx] {
-                    let c = self.cell_index([cx, cy, cz]);
-                    for &j in
-                        &self.sorted[self.cell_start[c] as usize..self.cell_start[c + 1] as usize]
-                    {
+                    for &j in self.cell([cx, cy, cz]) {
                         f(j);
                     }
                 }

@@ -126,6 +126,14 @@ impl Ghosts {
         self.images[k] == 0 && self.via[k][0] == NO_PLANE && self.other[k] == NO_WALL
     }
 
+    /// Ghost `k`'s kernel-gradient correction R_s R B_src R R_sᵀ from its source's `b_src`
+    /// (R the mirror in its wall's tangent plane, R_s its further reflection).
+    pub fn kernel_correction(&self, k: usize, b_src: DMat3) -> DMat3 {
+        let n = self.n[k];
+        let (rk, rs) = (DMat3::IDENTITY - outer(n, n) * 2.0, self.reflect[k]);
+        rs * rk * b_src * rk * rs.transpose()
+    }
+
     pub fn len(&self) -> usize {
         self.src.len()
     }
@@ -450,8 +458,7 @@ impl Ghosts {
                 };
                 let tau = stick * beta + reflected * (1.0 - beta);
                 // Adami et al. (2012), Eq. 27, for a wall at rest or moving uniformly.
-                let dxg = x[k] - p.x[i];
-                let pg = p.p[i] + p.rho[i] * gravity.dot(dxg);
+                let pg = p.p[i] + hydrostatic_increment(p.rho[i], gravity, x[k] - p.x[i]);
                 let rs = g.reflect[k];
                 let rt = rs.transpose();
                 // A concave crease's image is the wall's extension applied twice: the second
@@ -672,4 +679,12 @@ impl ForceSource for GhostSource<'_> {
     fn lam_max(&self, k: usize) -> f64 {
         self.lam_max[self.g.src[k] as usize]
     }
+}
+
+/// The hydrostatic increment of a ghost's pressure over its source's, ρ_s g·(x_g − x_s) (Pa;
+/// Adami et al. 2012, Eq. 27, for a wall at rest or moving uniformly): `rho` the source's
+/// density (kg/m³), `gravity` (m/s²), `dx` = x_g − x_s (m). Shared by the explicit step's ghost
+/// pressure and the implicit step's ([`crate::sph::implicit::Pairs::hydrostatic_force`]).
+pub fn hydrostatic_increment(rho: f64, gravity: DVec3, dx: DVec3) -> f64 {
+    rho * gravity.dot(dx)
 }
